@@ -66,9 +66,9 @@ DIRECTION_INDEX = {Primitive.SHIFT: 4}
 ROLL_PITCH_INDEX = {Primitive.GRASP: (None, 0), Primitive.SHIFT: (0, 1)}
 
 # How the target height is read from the heightmap (paper: z^g, z^s from the heightmap at (x, y)).
-GRASP_DEPTH = 0.015  # m, TCP goes this far below the local top surface
+GRASP_DEPTH = 0.02  # m, TCP (between the fingertips) goes this far below the local top surface
 SHIFT_DEPTH = 0.005  # m, a shift presses this far below the surface it lands on
-MIN_TCP_HEIGHT = 0.008  # m above the bin floor, so the fingertips clear the floor
+MIN_TCP_HEIGHT = 0.013  # m above the bin floor: the fingertips reach 1 cm below the TCP, so they clear it by 3 mm
 HEIGHT_WINDOW = 2  # cells; z is read as the max height within +-HEIGHT_WINDOW cells
 
 

@@ -1,0 +1,48 @@
+"""`picking-cli`: the command-line entry point. Each subcommand lives in its own module under cli/."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module with `add_arguments(parser)` and `main(args) -> int`, one-line help)
+COMMANDS = {
+    "scene": ("cli.scene", "render an overview of the cell and the wrist camera's images"),
+    "bench": ("cli.bench", "time primitives, perception and validation on this machine"),
+    "run": ("cli.run", "run one bin session, streamed and recorded with rerun"),
+    "train": ("cli.train", "train a policy (hybrid SAC or the Berscheid baseline)"),
+    "eval": ("cli.eval", "evaluate a policy over seeded episodes"),
+    "view": ("cli.view", "open a rerun recording (native or web viewer)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="picking-cli", description="Learned bin picking on a Franka Panda.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module_name, help_text) in COMMANDS.items():
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as e:
+            if e.name != module_name:
+                raise
+            continue  # a command that has not landed yet
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from picking.typed_yaml import ConfigError
+
+    try:
+        return int(args._module.main(args) or 0)
+    except ConfigError as e:
+        print(f"picking-cli {args.command}: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,41 @@
+"""`picking-cli scene`: an overview image of the cell plus the wrist camera's RGB and depth images."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", default="random", help="scene file or name in scenes/ (default: random)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p.add_argument("--out", default="out/scene", help="output folder (default: out/scene)")
+
+
+def main(args: argparse.Namespace) -> int:
+    import cv2
+
+    from picking.scenario import load_scenario
+    from picking.station import make_station
+    from picking.views import overview_image, depth_to_colormap
+
+    scenario = load_scenario(args.scene)
+    t0 = time.perf_counter()
+    station = make_station(scenario)
+    build_s = time.perf_counter() - t0
+    stats = station.reset(args.seed)
+    capture = station.capture()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out / "wrist_rgb.png"), cv2.cvtColor(capture["rgb"], cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(out / "wrist_depth.png"), depth_to_colormap(capture["depth"]))
+    cv2.imwrite(str(out / "overview.png"), cv2.cvtColor(overview_image(station), cv2.COLOR_RGB2BGR))
+    summary = {"scene": scenario.source, "seed": args.seed, "build_s": round(build_s, 3),
+               **{k: (round(v, 3) if isinstance(v, float) else v) for k, v in stats.items()},
+               "files": sorted(str(p) for p in out.glob("*.png"))}
+    print(json.dumps(summary, indent=2))
+    return 0

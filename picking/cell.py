@@ -1,0 +1,82 @@
+"""Adds the picking cell (table, Panda, hand, wrist D415, two bins) to a MultibodyPlant.
+
+The same function builds the simulated plant, the plant the controllers use (arm + hand only, fingers
+welded) and the collision-query plant the validator uses, so all three agree on the geometry.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.all import (
+    LoadModelDirectives,
+    ModelInstanceIndex,
+    MultibodyPlant,
+    Parser,
+    ProcessModelDirectives,
+    RigidTransform,
+    RollPitchYaw,
+)
+
+from picking.scenario import MODELS_DIR, Pose, Scenario
+
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+TCP_FRAME = "tcp"
+CAMERA_FRAME = "depth_optical"
+
+
+def pose_to_transform(pose: Pose) -> RigidTransform:
+    return RigidTransform(RollPitchYaw(np.radians(pose.rpy_deg)), np.asarray(pose.xyz, dtype=float))
+
+
+def make_parser(plant: MultibodyPlant) -> Parser:
+    parser = Parser(plant)
+    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
+    return parser
+
+
+@dataclasses.dataclass
+class CellModels:
+    arm: ModelInstanceIndex
+    hand: ModelInstanceIndex
+    camera: ModelInstanceIndex
+    source_bin: ModelInstanceIndex
+    place_bin: ModelInstanceIndex
+    table: ModelInstanceIndex
+
+
+def add_cell(plant: MultibodyPlant, scenario: Scenario, *, robot_only: bool = False,
+             weld_fingers_at: float | None = None) -> CellModels:
+    """Adds the cell to ``plant`` (not finalized). ``robot_only`` leaves out table and bins (the control
+    plant); ``weld_fingers_at`` replaces the finger joints by welds at that opening per finger, so the
+    model has exactly the arm's 7 degrees of freedom."""
+    parser = make_parser(plant)
+    directives = LoadModelDirectives(str(MODELS_DIR / "cell.dmd.yaml"))
+    if robot_only:
+        keep = {"panda", "panda_hand"}
+        directives.directives = [
+            d for d in directives.directives
+            if (d.add_model and d.add_model.name in keep) or (d.add_weld and d.add_weld.child.split("::")[0] in keep)
+        ]
+    added = {m.model_name: m.model_instance for m in ProcessModelDirectives(directives, plant, parser)}
+    (camera,) = parser.AddModels(str(MODELS_DIR / "d415" / "d415.sdf"))
+    hand = added["panda_hand"]
+    plant.WeldFrames(plant.GetFrameByName("panda_hand", hand), plant.GetFrameByName(CAMERA_FRAME, camera),
+                     pose_to_transform(scenario.camera.extrinsic))
+    if weld_fingers_at is not None:
+        for joint_name in FINGER_JOINTS:
+            joint = plant.GetJointByName(joint_name, hand)
+            parent, child = joint.frame_on_parent(), joint.frame_on_child()
+            # Same relative pose as the prismatic joint at q = weld_fingers_at.
+            X_PC = RigidTransform(np.asarray(joint.translation_axis()) * weld_fingers_at)
+            plant.RemoveJointActuator(plant.GetJointActuatorByName(joint_name, hand))
+            plant.RemoveJoint(joint)
+            plant.WeldFrames(parent, child, X_PC)
+    invalid = ModelInstanceIndex(0)
+    return CellModels(
+        arm=added["panda"], hand=hand, camera=camera,
+        source_bin=added.get("source_bin", invalid), place_bin=added.get("place_bin", invalid),
+        table=added.get("table", invalid),
+    )

@@ -1,0 +1,108 @@
+"""Motion primitives (paper, Motion Primitives): from a pixel and parameters to the poses the TCP passes.
+
+* Grasp (x, y, pitch, yaw, width), roll 0, z from the heightmap: pre-pose 10 cm back along the approach
+  axis, descend to z (stopping early on contact), close, lift 20 cm.
+* Shift (x, y, roll, pitch, yaw, distance, direction), fingers closed: pre-pose, descend to z, push
+  ``distance`` horizontally in ``direction``, lift.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.all import RigidTransform, RotationMatrix
+
+from picking import action_space as A
+from picking.action_space import Primitive
+
+APPROACH_DISTANCE = 0.10  # m, pre-pose offset back along the tool's approach (z) axis
+LIFT_HEIGHT = 0.20  # m (paper: lifted 20 cm)
+SHIFT_LIFT = 0.06  # m, retreat after a push
+DESCEND_SPEED = 0.20  # m/s
+PUSH_SPEED = 0.15  # m/s
+LIFT_SPEED = 0.40  # m/s
+CLOSE_TIME = 0.35  # s the hand gets to close on an object
+CONTACT_ERROR = 0.012  # m of TCP lag behind the reference that counts as contact (stop descending)
+
+
+@dataclasses.dataclass
+class Action:
+    """A policy's decision: the primitive, the heightmap pixel and normalized parameters in [-1, 1]."""
+
+    primitive: Primitive
+    row: int
+    col: int
+    params: np.ndarray  # normalized, length ACTION_DIMS[primitive]
+    q_value: float | None = None  # the policy's Q for this action, when it has one
+    source: str = "policy"  # who chose it: policy, heuristic, random, script
+
+    def physical(self) -> dict[str, float]:
+        values = A.denormalize(self.primitive, self.params)
+        return {p.name: float(v) for p, v in zip(A.PARAMETERS[self.primitive], values)}
+
+    def describe(self) -> str:
+        units = {"rad": lambda v: f"{np.degrees(v):+.0f}deg", "m": lambda v: f"{100 * v:.1f}cm"}
+        parts = [f"{p.name}={units[p.unit](v)}" for p, v in
+                 zip(A.PARAMETERS[self.primitive], A.denormalize(self.primitive, self.params))]
+        return f"{self.primitive.name.lower()} @({self.row},{self.col}) " + " ".join(parts)
+
+
+@dataclasses.dataclass
+class Plan:
+    """Poses (TCP in world) a primitive passes through, and its finger opening."""
+
+    primitive: Primitive
+    pre: RigidTransform  # above the target along the approach axis
+    target: RigidTransform  # where the descent ends
+    end: RigidTransform  # after the lift (grasp) or the push (shift)
+    retreat: RigidTransform  # where the primitive ends
+    width: float  # finger opening during the approach, m
+    params: dict[str, float]
+
+    def waypoints(self) -> list[RigidTransform]:
+        return [self.pre, self.target, self.end, self.retreat]
+
+
+def target_height(heightmap: np.ndarray, row: int, col: int, depth: float) -> float:
+    """z of the TCP (above the table): the local top surface minus ``depth``, never into the floor."""
+    r0, r1 = max(row - A.HEIGHT_WINDOW, 0), row + A.HEIGHT_WINDOW + 1
+    c0, c1 = max(col - A.HEIGHT_WINDOW, 0), col + A.HEIGHT_WINDOW + 1
+    top = float(heightmap[3, r0:r1, c0:c1].max())
+    return max(top - depth, A.MIN_TCP_HEIGHT)
+
+
+def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan:
+    """Turns an action into TCP poses in the world frame (z read from the heightmap)."""
+    prim = Primitive(action.primitive)
+    values = A.denormalize(prim, action.params)
+    named = {p.name: float(v) for p, v in zip(A.PARAMETERS[prim], values)}
+    x, y = A.pixel_to_xy(action.row, action.col)
+    if prim == Primitive.GRASP:
+        roll, pitch, yaw = 0.0, named["pitch"], named["yaw"]
+        z = target_height(heightmap, action.row, action.col, A.GRASP_DEPTH)
+        width = named["width"]
+    else:
+        roll, pitch, yaw = named["roll"], named["pitch"], named["yaw"]
+        z = target_height(heightmap, action.row, action.col, A.SHIFT_DEPTH)
+        width = 0.0
+    R = RotationMatrix(A.gripper_rotation(roll, pitch, yaw))
+    p_target = X_W_bin @ np.array([x, y, 0.0])
+    p_target[2] = z  # heights are above the table, which is world z = 0
+    approach = R.matrix()[:, 2]  # tool z: the direction the hand moves in to reach the target
+    target = RigidTransform(R, p_target)
+    pre = RigidTransform(R, p_target - APPROACH_DISTANCE * approach)
+    if prim == Primitive.GRASP:
+        end = RigidTransform(R, p_target + [0.0, 0.0, LIFT_HEIGHT])
+        retreat = end
+    else:
+        k = named["direction"]
+        end = RigidTransform(R, p_target + named["distance"] * np.array([np.cos(k), np.sin(k), 0.0]))
+        retreat = RigidTransform(R, end.translation() + [0.0, 0.0, SHIFT_LIFT])
+    return Plan(prim, pre, target, end, retreat, width, named)
+
+
+def interpolate(X_a: RigidTransform, X_b: RigidTransform, s: float) -> RigidTransform:
+    """Straight-line position and slerped orientation between two poses, s in [0, 1]."""
+    q = X_a.rotation().ToQuaternion().slerp(s, X_b.rotation().ToQuaternion())
+    return RigidTransform(RotationMatrix(q), (1 - s) * X_a.translation() + s * X_b.translation())

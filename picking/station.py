@@ -1,0 +1,462 @@
+"""The picking station: one factory that turns a scenario into a running Drake diagram of the cell.
+
+``make_station(scenario)`` builds MultibodyPlant + SceneGraph (RenderEngineVtk), the wrist RGB-D sensor,
+the arm driver (differential IK + Cartesian impedance) and the hand driver, and exports ports named for
+what they carry:
+
+=========================  ======  =========================================================
+port                       kind    carries
+=========================  ======  =========================================================
+``arm.pose_commanded``     input   TCP pose in the world (robot base) frame, RigidTransform
+``hand.width_commanded``   input   finger opening, m (the force limit is the scene's grasp_force)
+``arm.position_measured``  output  7 joint positions, rad
+``arm.velocity_measured``  output  7 joint velocities, rad/s
+``arm.position_commanded`` output  7 joint positions the impedance controller tracks (diff-IK)
+``arm.torque_commanded``   output  7 joint torques sent to the arm, N m
+``hand.width_measured``    output  finger opening, m
+``camera.rgb_image``       output  ImageRgba8U from the wrist D415
+``camera.depth_image``     output  ImageDepth32F, metres
+``camera.pose``            output  X_WC of the depth camera, RigidTransform
+``body_poses``             output  every body's pose (simulation only; for viewers)
+``query_object``           output  SceneGraph's QueryObject (simulation only)
+=========================  ======  =========================================================
+
+A hardware station keeps the same ports: the Panda behind Drake's LCM interface (torque mode) with the
+same drivers, and a D415 driver publishing images and the camera pose from the arm's forward kinematics.
+Nothing downstream of the ports changes. :class:`PickingStation` adds what only a simulator can do:
+spawning objects, settling them and reading their true poses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.all import (
+    AbstractValue,
+    AddMultibodyPlant,
+    ApplyMultibodyPlantConfig,
+    CameraConfig,
+    ColorRenderCamera,
+    DepthRenderCamera,
+    DiagramBuilder,
+
+    InverseKinematics,
+    LeafSystem,
+    MakeRenderEngineVtk,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+    PdControllerGains,
+    Quaternion,
+    QuaternionFloatingJoint,
+    RenderEngineVtkParams,
+    RgbdSensor,
+    RigidTransform,
+    RollPitchYaw,
+    RotationMatrix,
+    Simulator,
+    Solve,
+)
+
+from picking.cell import CAMERA_FRAME, TCP_FRAME, add_cell, make_parser
+from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, make_diff_ik
+from picking.objects import FAMILIES, ObjectFamily, object_sdf
+from picking.scenario import Scenario
+
+RENDERER = "vtk"
+SOURCE_BIN_INNER = (0.30, 0.40)  # m, inner x/y size of the source bin (models/bin)
+BIN_WALL_HEIGHT = 0.20  # m
+READY_Q = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])  # Franka's "ready" posture
+PARK_ORIGIN = np.array([20.0, 0.0, -5.0])  # where unused objects wait, locked, out of every query
+HAND_OPEN = 0.08
+
+
+@dataclasses.dataclass
+class SpawnedObject:
+    """One body of the object pool."""
+
+    index: int
+    family: ObjectFamily
+    size: np.ndarray
+    body_name: str
+    active: bool = False
+
+
+class FramePose(LeafSystem):
+    """Pose in world of a frame fixed to a body, from the plant's body poses (e.g. the camera)."""
+
+    def __init__(self, body_index: int, X_BF: RigidTransform):
+        super().__init__()
+        self._body_index = int(body_index)
+        self._X_BF = X_BF
+        self.poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort("pose", lambda: AbstractValue.Make(RigidTransform()), self._calc)
+
+    def _calc(self, context, output) -> None:
+        output.set_value(self.poses_port.Eval(context)[self._body_index] @ self._X_BF)
+
+
+def make_control_plant(scenario: Scenario) -> MultibodyPlant:
+    """Arm + hand (fingers welded open) + camera: the 7-DoF model the drivers and IK use."""
+    plant = MultibodyPlant(0.0)
+    add_cell(plant, scenario, robot_only=True, weld_fingers_at=0.04)
+    plant.Finalize()
+    return plant
+
+
+def camera_cores(scenario: Scenario) -> tuple[ColorRenderCamera, DepthRenderCamera]:
+    """D415-like intrinsics from the scene (CameraConfig does the pinhole maths)."""
+    cam = scenario.camera
+    config = CameraConfig(width=cam.width, height=cam.height, focal=CameraConfig.FovDegrees(y=cam.fov_y_deg),
+                          clipping_near=0.01, clipping_far=5.0, z_near=cam.depth_range[0],
+                          z_far=cam.depth_range[1], renderer_name=RENDERER, rgb=True, depth=True)
+    return config.MakeCameras()
+
+
+def observation_camera_pose(X_W_source_bin: RigidTransform, height: float) -> RigidTransform:
+    """Camera straight above the source bin centre, looking down, image width along the bin's 40 cm side
+    (image x towards world -y, image y towards world -x: the orientation of the Panda's ready posture)."""
+    R_WC = RotationMatrix(np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))
+    return RigidTransform(R_WC, X_W_source_bin.translation() + [0.0, 0.0, height])
+
+
+def solve_arm_ik(plant: MultibodyPlant, frame_name: str, X_WF: RigidTransform, q_guess: np.ndarray,
+                 position_tolerance: float = 1e-4, angle_tolerance: float = 1e-3) -> np.ndarray | None:
+    """Global IK of one frame pose on the 7-DoF control plant; None when it fails."""
+    ik = InverseKinematics(plant)
+    frame = plant.GetFrameByName(frame_name)
+    p = X_WF.translation()
+    ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p - position_tolerance,
+                             p + position_tolerance)
+    ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), X_WF.rotation(), angle_tolerance)
+    prog = ik.get_mutable_prog()
+    q = ik.q()
+    prog.AddQuadraticErrorCost(np.eye(len(q_guess)), READY_Q, q)  # prefer postures near "ready"
+    prog.SetInitialGuess(q, q_guess)
+    result = Solve(prog)
+    return result.GetSolution(q) if result.is_success() else None
+
+
+class PickingStation:
+    """The simulated cell built once from a scenario; :meth:`reset` spawns a new episode in place.
+
+    ``self.diagram`` has the station ports listed in the module docstring. This class also holds a
+    Simulator and the root context, plus the simulation-only operations (spawning, true object poses,
+    teleporting the arm through free space).
+    """
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        builder = DiagramBuilder()
+        physics = scenario.physics
+        plant_config = MultibodyPlantConfig(
+            time_step=physics.time_step, contact_model=physics.contact_model,
+            discrete_contact_approximation=physics.discrete_contact_approximation,
+            penetration_allowance=0.001)
+        plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+        ApplyMultibodyPlantConfig(plant_config, plant)
+        self.plant, self.scene_graph = plant, scene_graph
+        scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+        self.models = add_cell(plant, scenario)
+        self.objects = self._add_object_pool(plant)
+        for joint_name in ("panda_finger_joint1", "panda_finger_joint2"):
+            actuator = plant.GetJointActuatorByName(joint_name, self.models.hand)  # SDF names them after the joint
+            # The plant's implicit PD on the fingers is stable at a 5 ms step; its effort limit is the
+            # force limit of a Franka Hand grasp.
+            actuator.set_controller_gains(PdControllerGains(p=3000.0, d=30.0))
+            actuator.set_effort_limit(scenario.hand.grasp_force)
+        plant.Finalize()
+
+        self.control_plant = make_control_plant(scenario)
+        self.torque_limits = np.array([plant.get_joint_actuator(a).effort_limit()
+                                       for a in plant.GetJointActuatorIndices(self.models.arm)])
+        X_W_bin = plant.GetFrameByName("bin", self.models.source_bin).CalcPoseInWorld(plant.CreateDefaultContext())
+        self.X_W_source_bin = X_W_bin
+        self.X_W_place_bin = plant.GetFrameByName("bin", self.models.place_bin).CalcPoseInWorld(
+            plant.CreateDefaultContext())
+        self.X_WC_observation = observation_camera_pose(X_W_bin, scenario.camera.observation_height)
+        q_obs = solve_arm_ik(self.control_plant, CAMERA_FRAME, self.X_WC_observation, READY_Q)
+        if q_obs is None:
+            raise RuntimeError("no IK solution for the observation pose; check camera.observation_height "
+                               "and camera.extrinsic in " + scenario.source)
+        self.q_observation = q_obs
+
+        # Arm driver: commanded pose -> diff IK -> impedance torques.
+        diff_ik = builder.AddSystem(make_diff_ik(self.control_plant, TCP_FRAME, 2 * physics.time_step, q_obs))
+        diff_ik.set_name("diff_ik")
+        impedance = builder.AddSystem(CartesianImpedanceController(
+            self.control_plant, TCP_FRAME, ImpedanceGains(), self.torque_limits))
+        impedance.set_name("impedance")
+        builder.Connect(diff_ik.GetOutputPort("joint_positions"), impedance.q_ref_port)
+        builder.Connect(plant.get_state_output_port(self.models.arm), impedance.state_port)
+        builder.Connect(impedance.GetOutputPort("torque"), plant.get_actuation_input_port(self.models.arm))
+        self.diff_ik = diff_ik
+
+        hand = builder.AddSystem(HandDriver())
+        hand.set_name("hand_driver")
+        builder.Connect(plant.get_state_output_port(self.models.hand), hand.state_port)
+        builder.Connect(hand.GetOutputPort("desired_state"), plant.get_desired_state_input_port(self.models.hand))
+
+        # Wrist camera on the D415's depth_optical frame.
+        color_camera, depth_camera = camera_cores(scenario)
+        camera_frame = plant.GetFrameByName(CAMERA_FRAME, self.models.camera)
+        camera_body = camera_frame.body()
+        sensor = builder.AddSystem(RgbdSensor(
+            plant.GetBodyFrameIdOrThrow(camera_body.index()), camera_frame.GetFixedPoseInBodyFrame(),
+            color_camera, depth_camera))
+        sensor.set_name("wrist_camera")
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        camera_pose = builder.AddSystem(FramePose(camera_body.index(), camera_frame.GetFixedPoseInBodyFrame()))
+        builder.Connect(plant.get_body_poses_output_port(), camera_pose.poses_port)
+        self.depth_camera = depth_camera
+
+        builder.ExportInput(diff_ik.GetInputPort("X_AE_desired"), "arm.pose_commanded")
+        builder.ExportInput(hand.width_port, "hand.width_commanded")
+        arm_state = builder.AddSystem(_StateSplitter(7))
+        builder.Connect(plant.get_state_output_port(self.models.arm), arm_state.GetInputPort("state"))
+        builder.ExportOutput(arm_state.GetOutputPort("position"), "arm.position_measured")
+        builder.ExportOutput(arm_state.GetOutputPort("velocity"), "arm.velocity_measured")
+        builder.ExportOutput(diff_ik.GetOutputPort("joint_positions"), "arm.position_commanded")
+        builder.ExportOutput(impedance.GetOutputPort("torque"), "arm.torque_commanded")
+        builder.ExportOutput(hand.GetOutputPort("width_measured"), "hand.width_measured")
+        builder.ExportOutput(sensor.color_image_output_port(), "camera.rgb_image")
+        builder.ExportOutput(sensor.depth_image_32F_output_port(), "camera.depth_image")
+        builder.ExportOutput(camera_pose.GetOutputPort("pose"), "camera.pose")
+        builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+        builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+        self.diagram = builder.Build()
+        self.diagram.set_name("picking_station")
+
+        self.simulator = Simulator(self.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+        self._pose_input = self.diagram.GetInputPort("arm.pose_commanded")
+        self._width_input = self.diagram.GetInputPort("hand.width_commanded")
+        self.rng = np.random.default_rng(0)
+        self.last_reset_stats: dict = {}
+
+    # ----------------------------------------------------------------- construction helpers
+    def _add_object_pool(self, plant: MultibodyPlant) -> list[SpawnedObject]:
+        """Bodies for every object an episode may use; unused ones stay parked and locked."""
+        spec = self.scenario.objects
+        entries: list[tuple[ObjectFamily, np.ndarray]] = []
+        if spec.placement == "listed":
+            entries = [(FAMILIES[o.family], np.array(o.size)) for o in spec.listed]
+        else:
+            # Sizes spread over each family's range; fixed per build so episodes are reproducible.
+            size_rng = np.random.default_rng(12345)
+            for name in spec.families:
+                fam = FAMILIES[name]
+                for k in range(spec.pool_per_family):
+                    u = (k + size_rng.uniform(0.0, 1.0, len(fam.dims))) / spec.pool_per_family
+                    entries.append((fam, np.array(fam.low) + u * (np.array(fam.high) - np.array(fam.low))))
+        pool = []
+        self._object_bodies = []
+        parser = make_parser(plant)
+        for index, (fam, size) in enumerate(entries):
+            name = f"object_{index:02d}_{fam.name}"
+            (instance,) = parser.AddModelsFromString(object_sdf(name, fam, size), "sdf")
+            body = plant.GetBodyByName("body", instance)
+            plant.AddJoint(QuaternionFloatingJoint(f"{name}_float", plant.world_frame(), body.body_frame()))
+            pool.append(SpawnedObject(index, fam, size, name))
+            self._object_bodies.append(body)
+        return pool
+
+    # ----------------------------------------------------------------- ports and state
+    def command(self, X_WT: RigidTransform | None = None, width: float | None = None) -> None:
+        """Sets the commanded TCP pose and/or finger width (held until changed)."""
+        if X_WT is not None:
+            self._pose_input.FixValue(self.context, X_WT)
+        if width is not None:
+            self._width_input.FixValue(self.context, [width])
+
+    def output(self, name: str):
+        return self.diagram.GetOutputPort(name).Eval(self.context)
+
+    def object_body(self, obj: SpawnedObject):
+        return self._object_bodies[obj.index]
+
+    def object_joint(self, obj: SpawnedObject) -> QuaternionFloatingJoint:
+        return self.plant.GetJointByName(f"{obj.body_name}_float")
+
+    def object_pose(self, obj: SpawnedObject) -> RigidTransform:
+        return self.plant.EvalBodyPoseInWorld(self.plant_context, self.object_body(obj))
+
+    def object_pose_in_bin(self, obj: SpawnedObject) -> RigidTransform:
+        return self.X_W_source_bin.inverse() @ self.object_pose(obj)
+
+    def active_objects(self) -> list[SpawnedObject]:
+        return [o for o in self.objects if o.active]
+
+    def in_source_bin(self, obj: SpawnedObject, margin: float = 0.0) -> bool:
+        p = self.object_pose_in_bin(obj).translation()
+        hx, hy = SOURCE_BIN_INNER[0] / 2 - margin, SOURCE_BIN_INNER[1] / 2 - margin
+        return bool(abs(p[0]) <= hx and abs(p[1]) <= hy and -0.01 <= p[2] <= BIN_WALL_HEIGHT)
+
+    def tcp_pose(self) -> RigidTransform:
+        return self.plant.GetFrameByName(TCP_FRAME, self.models.hand).CalcPoseInWorld(self.plant_context)
+
+    def arm_positions(self) -> np.ndarray:
+        return self.plant.GetPositions(self.plant_context, self.models.arm)
+
+    def set_arm(self, q: np.ndarray, width: float | None = None) -> None:
+        """Teleports the arm (and fingers) to a configuration at rest and makes the drivers hold it."""
+        plant, ctx = self.plant, self.plant_context
+        plant.SetPositions(ctx, self.models.arm, q)
+        plant.SetVelocities(ctx, self.models.arm, np.zeros(7))
+        self.diff_ik.SetPositions(self.diff_ik.GetMyMutableContextFromRoot(self.context), q)
+        ctrl_ctx = self.control_plant.CreateDefaultContext()
+        self.control_plant.SetPositions(ctrl_ctx, q)
+        self.command(X_WT=self.control_plant.GetFrameByName(TCP_FRAME).CalcPoseInWorld(ctrl_ctx))
+        if width is not None:
+            plant.SetPositions(ctx, self.models.hand, [width / 2, width / 2])
+            plant.SetVelocities(ctx, self.models.hand, [0.0, 0.0])
+            self.command(width=width)
+
+    def park(self, obj: SpawnedObject) -> None:
+        """Takes an object out of the scene (after a grasp in training, or unused this episode)."""
+        joint = self.object_joint(obj)
+        joint.Unlock(self.plant_context)
+        joint.SetPose(self.plant_context, RigidTransform(PARK_ORIGIN + [0.3 * obj.index, 0.0, 0.0]))
+        joint.set_angular_velocity(self.plant_context, np.zeros(3))
+        joint.set_translational_velocity(self.plant_context, np.zeros(3))
+        joint.Lock(self.plant_context)
+        obj.active = False
+
+    def place(self, obj: SpawnedObject, X_BinO: RigidTransform) -> None:
+        """Puts an object at a pose in the source bin frame, at rest, free to move."""
+        joint = self.object_joint(obj)
+        joint.Unlock(self.plant_context)
+        joint.SetPose(self.plant_context, self.X_W_source_bin @ X_BinO)
+        joint.set_angular_velocity(self.plant_context, np.zeros(3))
+        joint.set_translational_velocity(self.plant_context, np.zeros(3))
+        obj.active = True
+
+    def max_object_speed(self) -> float:
+        speeds = [np.linalg.norm(self.plant.EvalBodySpatialVelocityInWorld(
+            self.plant_context, self.object_body(o)).translational()) for o in self.active_objects()]
+        return float(max(speeds, default=0.0))
+
+    def advance(self, duration: float) -> None:
+        self.simulator.AdvanceTo(self.context.get_time() + duration)
+
+    def settle(self, max_time: float | None = None, chunk: float = 0.1) -> float:
+        """Simulates until every active object is slower than the threshold; returns simulated seconds."""
+        max_time = self.scenario.settle.max_time if max_time is None else max_time
+        start = self.context.get_time()
+        while self.context.get_time() - start < max_time - 1e-9:
+            self.advance(chunk)
+            if self.max_object_speed() < self.scenario.settle.speed_threshold:
+                break
+        return self.context.get_time() - start
+
+    # ----------------------------------------------------------------- episodes
+    def reset(self, seed: int) -> dict:
+        """Spawns a new episode in the built diagram, settles it and respawns objects that left the bin.
+
+        Deterministic for a seed: the whole context goes back to its defaults first.
+        """
+        wall_start = time.perf_counter()
+        self.rng = rng = np.random.default_rng(seed)
+        self.diagram.SetDefaultContext(self.context)
+        self.context.SetTime(0.0)
+        self.simulator.Initialize()
+        self.set_arm(self.q_observation, width=HAND_OPEN)
+        for obj in self.objects:
+            self.park(obj)
+        chosen = self._choose_objects(rng)
+        poses = self._spawn_poses(chosen, rng)
+        for obj, X in zip(chosen, poses):
+            self.place(obj, X)
+        self.simulator.Initialize()
+        sim_time = self.settle()
+        respawns = 0
+        for _ in range(self.scenario.settle.max_respawns):
+            outside = [o for o in chosen if not self.in_source_bin(o)]
+            if not outside:
+                break
+            respawns += len(outside)
+            for obj, X in zip(outside, self._spawn_poses(outside, rng, placement="random")):
+                self.place(obj, X)
+            sim_time += self.settle()
+        for obj in chosen:
+            if not self.in_source_bin(obj):
+                self.park(obj)  # give up on it rather than start an episode with an object outside
+        self.last_reset_stats = {
+            "seed": seed, "objects": len(self.active_objects()), "respawned": respawns,
+            "simulated_s": sim_time, "wall_s": time.perf_counter() - wall_start,
+        }
+        return self.last_reset_stats
+
+    def _choose_objects(self, rng: np.random.Generator) -> list[SpawnedObject]:
+        spec = self.scenario.objects
+        if spec.placement == "listed":
+            return list(self.objects)
+        n = int(rng.integers(spec.count[0], spec.count[1] + 1))
+        free = {name: [o for o in self.objects if o.family.name == name] for name in spec.families}
+        chosen = []
+        for _ in range(n):
+            names = [k for k, v in free.items() if v]
+            name = names[int(rng.integers(len(names)))]
+            pool = free[name]
+            chosen.append(pool.pop(int(rng.integers(len(pool)))))
+        return chosen
+
+    def _spawn_poses(self, objs: list[SpawnedObject], rng: np.random.Generator,
+                     placement: str | None = None) -> list[RigidTransform]:
+        spec = self.scenario.objects
+        placement = placement or spec.placement
+        if placement == "listed":
+            # Listed objects are built in list order, so a pool index is the list index.
+            return [RigidTransform(RollPitchYaw(np.radians(spec.listed[o.index].rpy_deg)),
+                                   spec.listed[o.index].position) for o in objs]
+        hx, hy = SOURCE_BIN_INNER[0] / 2, SOURCE_BIN_INNER[1] / 2
+        z = spec.drop_height[0]
+        poses = []
+        for obj in objs:
+            r = obj.family.half_extent(obj.size)
+            margin = min(r, 0.6 * hx)
+            if placement == "close_to_wall":
+                band = max(spec.wall_band, margin + 0.005)
+                wall = int(rng.integers(4))
+                along = rng.uniform(-1.0, 1.0)
+                depth = rng.uniform(margin * 0.6, band)
+                x, y = [(hx - depth, along * (hy - margin)), (-hx + depth, along * (hy - margin)),
+                        (along * (hx - margin), hy - depth), (along * (hx - margin), -hy + depth)][wall]
+                # A flat, wall-parallel pose puts the object against the wall, as the setting intends.
+                yaw = (0.0 if wall >= 2 else np.pi / 2) + rng.normal(0.0, 0.15)
+                R = RotationMatrix.MakeZRotation(yaw)
+            else:
+                x, y = rng.uniform(-hx + margin, hx - margin), rng.uniform(-hy + margin, hy - margin)
+                q = rng.normal(size=4)
+                R = RotationMatrix(Quaternion(q / np.linalg.norm(q)))
+            # Stack drop heights so no two objects start interpenetrating.
+            z_lo = max(z, spec.drop_height[0]) + r
+            height = min(z_lo + rng.uniform(0.0, max(spec.drop_height[1] - spec.drop_height[0], 0.0) / 4), 0.6)
+            poses.append(RigidTransform(R, [x, y, height]))
+            z = height + r + 0.005
+        return poses
+
+    # ----------------------------------------------------------------- perception inputs
+    def capture(self) -> dict:
+        """RGB, depth and camera pose at the current state (renders now)."""
+        rgb = np.array(self.output("camera.rgb_image").data, copy=True)[:, :, :3]
+        depth = np.array(self.output("camera.depth_image").data, copy=True)[:, :, 0]
+        return {"rgb": rgb, "depth": depth, "X_WC": self.output("camera.pose")}
+
+
+class _StateSplitter(LeafSystem):
+    """Splits a [q; v] state vector into position and velocity outputs."""
+
+    def __init__(self, n: int):
+        super().__init__()
+        self._n = n
+        port = self.DeclareVectorInputPort("state", 2 * n)
+        self.DeclareVectorOutputPort("position", n, lambda c, o: o.SetFromVector(port.Eval(c)[:n]))
+        self.DeclareVectorOutputPort("velocity", n, lambda c, o: o.SetFromVector(port.Eval(c)[n:]))
+
+
+def make_station(scenario: Scenario) -> PickingStation:
+    """The one factory: a scenario in, the simulated picking station out."""
+    return PickingStation(scenario)

@@ -1,0 +1,264 @@
+"""Feasibility of a primitive before anything moves, by Drake collision queries on the cell's geometry.
+
+Exact check (:meth:`Validator.check`), for the action about to run: IK of every waypoint within the joint
+limits (both yaw branches of the symmetric hand, since the wrist camera is not symmetric), then a
+SceneGraph collision query of arm links, hand, fingers and camera against bins and table, and a check of
+hand, fingers and camera against the heightmap (the objects, as the camera sees them) on the way down.
+
+Batch check (:meth:`Validator.batch_feasible`), for masking a whole Q-map: points sampled on the real
+collision shapes of hand, fingers and camera, moved to every candidate pose at once in numpy, tested
+against the bin's walls and floor and the heightmap. It is the paper's "sites of interest inside the
+bin's bounding box" test with the shapes taken from the model instead of hand-placed points.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cv2
+import numpy as np
+from pydrake.all import (
+    AddMultibodyPlantSceneGraph,
+    Box,
+    CollisionFilterDeclaration,
+    Cylinder,
+    Capsule,
+    DiagramBuilder,
+    GeometrySet,
+    RigidTransform,
+    RotationMatrix,
+    Sphere,
+)
+
+from picking import action_space as A
+from picking.action_space import Primitive
+from picking.cell import FINGER_JOINTS, TCP_FRAME, add_cell
+from picking.primitives import APPROACH_DISTANCE, Action, Plan, interpolate, plan
+from picking.scenario import Scenario
+from picking.station import BIN_WALL_HEIGHT, READY_Q, make_control_plant, solve_arm_ik
+
+WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
+HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
+DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
+
+
+@dataclasses.dataclass
+class Validation:
+    feasible: bool
+    reason: str  # "ok" or why not
+    plan: Plan | None = None
+    joint_path: list[np.ndarray] | None = None  # IK solution per waypoint
+    ms: float = 0.0
+
+
+def _shape_points(shape, X_BG: RigidTransform, spacing: float = 0.02) -> np.ndarray:
+    """Points on the surface of a collision shape, in its body frame."""
+    if isinstance(shape, Box):
+        half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+        axes = [np.linspace(-h, h, max(2, int(np.ceil(2 * h / spacing)) + 1)) for h in half]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        on_surface = np.any(np.isclose(np.abs(grid), half, atol=1e-9), axis=1)
+        pts = grid[on_surface]
+    elif isinstance(shape, (Cylinder, Capsule)):
+        r, length = shape.radius(), shape.length()
+        theta = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        zs = np.linspace(-length / 2, length / 2, max(2, int(np.ceil(length / spacing)) + 1))
+        pts = np.array([[r * np.cos(t), r * np.sin(t), z] for z in zs for t in theta])
+        if isinstance(shape, Capsule):
+            pts = np.vstack([pts, [[0, 0, length / 2 + r], [0, 0, -length / 2 - r]]])
+    elif isinstance(shape, Sphere):
+        r = shape.radius()
+        pts = np.array([[r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0], [0, 0, r], [0, 0, -r]])
+    else:
+        return np.zeros((0, 3))
+    return (X_BG.rotation().matrix() @ pts.T).T + X_BG.translation()
+
+
+class Validator:
+    """Collision-query model of the cell (no objects, no renderer) plus the IK model of the arm."""
+
+    def __init__(self, scenario: Scenario, X_W_bin: RigidTransform):
+        self.X_W_bin = X_W_bin
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        self.models = add_cell(plant, scenario)
+        plant.Finalize()
+        self.plant, self.scene_graph = plant, scene_graph
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+        self.sg_context = scene_graph.GetMyMutableContextFromRoot(self.context)
+        self.control_plant = make_control_plant(scenario)
+
+        # Only robot-vs-cell contacts matter: filter the robot against itself.
+        inspector = scene_graph.model_inspector()
+        robot_bodies = [plant.get_body(b) for m in (self.models.arm, self.models.hand, self.models.camera)
+                        for b in plant.GetBodyIndices(m)]
+        robot_geometries = GeometrySet([g for b in robot_bodies for g in plant.GetCollisionGeometriesForBody(b)])
+        scene_graph.collision_filter_manager(self.sg_context).Apply(
+            CollisionFilterDeclaration().ExcludeWithin(robot_geometries))
+
+        # Points on hand/camera and on each finger, in the TCP frame with the fingers at zero opening.
+        tcp = plant.GetFrameByName(TCP_FRAME, self.models.hand)
+        default = plant.CreateDefaultContext()
+        X_TW = tcp.CalcPoseInWorld(default).inverse()
+        self._body_points = []
+        self._finger_points = []
+        self._finger_axes = []
+        finger_bodies = {plant.GetJointByName(j, self.models.hand).child_body().index(): j for j in FINGER_JOINTS}
+        for body in robot_bodies:
+            if body.model_instance() == self.models.arm:
+                continue
+            X_TB = X_TW @ plant.EvalBodyPoseInWorld(default, body)
+            pts = []
+            for g in plant.GetCollisionGeometriesForBody(body):
+                pts.append(_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g)))
+            if not pts:
+                continue
+            pts = np.vstack(pts)
+            pts_T = (X_TB.rotation().matrix() @ pts.T).T + X_TB.translation()
+            if body.index() in finger_bodies:
+                joint = plant.GetJointByName(finger_bodies[body.index()], self.models.hand)
+                axis = X_TB.rotation().matrix() @ np.asarray(joint.translation_axis())
+                self._finger_points.append(pts_T)
+                self._finger_axes.append(axis)
+            else:
+                self._body_points.append(pts_T)
+        self._body_points = np.vstack(self._body_points)
+        self._q_seed = READY_Q.copy()
+        self._arm_joints = [plant.GetJointByName(f"panda_joint{i}", self.models.arm) for i in range(1, 8)]
+
+    # ----------------------------------------------------------------- point models
+    def gripper_points(self, width: float, with_fingers: bool = True) -> np.ndarray:
+        """Sample points of hand, camera and (optionally) fingers at an opening, in the TCP frame."""
+        parts = [self._body_points]
+        if with_fingers:
+            parts += [p + a * (width / 2) for p, a in zip(self._finger_points, self._finger_axes)]
+        return np.vstack(parts)
+
+    def _points_hit(self, points_W: np.ndarray, heightmap: np.ndarray | None) -> np.ndarray:
+        """Per point: would it hit a wall, the floor, the table, or what the heightmap shows?
+        ``points_W`` is (..., 3) in world; returns (...) bool."""
+        p = points_W - self.X_W_bin.translation()
+        hx, hy = A.BIN_INNER_SIZE[0] / 2 - WALL_MARGIN, A.BIN_INNER_SIZE[1] / 2 - WALL_MARGIN
+        inside_xy = (np.abs(p[..., 0]) < hx) & (np.abs(p[..., 1]) < hy)
+        below_rim = p[..., 2] < BIN_WALL_HEIGHT + WALL_MARGIN
+        hit = (~inside_xy & below_rim) | (points_W[..., 2] < 0.0)
+        if heightmap is not None:
+            i = np.floor((p[..., 0] + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION).astype(np.int64)
+            j = np.floor((p[..., 1] + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION).astype(np.int64)
+            rows, cols = A.HEIGHTMAP_SHAPE
+            ok = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+            h = np.where(ok, heightmap[3][np.clip(i, 0, rows - 1), np.clip(j, 0, cols - 1)], -np.inf)
+            hit |= points_W[..., 2] < h - HEIGHTMAP_MARGIN
+        return hit
+
+    # ----------------------------------------------------------------- batch form
+    def batch_feasible(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
+                       pixels: np.ndarray | None = None) -> np.ndarray:
+        """Feasibility of many candidates at once. ``params`` is (N, dims) normalized, ``pixels`` (N, 2)
+        rows/cols (default: every cell, with params (H*W, dims)). Checks the pre-pose (all parts) and the
+        target (hand and camera; the fingers are meant to reach around or touch the object)."""
+        prim = Primitive(primitive)
+        if pixels is None:
+            rr, cc = np.meshgrid(np.arange(A.HEIGHTMAP_SHAPE[0]), np.arange(A.HEIGHTMAP_SHAPE[1]), indexing="ij")
+            pixels = np.stack([rr.ravel(), cc.ravel()], 1)
+        params = np.asarray(params, dtype=np.float64).reshape(len(pixels), -1)
+        values = A.denormalize(prim, params)
+        names = [p.name for p in A.PARAMETERS[prim]]
+        get = lambda n: values[:, names.index(n)] if n in names else np.zeros(len(values))
+        roll, pitch, yaw = get("roll"), get("pitch"), get("yaw")
+        R = _rotations(roll, pitch, yaw)  # (N, 3, 3)
+        x, y = A.pixel_to_xy(pixels[:, 0], pixels[:, 1])
+        depth = A.GRASP_DEPTH if prim == Primitive.GRASP else A.SHIFT_DEPTH
+        top = _window_max(heightmap[3], A.HEIGHT_WINDOW)[pixels[:, 0], pixels[:, 1]]
+        z = np.maximum(top - depth, A.MIN_TCP_HEIGHT)
+        p_target = np.stack([x, y, np.zeros_like(x)], 1) + self.X_W_bin.translation()
+        p_target[:, 2] = z
+        approach = R[:, :, 2]
+        widths = get("width") if prim == Primitive.GRASP else np.zeros(len(values))
+        feasible = np.ones(len(pixels), bool)
+        # Fingers depend on the width; group candidates by rounded width to share point sets.
+        for w in np.unique(np.round(widths, 2)):
+            sel = np.nonzero(np.round(widths, 2) == w)[0]
+            full = self.gripper_points(float(w), with_fingers=True)
+            body = self.gripper_points(float(w), with_fingers=False)
+            pre = p_target[sel] - APPROACH_DISTANCE * approach[sel]
+            pts_pre = np.einsum("nij,mj->nmi", R[sel], full) + pre[:, None, :]
+            pts_tgt = np.einsum("nij,mj->nmi", R[sel], body) + p_target[sel][:, None, :]
+            bad = self._points_hit(pts_pre, heightmap).any(1) | self._points_hit(pts_tgt, heightmap).any(1)
+            feasible[sel] = ~bad
+        return feasible
+
+    # ----------------------------------------------------------------- exact form
+    def _in_collision(self, q: np.ndarray, finger_opening: float) -> bool:
+        plant, ctx = self.plant, self.plant_context
+        plant.SetPositions(ctx, self.models.arm, q)
+        plant.SetPositions(ctx, self.models.hand, [finger_opening / 2] * 2)
+        query = self.scene_graph.get_query_output_port().Eval(self.sg_context)
+        return query.HasCollisions()
+
+    def check(self, action: Action, heightmap: np.ndarray) -> Validation:
+        """The full check of one action; the returned plan uses the yaw branch that passed."""
+        start = time.perf_counter()
+        base = plan(action, heightmap, self.X_W_bin)
+        reason = "ok"
+        for branch in (0, 1):
+            candidate = base if branch == 0 else _flip(base)
+            reason = self._check_plan(candidate, heightmap)
+            if isinstance(reason, list):
+                return Validation(True, "ok", candidate, reason, 1e3 * (time.perf_counter() - start))
+        return Validation(False, reason, base, None, 1e3 * (time.perf_counter() - start))
+
+    def _check_plan(self, p: Plan, heightmap: np.ndarray) -> list[np.ndarray] | str:
+        # Objects (via the heightmap): everything at the pre-pose, hand and camera along the descent.
+        full = self.gripper_points(p.width, with_fingers=True)
+        body = self.gripper_points(p.width, with_fingers=False)
+        if self._points_hit(_transform(p.pre, full), heightmap).any():
+            return "pre-pose collides with the bin or the objects"
+        for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]:
+            X = interpolate(p.pre, p.target, s)
+            if self._points_hit(_transform(X, body), heightmap).any():
+                return "descent: hand or camera would hit the bin or an object"
+        # The arm: IK for every waypoint, then a collision query of the whole robot against the cell.
+        path = []
+        q = self._q_seed
+        names = ("pre-pose", "target", "end", "retreat")
+        openings = (p.width, p.width, 0.0, 0.0)
+        for name, X, opening in zip(names, p.waypoints(), openings):
+            q = solve_arm_ik(self.control_plant, TCP_FRAME, X, q)
+            if q is None:
+                return f"{name}: out of reach (no IK within the joint limits)"
+            if name != "target" and self._in_collision(q, opening):
+                return f"{name}: the robot would collide with the cell"
+            path.append(q)
+        if self._in_collision(path[1], p.width):
+            return "target: the robot would collide with the cell"
+        return path
+
+
+def _transform(X: RigidTransform, pts: np.ndarray) -> np.ndarray:
+    return (X.rotation().matrix() @ pts.T).T + X.translation()
+
+
+def _flip(p: Plan) -> Plan:
+    """The same gripper pose turned half a turn about the tool axis (the camera on the other side)."""
+    half = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
+    return dataclasses.replace(p, pre=p.pre @ half, target=p.target @ half, end=p.end @ half,
+                               retreat=p.retreat @ half)
+
+
+def _rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Vectorized :func:`picking.action_space.gripper_rotation`."""
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    n = len(roll)
+    one, zero = np.ones(n), np.zeros(n)
+    rz = np.stack([np.stack([cy, -sy, zero], -1), np.stack([sy, cy, zero], -1), np.stack([zero, zero, one], -1)], 1)
+    ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], 1)
+    rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1), np.stack([zero, sr, cr], -1)], 1)
+    return rz @ ry @ rx @ np.diag([1.0, -1.0, -1.0])
+
+
+def _window_max(height: np.ndarray, k: int) -> np.ndarray:
+    return cv2.dilate(height.astype(np.float32), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
