@@ -5,9 +5,9 @@ Arm: the commanded TCP pose goes through Drake's ``DifferentialInverseKinematics
 the reference inside the joint position and velocity limits and yields a joint posture ``q_ref``. The
 impedance law then pulls the real TCP towards ``X_ref = FK(q_ref)``:
 
-    tau = J^T (K e - D J v) + N^T (K_null (q_ref - q) - D_null v) + tau_gravity + C(q, v) v
+    tau = J^T (K e + D J (v_ref - v)) + N^T (K_null (q_ref - q) - D_null v) + tau_gravity + C(q, v) v
 
-with ``e`` the pose error (rotation as an angle-axis vector, then translation, both in world) and ``N``
+with ``v_ref`` the reference joint velocity (a discrete derivative of ``q_ref``), ``e`` the pose error (rotation as an angle-axis vector, then translation, both in world) and ``N``
 the dynamically consistent null-space projector. Contact makes the arm yield like the real arm does.
 """
 
@@ -42,7 +42,8 @@ class ImpedanceGains:
 
 
 class CartesianImpedanceController(LeafSystem):
-    """Inputs ``q_ref`` (7) and ``arm_state`` (q, v: 14); output ``torque`` (7), clipped to the limits."""
+    """Inputs ``q_ref`` (7), ``v_ref`` (7) and ``arm_state`` (q, v: 14); output ``torque`` (7), clipped to
+    the torque limits. Damping acts on the velocity error, so tracking a moving reference has no lag."""
 
     def __init__(self, control_plant: MultibodyPlant, tcp_frame_name: str, gains: ImpedanceGains,
                  torque_limits: np.ndarray):
@@ -58,6 +59,7 @@ class CartesianImpedanceController(LeafSystem):
         self._d = np.diag([gains.rotational_damping] * 3 + [gains.translational_damping] * 3)
         self._k_null, self._d_null = gains.null_stiffness, gains.null_damping
         self.q_ref_port = self.DeclareVectorInputPort("q_ref", n)
+        self.v_ref_port = self.DeclareVectorInputPort("v_ref", n)
         self.state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
         self.DeclareVectorOutputPort("torque", n, self._calc_torque)
 
@@ -76,7 +78,7 @@ class CartesianImpedanceController(LeafSystem):
         R_err = X_ref.rotation() @ X.rotation().inverse()
         aa = R_err.ToAngleAxis()
         error = np.concatenate([aa.axis() * aa.angle(), X_ref.translation() - X.translation()])
-        wrench = self._k @ error - self._d @ (J @ v)
+        wrench = self._k @ error + self._d @ (J @ (self.v_ref_port.Eval(context) - v))
         M = plant.CalcMassMatrix(ctx)
         M_inv = np.linalg.inv(M)
         lam = np.linalg.inv(J @ M_inv @ J.T + 1e-6 * np.eye(6))

@@ -41,6 +41,7 @@ from pydrake.all import (
     ColorRenderCamera,
     DepthRenderCamera,
     DiagramBuilder,
+    DiscreteDerivative,
 
     InverseKinematics,
     LeafSystem,
@@ -181,6 +182,9 @@ class PickingStation:
             raise RuntimeError("no IK solution for the observation pose; check camera.observation_height "
                                "and camera.extrinsic in " + scenario.source)
         self.q_observation = q_obs
+        ctrl_ctx = self.control_plant.CreateDefaultContext()
+        self.control_plant.SetPositions(ctrl_ctx, q_obs)
+        self.X_WT_observation = self.control_plant.GetFrameByName(TCP_FRAME).CalcPoseInWorld(ctrl_ctx)
 
         # Arm driver: commanded pose -> diff IK -> impedance torques.
         diff_ik = builder.AddSystem(make_diff_ik(self.control_plant, TCP_FRAME, 2 * physics.time_step, q_obs))
@@ -189,6 +193,11 @@ class PickingStation:
             self.control_plant, TCP_FRAME, ImpedanceGains(), self.torque_limits))
         impedance.set_name("impedance")
         builder.Connect(diff_ik.GetOutputPort("joint_positions"), impedance.q_ref_port)
+        v_ref = builder.AddSystem(DiscreteDerivative(7, 2 * physics.time_step))
+        v_ref.set_name("v_ref")
+        builder.Connect(diff_ik.GetOutputPort("joint_positions"), v_ref.get_input_port())
+        builder.Connect(v_ref.get_output_port(), impedance.v_ref_port)
+        self.v_ref = v_ref
         builder.Connect(plant.get_state_output_port(self.models.arm), impedance.state_port)
         builder.Connect(impedance.GetOutputPort("torque"), plant.get_actuation_input_port(self.models.arm))
         self.diff_ik = diff_ik
@@ -306,6 +315,11 @@ class PickingStation:
         plant.SetPositions(ctx, self.models.arm, q)
         plant.SetVelocities(ctx, self.models.arm, np.zeros(7))
         self.diff_ik.SetPositions(self.diff_ik.GetMyMutableContextFromRoot(self.context), q)
+        # The reference-velocity filter remembers the last two references: make it see q at rest.
+        derivative_state = self.v_ref.GetMyMutableContextFromRoot(self.context).get_mutable_discrete_state()
+        derivative_state.get_mutable_vector(0).SetFromVector(q)
+        derivative_state.get_mutable_vector(1).SetFromVector(q)
+        derivative_state.get_mutable_vector(2).SetFromVector([2.0])
         ctrl_ctx = self.control_plant.CreateDefaultContext()
         self.control_plant.SetPositions(ctrl_ctx, q)
         self.command(X_WT=self.control_plant.GetFrameByName(TCP_FRAME).CalcPoseInWorld(ctrl_ctx))

@@ -1,0 +1,1 @@
+"""Policies that choose a primitive, a pixel and its parameters from a heightmap."""

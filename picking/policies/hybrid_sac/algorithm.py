@@ -1,0 +1,467 @@
+"""Hybrid SAC learner (Feldman et al., ICRA 2022, Method / Training and Implementation Details).
+
+Read top to bottom:
+
+1. ``act``: both primitives' FCNs of the step network produce an action map (tanh of the Gaussian mean at
+   every pixel) and a Q map; the decision is the primitive and pixel with the highest Q over both maps
+   (infeasible pixels masked), with that pixel's parameters (the mean when greedy, a sample otherwise).
+2. ``update``: one gradient step of every FCN on one mini-batch:
+
+   * (optional) rotation augmentation of the batch (``processing.augment_batch``);
+   * bootstrap targets under ``torch.no_grad``: for step network t < H-1,
+     ``y_t = r + gamma * (1 - done) * max_{phi, pixel} Q_{t+1}^phi(s')`` using network t+1's greedy Q maps
+     (a Polyak copy if ``use_target_network``), infeasible next pixels masked; for the last network
+     ``y_{H-1} = r``;
+   * critic loss at the stored pixel only (the actor is not run there): BCE-with-logits vs y for the last
+     network, MSE vs y otherwise; only transitions of that primitive train its critic;
+   * actor loss ``alpha * log pi(a|s) - Q(s, a)`` with ``a ~ pi`` at ``actor_pixels`` random pixels of
+     every state (plus the stored pixel), Q from the critic with its weights detached so the actor loss
+     trains only the actor (and, through it, the Pixel Encoder);
+   * automatic entropy coefficient per step network and primitive (SAC v2), target entropy -|a^phi|.
+
+By default every transition trains every step network (paper: "we use all the recorded experiences for
+updating the networks of all steps"); ``train_all_steps=False`` trains network t only on transitions
+recorded at its own step.
+
+Step-network index: ``t`` is 0-based, network ``min(t, H-1)`` acts at episode step t (H=2: Phi_0 at the
+first step, Phi_1 afterwards). A receding-horizon caller that always wants one step of look-ahead passes 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import math
+import os
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from picking.action_space import ACTION_DIMS, Primitive
+
+from .configuration import HybridSACConfig
+from .model import PRIMITIVES, FCN, HybridPolicyNetworks, primitive_name, squashed_gaussian
+from .processing import augment_batch
+
+POLICY_FORMAT = "picking.hybrid_sac"
+TRAINING_FORMAT = "picking.hybrid_sac.training"
+VERSION = 1
+
+
+class Decision(NamedTuple):
+    """What :meth:`HybridSAC.act` returns (unpacks as a 6-tuple)."""
+
+    primitive: Primitive
+    row: int
+    col: int
+    params: np.ndarray  # normalized [-1, 1], length |a^primitive|; denormalize with action_space.denormalize
+    q_value: float  # Q of (pixel, params): a success probability for the last step network, else a real value
+    q_maps: dict[Primitive, np.ndarray]  # (H, W) greedy Q map per primitive, infeasible pixels = -inf
+
+
+class HybridSAC:
+    """Networks, optimizers and update rule of the hybrid (discrete pixel + continuous parameters) SAC."""
+
+    def __init__(self, config: HybridSACConfig | None = None):
+        self.config = cfg = config or HybridSACConfig()
+        self.device = torch.device(cfg.device)
+        self.use_bf16 = cfg.resolved_bf16()
+        with torch.random.fork_rng(devices=[]):  # seed the init without touching the global RNG
+            torch.manual_seed(cfg.seed)
+            self.networks = HybridPolicyNetworks(cfg)
+        self.networks.to(self.device)
+        if cfg.channels_last:
+            self.networks.to(memory_format=torch.channels_last)
+        self.target_networks = None
+        if cfg.use_target_network:
+            self.target_networks = copy.deepcopy(self.networks).requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.networks.parameters(), lr=cfg.lr)
+        self.log_alpha = torch.full(
+            (cfg.horizon, len(PRIMITIVES)), math.log(cfg.alpha_init), dtype=torch.float32, requires_grad=True
+        )
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=cfg.alpha_lr)
+        self.generator = torch.Generator().manual_seed(cfg.seed)  # update: rotations, pixels, actor noise
+        self.act_generator = torch.Generator().manual_seed(cfg.seed + 1)  # act: parameter sampling
+        self.num_updates = 0
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def horizon(self) -> int:
+        return self.config.horizon
+
+    def alpha(self) -> torch.Tensor:
+        """Entropy coefficients (H, 2), indexed [step network, primitive]."""
+        return self.log_alpha.detach().exp()
+
+    def epsilon(self, env_step: int) -> float:
+        """Exploration probability of the heuristic policy at ``env_step`` (linear 0.9 -> 0.2 over 2000)."""
+        return self.config.epsilon(env_step)
+
+    def _autocast(self, bf16: bool | None = None):
+        enabled = self.use_bf16 if bf16 is None else bool(bf16)
+        if not enabled:
+            return contextlib.nullcontext()
+        return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
+
+    def _heightmaps(self, x: Any) -> torch.Tensor:
+        x = torch.as_tensor(np.asarray(x, dtype=np.float32) if not torch.is_tensor(x) else x).float()
+        if x.dim() == 3:
+            x = x.unsqueeze(0)
+        if x.shape[1] != 4 and x.shape[-1] == 4:  # (B, H, W, 4) -> (B, 4, H, W)
+            x = x.permute(0, 3, 1, 2)
+        x = x.to(self.device)
+        if self.config.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        return x
+
+    def _masks(self, feasible_masks: Any, shape: tuple[int, int]) -> torch.Tensor | None:
+        """(2, H, W) bool indexed by primitive, from an array or a {Primitive | int | name: (H, W)} dict."""
+        if feasible_masks is None:
+            return None
+        if isinstance(feasible_masks, dict):
+            out = torch.ones((len(PRIMITIVES), *shape), dtype=torch.bool)
+            for key, mask in feasible_masks.items():
+                p = Primitive[key.upper()] if isinstance(key, str) else Primitive(int(key))
+                if mask is not None:
+                    out[int(p)] = torch.as_tensor(np.asarray(mask, dtype=bool))
+            return out.to(self.device)
+        return torch.as_tensor(np.asarray(feasible_masks, dtype=bool)).reshape(len(PRIMITIVES), *shape).to(self.device)
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def predict_maps(self, heightmaps: Any, t: int = 0, bf16: bool | None = None) -> dict[Primitive, dict[str, torch.Tensor]]:
+        """Greedy maps for a batch (B, 4, H, W): per primitive ``action`` (B, |a|, H, W) in [-1, 1] and
+        ``q`` (B, H, W) (success probability for the last step network, real value otherwise), float32."""
+        x = self._heightmaps(heightmaps)
+        k = self.networks.network_index(t)
+        with self._autocast(bf16):
+            maps = self.networks.q_maps(x, k)
+        return {p: {name: v.float() for name, v in m.items()} for p, m in maps.items()}
+
+    @torch.no_grad()
+    def act(
+        self,
+        heightmap: Any,
+        feasible_masks: Any = None,
+        t: int = 0,
+        greedy: bool = True,
+        bf16: bool | None = None,
+    ) -> Decision:
+        """Decision for one heightmap (4, H, W) (or (1, 4, H, W) / (H, W, 4)).
+
+        ``feasible_masks``: (2, H, W) bool indexed by primitive, or {Primitive: (H, W)}; if they exclude
+        every pixel of both primitives they are ignored. ``bf16`` overrides the configured precision.
+        """
+        x = self._heightmaps(heightmap)
+        if x.shape[0] != 1:
+            raise ValueError(f"act takes one heightmap, got a batch of {x.shape[0]}")
+        shape = tuple(x.shape[-2:])
+        masks = self._masks(feasible_masks, shape)
+        if masks is not None and not bool(masks.any()):
+            masks = None
+        k = self.networks.network_index(t)
+        with self._autocast(bf16):
+            maps = self.networks.q_maps(x, k)
+        q_maps = {}
+        best = (-math.inf, None, 0, 0)
+        for p in PRIMITIVES:
+            q = maps[p]["q"][0].float()
+            if masks is not None:
+                q = q.masked_fill(~masks[int(p)], -math.inf)
+            q_maps[p] = q.cpu().numpy()
+            flat = int(torch.argmax(q))
+            value = float(q.flatten()[flat])
+            if best[1] is None or value > best[0]:
+                best = (value, p, flat // shape[1], flat % shape[1])
+        q_value, primitive, row, col = best
+        if greedy:
+            params = maps[primitive]["action"][0, :, row, col].float()
+        else:
+            mean = maps[primitive]["mean"][0, :, row, col]
+            log_std = maps[primitive]["log_std"][0, :, row, col]
+            params, _ = squashed_gaussian(mean, log_std, False, self.act_generator)
+            fcn = self.networks.fcn(k, primitive)
+            with self._autocast(bf16):
+                raw = fcn.critic_at(x, torch.tensor([[row, col]], device=self.device), params[None].to(self.device))
+            q_value = float(self.networks.q_value(k, raw)[0])
+        return Decision(primitive, int(row), int(col), params.cpu().numpy().astype(np.float64), q_value, q_maps)
+
+    # ------------------------------------------------------------------ learning
+    def _to_torch(self, batch: dict[str, Any]) -> dict[str, torch.Tensor]:
+        out = {}
+        for key in ("heightmap", "next_heightmap"):
+            out[key] = torch.as_tensor(np.asarray(batch[key], dtype=np.float32)) if not torch.is_tensor(batch[key]) else batch[key].float()
+        out["primitive"] = torch.as_tensor(np.asarray(batch["primitive"])).long()
+        out["pixel"] = torch.as_tensor(np.asarray(batch["pixel"])).long()
+        out["params"] = torch.as_tensor(np.asarray(batch["params"], dtype=np.float32))
+        out["reward"] = torch.as_tensor(np.asarray(batch["reward"], dtype=np.float32))
+        b = out["reward"].shape[0]
+        out["done"] = torch.as_tensor(np.asarray(batch.get("done", np.zeros(b)), dtype=bool))
+        out["step"] = torch.as_tensor(np.asarray(batch.get("step", np.zeros(b)))).long()
+        mask = batch.get("next_mask")
+        out["next_mask"] = None if mask is None else torch.as_tensor(np.asarray(mask, dtype=bool))
+        return out
+
+    @torch.no_grad()
+    def max_next_q(self, next_heightmap: torch.Tensor, t: int, next_mask: torch.Tensor | None = None) -> torch.Tensor:
+        """max over primitives and feasible pixels of step network t's greedy Q on s' (B,); 0 if none feasible.
+
+        The actor and critic heads run only at feasible pixels (all pixels without a mask).
+        """
+        nets = self.target_networks if self.target_networks is not None else self.networks
+        x = self._heightmaps(next_heightmap)
+        b, _, h, w = x.shape
+        best = torch.full((b,), -math.inf)
+        with self._autocast():
+            for p in PRIMITIVES:
+                fcn = nets.fcn(t, p)
+                points = FCN.to_points(fcn.embed(x))  # (B*H*W, C)
+                owner = torch.arange(b, device=self.device).repeat_interleave(h * w)
+                if next_mask is not None:
+                    keep = next_mask[:, int(p)].reshape(-1).to(self.device)
+                    points, owner = points[keep], owner[keep]
+                if points.shape[0] == 0:
+                    continue
+                mean, _ = fcn.actor_points(points)
+                q = nets.q_value(t, fcn.critic_points(points, torch.tanh(mean))).cpu()
+                per_state = torch.full((b,), -math.inf).scatter_reduce(0, owner.cpu(), q, reduce="amax")
+                best = torch.maximum(best, per_state)
+        return torch.where(torch.isfinite(best), best, torch.zeros_like(best))
+
+    def targets(self, batch: dict[str, torch.Tensor]) -> dict[int, torch.Tensor]:
+        """Critic targets y_t (B,) per step network: r for t = H-1, r + gamma (1-done) max Q_{t+1}(s') else."""
+        reward, done = batch["reward"], batch["done"].float()
+        ys = {}
+        for t in range(self.horizon):
+            if self.networks.is_last(t):
+                ys[t] = reward.clone()
+            else:
+                ys[t] = reward + self.config.gamma * (1.0 - done) * self.max_next_q(batch["next_heightmap"], t + 1, batch["next_mask"])
+        return ys
+
+    def _actor_pixels(self, pixel: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor | None:
+        """(B, K, 2) pixels for the actor loss: the stored pixel plus K-1 uniform ones; None = all pixels."""
+        k = self.config.actor_pixels
+        if k is None:
+            return None
+        b = pixel.shape[0]
+        rows = torch.randint(0, shape[0], (b, max(k - 1, 0)), generator=self.generator)
+        cols = torch.randint(0, shape[1], (b, max(k - 1, 0)), generator=self.generator)
+        return torch.cat([pixel[:, None, :], torch.stack([rows, cols], dim=-1)], dim=1)
+
+    def _fcn_losses(
+        self, t: int, primitive: Primitive, fcn: FCN, batch: dict[str, torch.Tensor], y: torch.Tensor, train: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, float], torch.Tensor | None]:
+        """Critic + actor loss of one FCN; also the actor's log-probs (detached) for the alpha loss."""
+        cfg, last = self.config, self.networks.is_last(t)
+        heightmap = self._heightmaps(batch["heightmap"])
+        shape = tuple(heightmap.shape[-2:])
+        d = ACTION_DIMS[primitive]
+        alpha = self.alpha()[t, int(primitive)].to(self.device)
+        metrics: dict[str, float] = {}
+        with self._autocast():
+            embedding = fcn.embed(heightmap)
+            # critic: only at the stored pixel, only for transitions of this primitive
+            sel = (batch["primitive"] == int(primitive)) & train
+            critic_loss = torch.zeros((), device=self.device)
+            if bool(sel.any()):
+                points = FCN.gather(embedding, batch["pixel"].to(self.device))[sel.to(self.device)]
+                raw = fcn.critic_points(points, batch["params"][sel, :d].to(self.device)).float()
+                target = y[sel].to(self.device)
+                if last:
+                    critic_loss = F.binary_cross_entropy_with_logits(raw, target)
+                    metrics["q"] = float(torch.sigmoid(raw.detach()).mean())
+                else:
+                    critic_loss = F.mse_loss(raw, target)
+                    metrics["q"] = float(raw.detach().mean())
+                metrics["critic_loss"] = float(critic_loss.detach())
+            # actor: a ~ pi at sampled pixels of every (trained) state; critic weights detached
+            actor_loss = torch.zeros((), device=self.device)
+            log_prob = None
+            states = train.to(self.device)
+            if bool(states.any()):
+                pixels = self._actor_pixels(batch["pixel"], shape)
+                emb = embedding[states]
+                if pixels is None:
+                    points = emb.permute(0, 2, 3, 1).reshape(-1, emb.shape[1])
+                else:
+                    points = FCN.gather(emb, pixels[states.cpu()].to(self.device))
+                mean, log_std = fcn.actor_points(points if cfg.actor_updates_encoder else points.detach())
+                action, log_prob = squashed_gaussian(mean, log_std, False, self.generator)
+                q_pi = self.networks.q_value(t, fcn.critic_points(points.detach(), action, detach_params=True))
+                actor_loss = (alpha * log_prob - q_pi).mean()
+                metrics["actor_loss"] = float(actor_loss.detach())
+                metrics["entropy"] = float(-log_prob.detach().mean())
+                log_prob = log_prob.detach()
+        return critic_loss + actor_loss, metrics, log_prob
+
+    def update(self, batch: dict[str, Any]) -> dict[str, float]:
+        """One gradient step on a mini-batch from :meth:`ReplayMemory.sample`; returns scalar metrics.
+
+        Keys: ``heightmap`` (B,4,H,W), ``next_heightmap``, ``primitive`` (B,), ``pixel`` (B,2) (row, col),
+        ``params`` (B, >=|a|) normalized, ``reward`` (B,), ``done`` (B,), ``step`` (B,), ``next_mask``
+        (B,2,H,W) bool or absent.
+        """
+        cfg = self.config
+        self.networks.train()
+        batch = self._to_torch(batch)
+        if cfg.rotation_augmentation:
+            batch = augment_batch(batch, self.generator, cfg.rotation_tries, cfg.rotation_interpolation)
+        batch["heightmap"] = self._heightmaps(batch["heightmap"])
+        ys = self.targets(batch)
+
+        self.optimizer.zero_grad(set_to_none=True)
+        metrics: dict[str, float] = {}
+        alpha_loss = torch.zeros(())
+        for t in range(self.horizon):
+            if cfg.train_all_steps:
+                train = torch.ones_like(batch["done"])
+            else:
+                train = torch.clamp(batch["step"], max=self.horizon - 1) == t
+            metrics[f"target_mean/t{t}"] = float(ys[t].mean())
+            for p in PRIMITIVES:
+                fcn = self.networks.fcn(t, p)
+                loss, m, log_prob = self._fcn_losses(t, p, fcn, batch, ys[t], train)
+                if loss.requires_grad:
+                    loss.backward()
+                if cfg.grad_clip_norm is not None:
+                    torch.nn.utils.clip_grad_norm_(fcn.parameters(), cfg.grad_clip_norm)
+                if log_prob is not None and cfg.autotune_alpha:
+                    entropy_gap = (log_prob.float().cpu() + cfg.target_entropy(p)).mean()
+                    alpha_loss = alpha_loss - self.log_alpha[t, int(p)].exp() * entropy_gap
+                name = primitive_name(p)
+                for key, value in m.items():
+                    metrics[f"{key}/t{t}/{name}"] = value
+                metrics[f"alpha/t{t}/{name}"] = float(self.alpha()[t, int(p)])
+        self.optimizer.step()
+        if cfg.autotune_alpha and alpha_loss.requires_grad:
+            self.alpha_optimizer.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_optimizer.step()
+            metrics["alpha_loss"] = float(alpha_loss.detach())
+        if self.target_networks is not None:
+            with torch.no_grad():
+                for tp, p in zip(self.target_networks.parameters(), self.networks.parameters()):
+                    tp.lerp_(p, cfg.target_tau)
+        self.num_updates += 1
+        metrics["num_updates"] = float(self.num_updates)
+        return metrics
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume training bit-for-bit (weights_only-loadable)."""
+        return {
+            "config": self.config.to_dict(),
+            "networks": self.networks.state_dict(),
+            "target_networks": None if self.target_networks is None else self.target_networks.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "alpha_optimizer": self.alpha_optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "act_generator": self.act_generator.get_state(),
+            "num_updates": int(self.num_updates),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.networks.load_state_dict(state["networks"])
+        if self.target_networks is not None:
+            if state.get("target_networks") is not None:
+                self.target_networks.load_state_dict(state["target_networks"])
+            else:
+                self.target_networks.load_state_dict(self.networks.state_dict())
+        self.optimizer.load_state_dict(state["optimizer"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
+        self.generator.set_state(state["generator"])
+        self.act_generator.set_state(state["act_generator"])
+        self.num_updates = int(state["num_updates"])
+
+
+# ---------------------------------------------------------------------- files
+def _atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]) -> dict[str, Any]:
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"no such policy file: {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # not a torch file, or one that needs pickle beyond weights_only
+        raise ValueError(f"{path} is not a {fmt} file: torch.load failed ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != fmt:
+        found = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise ValueError(f"{path} is not a {fmt} file (format marker {found!r})")
+    if int(data.get("version", -1)) > VERSION:
+        raise ValueError(f"{path} has {fmt} version {data.get('version')}, this code reads up to {VERSION}")
+    missing = [key for key in required if key not in data]
+    if missing:
+        raise ValueError(f"{path} is not a complete {fmt} file: missing {missing}")
+    return data
+
+
+def save_policy(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None) -> None:
+    """Writes the networks (inference only) atomically: {"format", "version", "config", "networks", "metadata"}.
+
+    ``metadata`` must hold only plain values (str, int, float, bool, None, lists, dicts) so that it loads
+    with ``weights_only=True``.
+    """
+    _atomic_torch_save(
+        {
+            "format": POLICY_FORMAT,
+            "version": VERSION,
+            "config": agent.config.to_dict(),
+            "networks": agent.networks.state_dict(),
+            "metadata": dict(metadata or {}),
+        },
+        path,
+    )
+
+
+def load_policy(path: str | os.PathLike, use_bf16: bool | None = None, device: str = "cpu") -> HybridSAC:
+    """A :class:`HybridSAC` with the saved networks, ready for ``act``. Raises ValueError naming ``path``
+    when the file is not a hybrid SAC policy. ``use_bf16`` (None: auto for this machine) and ``device``
+    replace the saved values. The checkpoint's metadata is on ``agent.metadata``."""
+    data = _load_checkpoint(path, POLICY_FORMAT, ("config", "networks"))
+    try:
+        config = HybridSACConfig.from_dict({**data["config"], "use_bf16": use_bf16, "device": device})
+        agent = HybridSAC(config)
+        agent.networks.load_state_dict(data["networks"])
+    except (TypeError, ValueError, RuntimeError, KeyError) as exc:
+        raise ValueError(f"{path} holds a {POLICY_FORMAT} checkpoint that does not fit this code: {exc}") from exc
+    if agent.target_networks is not None:
+        agent.target_networks.load_state_dict(agent.networks.state_dict())
+    agent.networks.eval()
+    agent.metadata = data.get("metadata", {})
+    return agent
+
+
+def save_training_state(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None) -> None:
+    """Writes ``agent.state_dict()`` (networks, optimizers, alpha, RNGs, counters) atomically for resuming."""
+    _atomic_torch_save(
+        {"format": TRAINING_FORMAT, "version": VERSION, "state": agent.state_dict(), "metadata": dict(metadata or {})},
+        path,
+    )
+
+
+def load_training_state(path: str | os.PathLike, agent: HybridSAC | None = None) -> HybridSAC:
+    """Restores a file of :func:`save_training_state` into ``agent`` (or a new learner from its config)."""
+    data = _load_checkpoint(path, TRAINING_FORMAT, ("state",))
+    try:
+        if agent is None:
+            agent = HybridSAC(HybridSACConfig.from_dict(data["state"]["config"]))
+        agent.load_state_dict(data["state"])
+    except (TypeError, ValueError, RuntimeError, KeyError) as exc:
+        raise ValueError(f"{path} holds a {TRAINING_FORMAT} checkpoint that does not fit this learner: {exc}") from exc
+    agent.metadata = data.get("metadata", {})
+    return agent

@@ -1,0 +1,108 @@
+"""Every hyperparameter of the hybrid SAC policy (Feldman et al., ICRA 2022), in one dataclass.
+
+Defaults follow the paper's appendix "Training setting" where it gives a value; the other fields are
+choices of this reproduction and say so in their comment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
+
+
+def bf16_supported() -> bool:
+    """True when this CPU runs bf16 matmuls/convs natively (AMX or AVX512-BF16), so autocast pays off."""
+    import torch
+
+    try:
+        if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported():
+            return bool(torch.backends.mkldnn.is_available())
+    except AttributeError:  # older torch without the private probes: try a tiny bf16 conv
+        try:
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                torch.nn.functional.conv2d(torch.zeros(1, 1, 3, 3), torch.zeros(1, 1, 1, 1))
+            return False  # it runs, but we cannot tell whether it is fast: stay in fp32
+        except Exception:
+            return False
+    return False
+
+
+@dataclasses.dataclass
+class HybridSACConfig:
+    # --- optimisation (paper appendix "Training setting") ---
+    lr: float = 1e-4  # Adam learning rate of every network (encoder, bridges, actor, critic)
+    alpha_lr: float = 1e-4  # Adam learning rate of log(alpha)
+    batch_size: int = 16  # mini-batch size of one update
+    gamma: float = 0.99  # discount factor of the t < H Bellman target
+    horizon: int = 2  # H: number of step networks Phi_0 .. Phi_{H-1}; the last one is BCE-trained
+    alpha_init: float = 0.01  # initial entropy coefficient alpha (one per step network and primitive)
+    autotune_alpha: bool = True  # learn alpha towards the target entropy (SAC v2); False keeps alpha_init
+    target_entropy_grasp: float | None = None  # target entropy of the grasp actor; None -> -|a^g| = -3
+    target_entropy_shift: float | None = None  # target entropy of the shift actor; None -> -|a^s| = -5
+    grad_clip_norm: float | None = None  # clip each network's gradient norm (ours; the paper does not clip)
+    # --- exploration (paper appendix): epsilon-greedy between the heuristic policy and this policy ---
+    epsilon_start: float = 0.9  # probability of a heuristic exploration step at env step 0
+    epsilon_end: float = 0.2  # probability reached after epsilon_decay_steps and kept afterwards
+    epsilon_decay_steps: int = 2000  # env steps of the linear decay
+    # --- learner details (ours where the paper is silent) ---
+    train_all_steps: bool = True  # paper: every transition trains every step network; False: only its own t
+    actor_pixels: int | None = 64  # pixels per state where the actor loss is taken (None: all pixels)
+    actor_updates_encoder: bool = True  # paper: actor loss also trains the Pixel Encoder (through the actor head)
+    use_target_network: bool = False  # bootstrap Q_{t+1} from a Polyak-averaged copy instead of the live net
+    target_tau: float = 0.005  # Polyak rate of the target copy when use_target_network
+    log_std_min: float = -5.0  # clamp of the actor's log standard deviation (pre-tanh)
+    log_std_max: float = 2.0  # clamp of the actor's log standard deviation (pre-tanh)
+    # --- replay memory and mini-batches ---
+    replay_capacity: int = 10000  # transitions kept (ring buffer); ~48 KB each at 60x80
+    balanced_sampling: bool = True  # paper: half successes (reward 1), half failures when both exist
+    rotation_augmentation: bool = True  # paper: rotate s_t, s_{t+1} and the action's angles by a random angle
+    rotation_tries: int = 8  # draws of a random angle until the action pixel stays on the grid, else angle 0
+    rotation_interpolation: str = "nearest"  # grid_sample mode for rotated heightmaps: "nearest" or "bilinear"
+    # --- input normalisation inside the model (heightmap channels: R, G, B in [0, 1], height in m) ---
+    heightmap_shape: tuple[int, int] = HEIGHTMAP_SHAPE  # (rows, cols) of the heightmap grid
+    rgb_mean: float = 0.5  # subtracted from the colour channels
+    rgb_std: float = 0.25  # colour channels are divided by this after the mean is removed
+    height_offset: float = 0.0  # m, subtracted from the height channel
+    height_scale: float = 0.05  # m, height channel is divided by this after the offset is removed
+    # --- numerics and reproducibility ---
+    use_bf16: bool | None = None  # bf16 autocast for inference and updates; None: only if the CPU supports it
+    channels_last: bool = True  # keep conv weights and activations in channels_last memory format
+    device: str = "cpu"  # torch device of the networks
+    seed: int = 0  # seeds network init and the learner's generator (action sampling, pixels, rotations)
+
+    def __post_init__(self) -> None:
+        self.heightmap_shape = tuple(int(v) for v in self.heightmap_shape)
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.rotation_interpolation not in ("nearest", "bilinear"):
+            raise ValueError(f"rotation_interpolation must be 'nearest' or 'bilinear', got {self.rotation_interpolation!r}")
+
+    def target_entropy(self, primitive: Primitive) -> float:
+        """Target entropy of one primitive's actor (default -|a^phi|)."""
+        value = self.target_entropy_grasp if Primitive(primitive) == Primitive.GRASP else self.target_entropy_shift
+        return float(-ACTION_DIMS[Primitive(primitive)]) if value is None else float(value)
+
+    def epsilon(self, env_step: int) -> float:
+        """Linear epsilon schedule: epsilon_start -> epsilon_end over epsilon_decay_steps env steps."""
+        if self.epsilon_decay_steps <= 0:
+            return self.epsilon_end
+        frac = min(max(env_step, 0) / self.epsilon_decay_steps, 1.0)
+        return self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
+
+    def resolved_bf16(self) -> bool:
+        """use_bf16 with None resolved against the hardware."""
+        return bf16_supported() if self.use_bf16 is None else bool(self.use_bf16)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "HybridSACConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown HybridSACConfig fields: {sorted(unknown)}")
+        return cls(**dict(data))
+

@@ -1,0 +1,302 @@
+"""Networks of the hybrid SAC policy (paper, Method / Architecture and appendix "Network setting").
+
+One :class:`FCN` per step network and primitive. For a heightmap ``s`` (B, 4, H, W) it computes
+
+* ``embedding`` (B, 64, H, W): the Pixel Encoder's per-pixel state;
+* the action map ``A`` (B, |a|, H, W): a tanh-squashed Gaussian per pixel, in the normalized [-1, 1]
+  parameter space of :mod:`picking.action_space` (the pixel itself gives x, y);
+* the Q map (B, 1, H, W): the Critic on concat(State Bridge(embedding), Action Bridge(action)).
+
+What the critic output *means* depends on the step network (see :class:`HybridPolicyNetworks`): the last
+step network (t = H-1, 0-based; the paper's t = H) outputs a **logit**, and its Q value is
+``sigmoid(logit)``, the probability of a successful grasp (BCE-trained); earlier step networks output the
+**real-valued** Q directly (MSE-trained). :meth:`HybridPolicyNetworks.q_value` applies that rule.
+
+All "1x1 conv" heads are :class:`PointwiseMLP` modules: the same weights run as 1x1 convolutions on maps
+or as Linear layers on gathered (N, C) pixel embeddings, so the critic can be evaluated only at the
+replay's pixels (:meth:`FCN.critic_at`) without running the 256-channel heads on the whole map.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from picking.action_space import ACTION_DIMS, Primitive
+
+from .configuration import HybridSACConfig
+
+EMBEDDING_CHANNELS = 64
+HEAD_CHANNELS = 256
+HEIGHTMAP_CHANNELS = 4  # R, G, B in [0, 1], height above the table in m
+PRIMITIVES = (Primitive.GRASP, Primitive.SHIFT)
+_NAMES = {Primitive.GRASP: "grasp", Primitive.SHIFT: "shift"}
+
+
+def primitive_name(primitive: Primitive) -> str:
+    return _NAMES[Primitive(primitive)]
+
+
+class ResBlock(nn.Module):
+    """RB(c): two 3x3 convolutions with ReLU and a residual connection (1x1 projection if channels change)."""
+
+    def __init__(self, in_channels: int, out_channels: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_channels, out_channels, 3, padding=1)
+        self.conv2 = nn.Conv2d(out_channels, out_channels, 3, padding=1)
+        self.proj = nn.Conv2d(in_channels, out_channels, 1) if in_channels != out_channels else nn.Identity()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(self.conv2(F.relu(self.conv1(x), inplace=True)) + self.proj(x), inplace=True)
+
+
+class PixelEncoder(nn.Module):
+    """C(3,64)-MP-RB(128)-MP-RB(256)-RB(128)-UP-RB(64)-UP-C(64); output has the input's H x W exactly.
+
+    C(3,64) is a 3x3 conv with 64 channels; MP a 3x3 max-pool with stride 2 and padding 1 (60x80 -> 30x40
+    -> 15x20); UP a bilinear upsampling to the size of the matching encoder level (x2 for 60x80); the final
+    C(64) is a 3x3 conv without activation.
+    """
+
+    def __init__(self, in_channels: int = HEIGHTMAP_CHANNELS, out_channels: int = EMBEDDING_CHANNELS):
+        super().__init__()
+        self.conv_in = nn.Conv2d(in_channels, 64, 3, padding=1)
+        self.pool = nn.MaxPool2d(3, stride=2, padding=1)
+        self.rb1 = ResBlock(64, 128)
+        self.rb2 = ResBlock(128, 256)
+        self.rb3 = ResBlock(256, 128)
+        self.rb4 = ResBlock(128, 64)
+        self.conv_out = nn.Conv2d(64, out_channels, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        size0 = x.shape[-2:]
+        x = F.relu(self.conv_in(x), inplace=True)
+        x = self.rb1(self.pool(x))
+        size1 = x.shape[-2:]
+        x = self.rb3(self.rb2(self.pool(x)))
+        x = F.interpolate(x, size=size1, mode="bilinear", align_corners=False)
+        x = self.rb4(x)
+        x = F.interpolate(x, size=size0, mode="bilinear", align_corners=False)
+        return self.conv_out(x)
+
+
+class PointwiseMLP(nn.Module):
+    """A stack of 1x1 convolutions with ReLU between them, usable on maps or on (N, C) pixel vectors."""
+
+    def __init__(self, channels: tuple[int, ...]):
+        super().__init__()
+        self.layers = nn.ModuleList(nn.Conv2d(a, b, 1) for a, b in zip(channels[:-1], channels[1:]))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, W) -> (B, C_out, H, W), run as Linear layers on the (B*H*W, C) pixel vectors.
+
+        For a channels_last map the permute/reshape is free and the matmuls are ~1.7x faster than 1x1 convs.
+        """
+        b, c, h, w = x.shape
+        out = self.forward_points(x.permute(0, 2, 3, 1).reshape(b * h * w, c))
+        return out.reshape(b, h, w, -1).permute(0, 3, 1, 2)
+
+    def forward_points(self, x: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
+        """(N, C) -> (N, C_out) with the same weights as Linear layers.
+
+        ``detach_params`` keeps gradients from flowing into this module's weights (used by the actor loss,
+        which must not train the critic) while still flowing into ``x``.
+        """
+        for i, layer in enumerate(self.layers):
+            w = layer.weight.flatten(1)
+            b = layer.bias
+            if detach_params:
+                w, b = w.detach(), b.detach()
+            x = F.linear(x, w, b)
+            if i + 1 < len(self.layers):
+                x = F.relu(x, inplace=True)  # safe: linear's backward does not need its output
+        return x
+
+
+def squashed_gaussian(
+    mean: torch.Tensor,
+    log_std: torch.Tensor,
+    deterministic: bool,
+    generator: torch.Generator | None = None,
+    dim: int = -1,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """tanh(N(mean, std)) sample (or tanh(mean)) and its log-probability summed over ``dim``.
+
+    Uses the change-of-variables correction log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)).
+    Computed in float32 whatever the input dtype.
+    """
+    mean, log_std = mean.float(), log_std.float()
+    std = log_std.exp()
+    if deterministic:
+        u = mean
+    else:
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device="cpu").to(mean.device)
+        u = mean + std * noise
+    action = torch.tanh(u)
+    log_prob = -0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
+    log_prob = log_prob - 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+    return action, log_prob.sum(dim)
+
+
+class FCN(nn.Module):
+    """Pixel Encoder + State/Action Bridges + Actor + Critic of one primitive and one step network."""
+
+    def __init__(self, action_dim: int, config: HybridSACConfig | None = None):
+        super().__init__()
+        config = config or HybridSACConfig()
+        self.action_dim = int(action_dim)
+        self.log_std_min, self.log_std_max = float(config.log_std_min), float(config.log_std_max)
+        mean = torch.tensor([config.rgb_mean] * 3 + [config.height_offset], dtype=torch.float32)
+        std = torch.tensor([config.rgb_std] * 3 + [config.height_scale], dtype=torch.float32)
+        self.register_buffer("input_mean", mean.view(1, 4, 1, 1), persistent=False)
+        self.register_buffer("input_std", std.view(1, 4, 1, 1), persistent=False)
+        c, h = EMBEDDING_CHANNELS, HEAD_CHANNELS
+        self.encoder = PixelEncoder(HEIGHTMAP_CHANNELS, c)
+        self.state_bridge = PointwiseMLP((c, 64, 64))
+        self.action_bridge = PointwiseMLP((self.action_dim, 64, 64))
+        self.actor = PointwiseMLP((c, h, h, h, 2 * self.action_dim))
+        self.critic = PointwiseMLP((128, h, h, h, 1))
+
+    # ----- whole maps -----
+    def embed(self, heightmap: torch.Tensor) -> torch.Tensor:
+        """(B, 4, H, W) float heightmap (RGB in [0, 1], height in m) -> embedding (B, 64, H, W)."""
+        return self.encoder((heightmap - self.input_mean) / self.input_std)
+
+    def _mean_log_std(self, out: torch.Tensor, dim: int) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, log_std = out.float().chunk(2, dim=dim)
+        log_std = torch.tanh(log_std)  # CleanRL: smooth clamp into [log_std_min, log_std_max]
+        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (log_std + 1.0)
+        return mean, log_std
+
+    @staticmethod
+    def to_points(maps: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, W) -> (B*H*W, C) pixel vectors (a view for channels_last maps)."""
+        b, c, h, w = maps.shape
+        return maps.permute(0, 2, 3, 1).reshape(b * h * w, c)
+
+    @staticmethod
+    def to_map(points: torch.Tensor, b: int, h: int, w: int) -> torch.Tensor:
+        """(B*H*W, C) -> (B, C, H, W) (channels_last strides)."""
+        return points.reshape(b, h, w, -1).permute(0, 3, 1, 2)
+
+    def actor_map(self, embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pre-tanh Gaussian mean and log_std maps, each (B, |a|, H, W), float32."""
+        b, _, h, w = embedding.shape
+        mean, log_std = self.actor_points(self.to_points(embedding))
+        return self.to_map(mean, b, h, w), self.to_map(log_std, b, h, w)
+
+    def critic_map(self, embedding: torch.Tensor, action_map: torch.Tensor) -> torch.Tensor:
+        """Raw critic output map (B, 1, H, W) for a normalized action map (B, |a|, H, W)."""
+        b, _, h, w = embedding.shape
+        q = self.critic_points(self.to_points(embedding), self.to_points(action_map))
+        return q.reshape(b, 1, h, w)
+
+    def forward(
+        self, heightmap: torch.Tensor, deterministic: bool = True, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
+        """All maps: embedding (B,64,H,W), action (B,|a|,H,W) in [-1,1], log_prob (B,H,W), q (B,1,H,W),
+        mean and log_std (B,|a|,H,W) (pre-tanh Gaussian).
+
+        ``q`` is the raw critic output (a logit for the last step network, a value otherwise) at the
+        pixel's own action (tanh(mean) when ``deterministic``, else a sample).
+        """
+        embedding = self.embed(heightmap)
+        b, _, h, w = embedding.shape
+        points = self.to_points(embedding)
+        mean, log_std = self.actor_points(points)
+        action, log_prob = squashed_gaussian(mean, log_std, deterministic, generator, dim=-1)
+        q = self.critic_points(points, action)
+        return {
+            "embedding": embedding,
+            "action": self.to_map(action, b, h, w),
+            "log_prob": log_prob.reshape(b, h, w),
+            "q": q.reshape(b, 1, h, w),
+            "mean": self.to_map(mean, b, h, w),
+            "log_std": self.to_map(log_std, b, h, w),
+        }
+
+    # ----- single pixels -----
+    @staticmethod
+    def gather(embedding: torch.Tensor, pixels: torch.Tensor) -> torch.Tensor:
+        """Pixel embeddings at ``pixels``: (B, 2) -> (B, C), or (B, K, 2) -> (B*K, C); pixels are (row, col)."""
+        b, c, h, w = embedding.shape
+        pixels = pixels.long()
+        flat = embedding.flatten(2)  # (B, C, H*W)
+        index = pixels[..., 0] * w + pixels[..., 1]  # (B,) or (B, K)
+        if index.dim() == 1:
+            return flat[torch.arange(b, device=flat.device), :, index]
+        k = index.shape[1]
+        out = torch.gather(flat, 2, index.unsqueeze(1).expand(b, c, k))  # (B, C, K)
+        return out.transpose(1, 2).reshape(b * k, c)
+
+    def actor_points(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N, 64) pixel embeddings -> pre-tanh mean, log_std, each (N, |a|), float32."""
+        return self._mean_log_std(self.actor.forward_points(points), dim=-1)
+
+    def critic_points(self, points: torch.Tensor, actions: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
+        """(N, 64) pixel embeddings and (N, |a|) normalized actions -> raw critic output (N,)."""
+        actions = actions.to(points.dtype)
+        z = torch.cat(
+            [
+                self.state_bridge.forward_points(points, detach_params),
+                self.action_bridge.forward_points(actions, detach_params),
+            ],
+            dim=-1,
+        )
+        return self.critic.forward_points(z, detach_params).squeeze(-1)
+
+    def critic_at(self, heightmap: torch.Tensor, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Raw critic output (B,) at one pixel (B, 2) per heightmap for actions (B, |a|); no actor needed."""
+        return self.critic_points(self.gather(self.embed(heightmap), pixels), actions)
+
+
+class HybridPolicyNetworks(nn.Module):
+    """All FCNs: ``fcn(t, primitive)`` for step network t in 0..H-1 (H=2: Phi_0, Phi_1) and each primitive.
+
+    Step network ``t`` (0-based) answers for steps with ``t`` steps of look-ahead removed: the paper's
+    Phi_0 (its steps t < H) is ``t = 0`` and Phi_1 (its step t = H) is ``t = H-1 = 1``.
+
+    * ``t = H-1`` (last): the critic outputs a logit; Q = sigmoid(logit) in [0, 1] is the predicted
+      probability that the action's grasp succeeds (reward 1); trained with BCE against y = r.
+    * ``t < H-1``: the critic outputs Q directly (a real number, expected discounted number of successes
+      within the remaining steps); trained with MSE against y = r + gamma * max_{phi, pixel} Q_{t+1}(s').
+    """
+
+    def __init__(self, config: HybridSACConfig | None = None):
+        super().__init__()
+        self.config = config or HybridSACConfig()
+        self.horizon = int(self.config.horizon)
+        self.steps = nn.ModuleList(
+            nn.ModuleDict({primitive_name(p): FCN(ACTION_DIMS[p], self.config) for p in PRIMITIVES})
+            for _ in range(self.horizon)
+        )
+
+    def fcn(self, t: int, primitive: Primitive) -> FCN:
+        return self.steps[t][primitive_name(primitive)]
+
+    def is_last(self, t: int) -> bool:
+        return t == self.horizon - 1
+
+    def network_index(self, step: int) -> int:
+        """Step network used at 0-based episode step ``step``: min(step, H-1) (Phi_0 first, then Phi_1)."""
+        return min(max(int(step), 0), self.horizon - 1)
+
+    def q_value(self, t: int, raw: torch.Tensor) -> torch.Tensor:
+        """Critic output -> Q: sigmoid for the last step network (probability), identity otherwise."""
+        return torch.sigmoid(raw.float()) if self.is_last(t) else raw.float()
+
+    def q_maps(self, heightmap: torch.Tensor, t: int) -> dict[Primitive, dict[str, torch.Tensor]]:
+        """Greedy (tanh(mean)) action map and its Q map (as Q, see :meth:`q_value`) for both primitives."""
+        out = {}
+        for p in PRIMITIVES:
+            maps = self.fcn(t, p)(heightmap, deterministic=True)
+            out[p] = {
+                "action": maps["action"],
+                "q": self.q_value(t, maps["q"][:, 0]),
+                "mean": maps["mean"],
+                "log_std": maps["log_std"],
+            }
+        return out

@@ -1,0 +1,201 @@
+"""Replay memory of hybrid-SAC transitions, with the paper's balanced mini-batch sampling.
+
+A transition is (s_t, primitive, pixel, normalized params, r_t, s_{t+1}, done, t, next feasibility masks).
+Heightmaps are stored compactly: colour as uint8 (0..255), height as float16 (m; ~0.06 mm resolution at
+10 cm), so a 60x80 transition costs ~48 KB. Parameters are padded to the longest primitive (5 values,
+zeros after a grasp's 3). ``save``/``load`` use a plain ``.npz`` (no pickle) written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
+
+MAX_ACTION_DIM = max(ACTION_DIMS.values())
+FORMAT = "picking.hybrid_sac.replay"
+VERSION = 1
+_ARRAYS = ("rgb", "height", "next_rgb", "next_height", "next_mask", "primitive", "pixel", "params", "reward", "done", "step")
+
+
+def as_chw(heightmap: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """A heightmap as float32 (4, H, W); accepts (4, H, W) or (H, W, 4)."""
+    x = np.asarray(heightmap, dtype=np.float32)
+    if x.ndim != 3:
+        raise ValueError(f"heightmap must be 3-D (4,H,W) or (H,W,4), got shape {x.shape}")
+    if x.shape[0] != 4 and x.shape[-1] == 4:
+        x = np.moveaxis(x, -1, 0)
+    if x.shape[0] != 4 or (shape is not None and tuple(x.shape[1:]) != tuple(shape)):
+        raise ValueError(f"heightmap shape {x.shape} is not (4, {shape}) or its (H, W, 4) transpose")
+    return x
+
+
+class ReplayMemory:
+    """Ring buffer of transitions; ``sample`` returns float32 numpy mini-batches for :meth:`HybridSAC.update`."""
+
+    def __init__(self, capacity: int = 10000, heightmap_shape: tuple[int, int] = HEIGHTMAP_SHAPE, seed: int | None = 0):
+        self.capacity = int(capacity)
+        self.shape = tuple(int(v) for v in heightmap_shape)
+        self.rng = np.random.default_rng(seed)
+        self.size = 0
+        self.ptr = 0
+        h, w = self.shape
+        n = self.capacity
+        self.rgb = np.zeros((n, 3, h, w), np.uint8)
+        self.height = np.zeros((n, h, w), np.float16)
+        self.next_rgb = np.zeros((n, 3, h, w), np.uint8)
+        self.next_height = np.zeros((n, h, w), np.float16)
+        self.next_mask = np.ones((n, 2, h, w), np.bool_)
+        self.primitive = np.zeros(n, np.int64)
+        self.pixel = np.zeros((n, 2), np.int64)
+        self.params = np.zeros((n, MAX_ACTION_DIM), np.float32)
+        self.reward = np.zeros(n, np.float32)
+        self.done = np.zeros(n, np.bool_)
+        self.step = np.zeros(n, np.int64)
+
+    def __len__(self) -> int:
+        return self.size
+
+    @property
+    def num_successes(self) -> int:
+        return int((self.reward[: self.size] > 0.5).sum())
+
+    def add(
+        self,
+        heightmap: np.ndarray,
+        primitive: Primitive | int,
+        pixel: tuple[int, int],
+        params: np.ndarray,
+        reward: float,
+        next_heightmap: np.ndarray,
+        done: bool,
+        step: int,
+        next_masks: np.ndarray | None = None,
+    ) -> int:
+        """Stores one transition; returns its slot. ``params`` are normalized, length |a^primitive|.
+
+        ``next_masks`` (2, H, W) bool, indexed by primitive, marks feasible pixels of s_{t+1} for the
+        bootstrap max; None means every pixel counts as feasible.
+        """
+        primitive = Primitive(int(primitive))
+        params = np.asarray(params, dtype=np.float32).reshape(-1)
+        if params.shape[0] != ACTION_DIMS[primitive]:
+            raise ValueError(f"{primitive.name} takes {ACTION_DIMS[primitive]} params, got {params.shape[0]}")
+        row, col = int(pixel[0]), int(pixel[1])
+        if not (0 <= row < self.shape[0] and 0 <= col < self.shape[1]):
+            raise ValueError(f"pixel {(row, col)} outside the {self.shape} grid")
+        i = self.ptr
+        s, s2 = as_chw(heightmap, self.shape), as_chw(next_heightmap, self.shape)
+        self.rgb[i] = np.round(np.clip(s[:3], 0.0, 1.0) * 255.0).astype(np.uint8)
+        self.height[i] = s[3].astype(np.float16)
+        self.next_rgb[i] = np.round(np.clip(s2[:3], 0.0, 1.0) * 255.0).astype(np.uint8)
+        self.next_height[i] = s2[3].astype(np.float16)
+        self.next_mask[i] = True if next_masks is None else np.asarray(next_masks, dtype=bool).reshape(2, *self.shape)
+        self.primitive[i] = int(primitive)
+        self.pixel[i] = (row, col)
+        self.params[i] = 0.0
+        self.params[i, : params.shape[0]] = params
+        self.reward[i] = float(reward)
+        self.done[i] = bool(done)
+        self.step[i] = int(step)
+        self.ptr = (self.ptr + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+        return i
+
+    def sample_indices(self, batch_size: int, balanced: bool = True, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Indices of a mini-batch; balanced: batch_size//2 successes (reward > 0.5), the rest failures,
+        when both kinds exist (each group drawn without replacement when large enough), else uniform."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay memory")
+        rng = self.rng if rng is None else rng
+        if balanced:
+            success = np.flatnonzero(self.reward[: self.size] > 0.5)
+            failure = np.flatnonzero(self.reward[: self.size] <= 0.5)
+            if len(success) and len(failure):
+                n_s = batch_size // 2
+                n_f = batch_size - n_s
+                idx = np.concatenate(
+                    [
+                        rng.choice(success, n_s, replace=len(success) < n_s),
+                        rng.choice(failure, n_f, replace=len(failure) < n_f),
+                    ]
+                )
+                return rng.permutation(idx)
+        return rng.choice(self.size, batch_size, replace=self.size < batch_size)
+
+    def batch(self, indices: np.ndarray) -> dict[str, np.ndarray]:
+        """The transitions at ``indices`` as float32 heightmaps (B, 4, H, W) and friends."""
+        idx = np.asarray(indices)
+
+        def heightmaps(rgb, height):
+            return np.concatenate([rgb[idx].astype(np.float32) / 255.0, height[idx, None].astype(np.float32)], axis=1)
+
+        return {
+            "heightmap": heightmaps(self.rgb, self.height),
+            "next_heightmap": heightmaps(self.next_rgb, self.next_height),
+            "next_mask": self.next_mask[idx].copy(),
+            "primitive": self.primitive[idx].copy(),
+            "pixel": self.pixel[idx].copy(),
+            "params": self.params[idx].copy(),
+            "reward": self.reward[idx].copy(),
+            "done": self.done[idx].copy(),
+            "step": self.step[idx].copy(),
+        }
+
+    def sample(self, batch_size: int, balanced: bool = True, rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
+        """A mini-batch (see :meth:`batch`), balanced as in :meth:`sample_indices`."""
+        return self.batch(self.sample_indices(batch_size, balanced, rng))
+
+    # ----- persistence -----
+    def save(self, path: str | os.PathLike) -> None:
+        """Writes ``path`` (npz, no pickle) atomically: ``path.tmp`` first, then ``os.replace``.
+
+        Slots are stored as they are (with the write pointer and the sampling RNG's state), so a memory
+        loaded with the same capacity samples exactly as this one would.
+        """
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        arrays = {name: getattr(self, name)[: self.size] for name in _ARRAYS}
+        meta = {
+            "format": FORMAT,
+            "version": VERSION,
+            "capacity": self.capacity,
+            "ptr": self.ptr,
+            "shape": list(self.shape),
+            "rng_state": self.rng.bit_generator.state,
+        }
+        with open(tmp, "wb") as f:  # a file object stops np.savez from appending ".npz"
+            np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, capacity: int | None = None) -> "ReplayMemory":
+        """Reads a file written by :meth:`save`; ``capacity`` may grow the buffer (keeps the newest if smaller)."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                arrays = {name: data[name] for name in _ARRAYS}
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"{path} is not a hybrid SAC replay memory: {exc}") from exc
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"{path} is not a hybrid SAC replay memory (format {meta.get('format')!r})")
+        saved_capacity = int(meta["capacity"])
+        memory = cls(capacity or saved_capacity, tuple(meta["shape"]), seed=None)
+        memory.rng.bit_generator.state = meta["rng_state"]
+        n = len(arrays["reward"])
+        if memory.capacity == saved_capacity:  # same layout: slots and write pointer as saved
+            order, memory.ptr = np.arange(n), int(meta["ptr"])
+        else:  # oldest first, keeping the newest transitions that fit
+            order = (np.arange(n) + int(meta["ptr"])) % n if n == saved_capacity else np.arange(n)
+            order = order[max(0, n - memory.capacity) :]
+            memory.ptr = len(order) % memory.capacity
+        for name in _ARRAYS:
+            getattr(memory, name)[: len(order)] = arrays[name][order]
+        memory.size = len(order)
+        return memory
