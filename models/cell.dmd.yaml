@@ -8,6 +8,8 @@ directives:
 - add_weld:
     parent: world
     child: table::table
+    X_PC:
+      translation: [0.0, 0.0, -0.01]  # table top 1 cm below the bin floor (the bins have 1 cm bottoms)
 - add_model:
     name: panda
     file: package://picking_models/panda/panda_arm.sdf

@@ -127,6 +127,7 @@ class Validator:
                 self._body_points.append(pts_T)
         self._body_points = np.vstack(self._body_points)
         self._q_seed = READY_Q.copy()
+        self._cache = None
         self._arm_joints = [plant.GetJointByName(f"panda_joint{i}", self.models.arm) for i in range(1, 8)]
 
     # ----------------------------------------------------------------- point models
@@ -202,14 +203,24 @@ class Validator:
     def check(self, action: Action, heightmap: np.ndarray) -> Validation:
         """The full check of one action; the returned plan uses the yaw branch that passed."""
         start = time.perf_counter()
+        key = (int(action.primitive), action.row, action.col, np.asarray(action.params).tobytes(),
+               heightmap.tobytes())
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
         base = plan(action, heightmap, self.X_W_bin)
-        reason = "ok"
-        for branch in (0, 1):
-            candidate = base if branch == 0 else _flip(base)
-            reason = self._check_plan(candidate, heightmap)
-            if isinstance(reason, list):
-                return Validation(True, "ok", candidate, reason, 1e3 * (time.perf_counter() - start))
-        return Validation(False, reason, base, None, 1e3 * (time.perf_counter() - start))
+        reasons = []
+        result = None
+        for candidate in (base, _flip(base)):
+            outcome = self._check_plan(candidate, heightmap)
+            if isinstance(outcome, list):
+                result = Validation(True, "ok", candidate, outcome, 1e3 * (time.perf_counter() - start))
+                break
+            reasons.append(outcome)
+        if result is None:
+            reason = reasons[0] if reasons[0] == reasons[1] else f"{reasons[0]} (turned 180 deg: {reasons[1]})"
+            result = Validation(False, reason, base, None, 1e3 * (time.perf_counter() - start))
+        self._cache = (key, result)  # the heuristic and the env often check the same action in a row
+        return result
 
     def _check_plan(self, p: Plan, heightmap: np.ndarray) -> list[np.ndarray] | str:
         # Objects (via the heightmap): everything at the pre-pose, hand and camera along the descent.
