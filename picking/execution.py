@@ -59,9 +59,11 @@ class Executor:
              stop_on_contact: bool = False) -> bool:
         """Commands a straight Cartesian line; returns True when contact stopped it early."""
         distance = np.linalg.norm(X_to.translation() - X_from.translation())
-        ticks = max(int(np.ceil(distance / speed / TICK)), 1)
+        # Minimum-jerk timing (peak speed = 1.875 x mean): no velocity steps for the arm to lag behind.
+        ticks = max(int(np.ceil(1.875 * distance / speed / TICK)), 1)
         for k in range(1, ticks + 1):
-            X_cmd = interpolate(X_from, X_to, k / ticks)
+            tau = k / ticks
+            X_cmd = interpolate(X_from, X_to, tau ** 3 * (10 - 15 * tau + 6 * tau ** 2))
             self.station.command(X_WT=X_cmd)
             self._tick()
             if stop_on_contact:
@@ -105,10 +107,11 @@ class Executor:
         st = self.station
         t0 = st.context.get_time()
         self.go_to(q_pre, plan.pre, 0.0)
-        contact = self.move(plan.pre, plan.target, DESCEND_SPEED, stop_on_contact=True)
-        start = st.tcp_pose()
-        push = plan.end.translation() - plan.target.translation()
-        self.move(start, RigidTransform(start.rotation(), start.translation() + push), PUSH_SPEED)
+        # No stop on contact: pressing compliantly onto the object lets the push drag it by friction.
+        self.move(plan.pre, plan.target, DESCEND_SPEED)
+        contact = np.linalg.norm(plan.target.translation() - st.tcp_pose().translation()) > CONTACT_ERROR
+        # The reference stays at the target depth, so the hand keeps pressing while it pushes.
+        self.move(plan.target, plan.end, PUSH_SPEED)
         here = st.tcp_pose()
         self.move(here, RigidTransform(here.rotation(), plan.retreat.translation()), LIFT_SPEED)
         return Outcome(False, float(st.output("hand.width_measured")[0]), contact, None,

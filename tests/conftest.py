@@ -1,0 +1,25 @@
+"""Shared fixtures: environments are built once per test module (building takes about a second)."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("OMP_NUM_THREADS", "2")
+
+
+@pytest.fixture(scope="module")
+def make_env():
+    """Builds PickingEnv objects on demand and caches them by scene for the module."""
+    from picking.env import PickingEnv
+
+    cache = {}
+
+    def make(scene: str, **kwargs):
+        key = (scene, tuple(sorted(kwargs.items())))
+        if key not in cache:
+            cache[key] = PickingEnv(scene, **kwargs)
+        return cache[key]
+
+    return make

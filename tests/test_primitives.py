@@ -1,0 +1,148 @@
+"""Primitives end to end in the simulator: scripted grasps and shifts, and validation before motion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from picking import action_space as A
+from picking.action_space import Primitive
+from picking.primitives import Action
+
+
+def grasp_action(x, y, yaw=0.0, pitch=0.0, width=0.07) -> Action:
+    r, c = A.xy_to_pixel(x, y)
+    yaw, _, pitch = A.wrap_yaw(yaw, 0.0, pitch)
+    return Action(Primitive.GRASP, r, c, A.normalize(Primitive.GRASP, [pitch, yaw, width]), source="script")
+
+
+def test_grasp_at_a_centred_cube_holds_it(make_env):
+    env = make_env("scenes/cube_center.yaml")
+    env.reset(0)
+    (cube,) = env.station.active_objects()
+    action = grasp_action(0.0, 0.0, yaw=0.0, width=0.07)
+    validation = env.validator.check(action, env.observation.heightmap)
+    assert validation.feasible, validation.reason
+    outcome = env.executor.run(validation.plan, validation.joint_path[0])
+    assert outcome.success and outcome.held == cube.body_name
+    # The cube is between the fingertips, lifted with the hand.
+    offset = env.station.object_pose(cube).translation() - env.station.tcp_pose().translation()
+    assert np.linalg.norm(offset) < 0.03
+    assert env.station.object_pose(cube).translation()[2] > 0.15
+
+
+def test_grasp_over_empty_floor_fails(make_env):
+    env = make_env("scenes/cube_center.yaml")
+    env.reset(0)
+    # Floor 8 cm from the cube, where a top-down hand fits between the walls.
+    obs, reward, terminated, truncated, info = env.step(grasp_action(0.08, 0.05, yaw=0.0))
+    assert info["feasible"], info["reason"]
+    assert not info["success"] and reward == 0.0 and info["objects_left"] == 1 and info["failed"]
+
+
+def test_grasp_into_a_wall_is_rejected_without_moving(make_env):
+    env = make_env("scenes/cube_center.yaml")
+    env.reset(0)
+    q_before, t_before = env.station.arm_positions(), env.station.context.get_time()
+    # 8 mm from the +y wall with the hand's 20 cm side across it: the hand would hit the wall.
+    _, reward, _, _, info = env.step(grasp_action(0.0, 0.192, yaw=0.0))
+    assert not info["feasible"] and info["failed"] and reward == 0.0
+    assert "collide" in info["reason"] or "hit" in info["reason"]
+    assert env.station.context.get_time() == t_before
+    np.testing.assert_array_equal(env.station.arm_positions(), q_before)
+
+
+def test_shift_moves_an_object_away_from_the_wall(make_env):
+    env = make_env("scenes/cube_at_wall.yaml")
+    obs, _ = env.reset(0)
+    (cube,) = env.station.active_objects()
+    before = env.station.object_pose_in_bin(cube).translation()
+    r, c = A.xy_to_pixel(before[0], before[1])
+    distance = 0.05
+    # Press on the cube's top and drag it towards -y, the hand tilted away from the wall.
+    action = Action(Primitive.SHIFT, r, c, A.normalize(
+        Primitive.SHIFT, [0.0, np.radians(20), -np.pi / 2, distance, -np.pi / 2]), source="script")
+    _, reward, _, _, info = env.step(action)
+    assert info["feasible"], info["reason"]
+    moved = env.station.object_pose_in_bin(cube).translation() - before
+    assert reward == 0.0 and info["effective"]
+    assert -moved[1] > 0.4 * distance and -moved[1] < 1.5 * distance
+    assert abs(moved[0]) < 0.02
+
+
+def _long_axis_yaw(obj, X) -> float:
+    fam = obj.family
+    if fam.shape == "box":
+        axis = np.argmax(fam.box_size(obj.size))
+    elif fam.shape == "cylinder":
+        axis = 2
+    else:
+        return 0.0
+    direction = X.rotation().matrix()[:, axis]
+    if np.hypot(direction[0], direction[1]) < 0.3:  # standing up: any yaw
+        return 0.0
+    return float(np.arctan2(direction[1], direction[0]))
+
+
+# One object of each family lying in the middle of the bin: (size, position z, rpy) as in scenes/families.yaml.
+FAMILY_CASES = {
+    "cube": ([0.04], 0.021, [0, 0, 30]),
+    "rod": ([0.025, 0.10], 0.013, [0, 0, 60]),
+    "can": ([0.025, 0.08], 0.041, [0, 0, 0]),
+    "elongated_box": ([0.03, 0.05, 0.10], 0.016, [0, 90, 20]),
+    "ball": ([0.025], 0.026, [0, 0, 0]),
+    "tube": ([0.012, 0.12], 0.013, [90, 0, 0]),
+}
+
+
+@pytest.mark.parametrize("family", list(FAMILY_CASES))
+def test_every_family_can_be_grasped(family):
+    from picking.env import PickingEnv
+    from picking.scenario import ListedObject, Objects, Scenario
+
+    size, z, rpy = FAMILY_CASES[family]
+    scenario = Scenario(name=family, objects=Objects(placement="listed", listed=[
+        ListedObject(family=family, size=size, position=[0.01, -0.02, z], rpy_deg=rpy)]))
+    env = PickingEnv(scenario)
+    env.reset(0)
+    (obj,) = env.station.active_objects()
+    X = env.station.object_pose_in_bin(obj)
+    x, y = X.translation()[:2]
+    yaw = _long_axis_yaw(obj, X)
+    for pitch in np.radians([0, 15, -15, 30, -30]):
+        action = grasp_action(x, y, yaw=yaw, pitch=pitch, width=0.08)
+        validation = env.validator.check(action, env.observation.heightmap)
+        if validation.feasible:
+            break
+    assert validation.feasible, validation.reason
+    outcome = env.executor.run(validation.plan, validation.joint_path[0])
+    assert outcome.success and outcome.held == obj.body_name, outcome
+
+
+def test_episode_is_deterministic(make_env):
+    env = make_env("random")
+
+    def run(seed):
+        obs, _ = env.reset(seed)
+        out = [obs.heightmap.copy()]
+        for _ in range(2):
+            obs, *_ = env.step(grasp_action(0.0, 0.0, width=0.08))
+            out.append(obs.heightmap.copy())
+        return out
+
+    a, b = run(7), run(7)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_batch_check_agrees_with_the_exact_check_on_hand_collisions(make_env):
+    env = make_env("scenes/cube_center.yaml")
+    obs, _ = env.reset(0)
+    # Along the +y wall with the hand's wide side across it: rejected by both checks.
+    wall = grasp_action(0.0, 0.192, yaw=0.0)
+    centre = grasp_action(0.0, 0.0, yaw=0.0)
+    feasible = env.validator.batch_feasible(Primitive.GRASP, np.stack([wall.params, centre.params]),
+                                            obs.heightmap, np.array([[wall.row, wall.col], [centre.row, centre.col]]))
+    assert list(feasible) == [False, True]
+    full = env.feasible_mask(Primitive.GRASP, np.tile(centre.params[:, None, None], (1, 60, 80)))
+    assert full.shape == (60, 80) and 0.05 < full.mean() < 0.95

@@ -1,0 +1,84 @@
+"""The station: reset spawns every object inside the source bin, deterministically, and the camera sees them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from picking.scenario import load_scenario
+from picking.station import make_station
+
+PORTS_IN = {"arm.pose_commanded", "hand.width_commanded"}
+PORTS_OUT = {"arm.position_measured", "arm.velocity_measured", "arm.position_commanded", "arm.torque_commanded",
+             "hand.width_measured", "camera.rgb_image", "camera.depth_image", "camera.pose"}
+
+
+@pytest.fixture(scope="module")
+def stations():
+    cache = {}
+
+    def get(scene):
+        if scene not in cache:
+            cache[scene] = make_station(load_scenario(scene))
+        return cache[scene]
+
+    return get
+
+
+def test_station_ports(stations):
+    diagram = stations("random").diagram
+    names_in = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
+    names_out = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+    assert PORTS_IN <= names_in and PORTS_OUT <= names_out
+
+
+@pytest.mark.parametrize("scene", ["random", "close_to_wall", "unseen"])
+def test_reset_puts_every_object_in_the_source_bin(stations, scene):
+    station = stations(scene)
+    lo, hi = station.scenario.objects.count
+    for seed in range(10):
+        stats = station.reset(seed)
+        objects = station.active_objects()
+        assert lo <= len(objects) <= hi, stats
+        assert all(station.in_source_bin(o) for o in objects), (seed, stats)
+        assert station.max_object_speed() < 0.05
+
+
+def test_reset_is_deterministic_and_reuses_the_diagram(stations):
+    station = stations("random")
+    diagram = station.diagram
+
+    def poses(seed):
+        station.reset(seed)
+        return {o.body_name: station.object_pose(o).GetAsMatrix4() for o in station.active_objects()}
+
+    a, b, c = poses(3), poses(4), poses(3)
+    assert station.diagram is diagram
+    assert a.keys() == c.keys()
+    for name in a:
+        np.testing.assert_allclose(a[name], c[name], atol=1e-9)
+    assert a.keys() != b.keys() or any(not np.allclose(a[k], b[k]) for k in a)
+
+
+def test_camera_sees_the_objects(stations):
+    station = stations("cube_center")
+    station.reset(0)
+    with_cube = station.capture()["depth"]
+    for obj in station.objects:
+        station.park(obj)
+    empty = station.capture()["depth"]
+    changed = np.abs(with_cube - empty) > 0.02  # the cube is 4 cm tall
+    # The cube lies at the image centre (the camera looks straight down on the bin centre).
+    h, w = changed.shape
+    centre = changed[h // 2 - 5: h // 2 + 5, w // 2 - 5: w // 2 + 5]
+    assert centre.all()
+    # ... and nowhere else: its footprint (4 cm at ~0.5 m) is a small part of the image.
+    assert 0.005 < changed.mean() < 0.05
+
+
+def test_arm_holds_the_observation_pose(stations):
+    station = stations("cube_center")
+    station.reset(0)
+    q0 = station.arm_positions()
+    station.advance(0.5)
+    np.testing.assert_allclose(station.arm_positions(), q0, atol=2e-3)
