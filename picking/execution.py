@@ -97,7 +97,7 @@ class Executor:
         self.hold(CLOSE_TIME)
         here = st.tcp_pose()
         self.move(here, RigidTransform(here.rotation(), plan.end.translation()), LIFT_SPEED)
-        self.hold(0.15)
+        self.hold(0.1)
         width = float(st.output("hand.width_measured")[0])
         success = width > GRASP_SUCCESS_WIDTH
         held = self._held_object() if success else None

@@ -19,10 +19,10 @@ from picking.action_space import Primitive
 APPROACH_DISTANCE = 0.10  # m, pre-pose offset back along the tool's approach (z) axis
 LIFT_HEIGHT = 0.20  # m (paper: lifted 20 cm)
 SHIFT_LIFT = 0.06  # m, retreat after a push
-DESCEND_SPEED = 0.25  # m/s, peak (minimum-jerk profiles)
-PUSH_SPEED = 0.20  # m/s, peak
-LIFT_SPEED = 0.50  # m/s, peak
-CLOSE_TIME = 0.35  # s the hand gets to close on an object
+DESCEND_SPEED = 0.40  # m/s, peak (minimum-jerk profiles)
+PUSH_SPEED = 0.25  # m/s, peak
+LIFT_SPEED = 0.80  # m/s, peak
+CLOSE_TIME = 0.30  # s the hand gets to close on an object
 CONTACT_ERROR = 0.012  # m of TCP lag behind the reference that counts as contact (stop descending)
 
 

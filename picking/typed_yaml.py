@@ -127,19 +127,19 @@ def load(cls: type, path: str | Path) -> Any:
     return build(cls, data, str(path))
 
 
-def describe_fields(cls: type, prefix: str = "") -> list[str]:
+def describe_fields(cls: type, prefix: str = "", instance: Any = None) -> list[str]:
     """One markdown line per field (name, type, default, allowed values, doc), for the format docs."""
     lines = []
     hints = typing.get_type_hints(cls)
+    instance = instance if instance is not None else cls()
     for f in dataclasses.fields(cls):
         tp = hints[f.name]
         m = f.metadata
+        default = getattr(instance, f.name)
         if dataclasses.is_dataclass(tp):
             lines.append(f"- `{prefix}{f.name}`: {m.get('doc', '')}")
-            lines += describe_fields(tp, prefix + f.name + ".")
+            lines += describe_fields(tp, prefix + f.name + ".", default)
             continue
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else "required")
         allowed = ""
         if m.get("choices"):
             allowed = f"; one of {', '.join(map(str, m['choices']))}"

@@ -52,7 +52,7 @@ class Validation:
     ms: float = 0.0
 
 
-def _shape_points(shape, X_BG: RigidTransform, spacing: float = 0.02) -> np.ndarray:
+def _shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndarray:
     """Points on the surface of a collision shape, in its body frame."""
     if isinstance(shape, Box):
         half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
@@ -186,8 +186,9 @@ class Validator:
             full = self.gripper_points(float(w), with_fingers=True)
             body = self.gripper_points(float(w), with_fingers=False)
             pre = p_target[sel] - APPROACH_DISTANCE * approach[sel]
-            pts_pre = np.einsum("nij,mj->nmi", R[sel], full) + pre[:, None, :]
-            pts_tgt = np.einsum("nij,mj->nmi", R[sel], body) + p_target[sel][:, None, :]
+            R_sel = R[sel].astype(np.float32)
+            pts_pre = np.matmul(R_sel, full.T.astype(np.float32)).transpose(0, 2, 1) + pre[:, None, :]
+            pts_tgt = np.matmul(R_sel, body.T.astype(np.float32)).transpose(0, 2, 1) + p_target[sel][:, None, :]
             bad = self._points_hit(pts_pre, heightmap).any(1) | self._points_hit(pts_tgt, heightmap).any(1)
             feasible[sel] = ~bad
         return feasible

@@ -55,3 +55,12 @@ def test_not_a_mapping_and_bad_yaml(tmp_path):
         load_scenario(_write(tmp_path, "objects: [\n"))
     with pytest.raises(ConfigError, match="cannot read"):
         load_scenario(tmp_path / "missing.yaml")
+
+
+def test_scene_format_docs_list_every_field():
+    from picking.scenario import Scenario
+    from picking.typed_yaml import describe_fields
+
+    docs = (SCENES_DIR / "README.md").read_text()
+    missing = [line for line in describe_fields(Scenario) if line not in docs]
+    assert not missing, f"scenes/README.md is out of date; regenerate it. Missing: {missing[:3]}"
