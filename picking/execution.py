@@ -61,17 +61,26 @@ class Executor:
         distance = np.linalg.norm(X_to.translation() - X_from.translation())
         # Minimum-jerk timing (peak speed = 1.875 x mean): no velocity steps for the arm to lag behind.
         ticks = max(int(np.ceil(1.875 * distance / speed / TICK)), 1)
+        direction = (X_to.translation() - X_from.translation()) / max(distance, 1e-9)
+        p_prev, s_prev = self.station.tcp_pose().translation(), 0.0
         for k in range(1, ticks + 1):
             tau = k / ticks
-            X_cmd = interpolate(X_from, X_to, tau ** 3 * (10 - 15 * tau + 6 * tau ** 2))
+            s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+            X_cmd = interpolate(X_from, X_to, s)
             self.station.command(X_WT=X_cmd)
             self._tick()
             if stop_on_contact:
-                lag = np.linalg.norm(X_cmd.translation() - self.station.tcp_pose().translation())
-                if lag > CONTACT_ERROR:
+                # Contact = the hand lags behind the reference and has stalled: it moved less than a third
+                # of what was commanded this tick (a free arm lags too while accelerating, but keeps moving).
+                p = self.station.tcp_pose().translation()
+                lag = float(np.dot(X_cmd.translation() - p, direction))
+                moved = float(np.dot(p - p_prev, direction))
+                stalled = moved < 0.3 * (s - s_prev) * distance
+                if lag > CONTACT_ERROR and (stalled or lag > 3 * CONTACT_ERROR):
                     # Stop where the hand is, as a force-triggered stop on the real arm would.
                     self.station.command(X_WT=self.station.tcp_pose())
                     return True
+                p_prev, s_prev = p, s
         return False
 
     def hold(self, duration: float) -> None:

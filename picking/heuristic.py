@@ -49,15 +49,23 @@ class HeuristicPolicy:
         self.validator = validator
         self.rng = np.random.default_rng(seed)
         self.noise = noise
+        self._noise, self._stuck, self._last = noise, 0, None
 
     def reset(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
+        self._noise, self._stuck, self._last = self.noise, 0, None
 
     def act(self, obs: Observation, step: int = 0, grasp_only: bool = False) -> Action:
+        # An unchanged heightmap means the last action achieved nothing: explore more, so the heuristic
+        # does not repeat a failing action until the episode ends.
+        same = self._last is not None and np.abs(self._last - obs.heightmap[3]).max() < 0.002
+        self._stuck = self._stuck + 1 if same else 0
+        self._last = obs.heightmap[3].copy()
+        self._noise = max(self.noise, min(1.0, 0.25 * self._stuck))
         regions = _regions(obs.mask)
         if not regions:
             return self._random(Primitive.GRASP)
-        order = self.rng.permutation(len(regions)) if self.noise > 0 else np.arange(len(regions))
+        order = self.rng.permutation(len(regions)) if self._noise > 0 else np.arange(len(regions))
         for k in order:
             action = self._grasp_region(regions[k], obs.heightmap)
             if action is not None:
@@ -77,7 +85,7 @@ class HeuristicPolicy:
         patch = np.zeros(tuple(region.max(0) - region.min(0) + 3), np.uint8)
         patch[region[:, 0] - r0 + 1, region[:, 1] - c0 + 1] = 1
         depth = cv2.distanceTransform(patch, cv2.DIST_L2, 3)[region[:, 0] - r0 + 1, region[:, 1] - c0 + 1]
-        weights = depth ** (4 if self.noise == 0 else 2)
+        weights = depth ** (4 if self._noise == 0 else 2)
         weights = weights / weights.sum()
         picks = self.rng.choice(len(region), size=min(k, len(region)), replace=False, p=weights)
         return region[picks]
@@ -87,7 +95,7 @@ class HeuristicPolicy:
         angle, _, minor = _principal_axis(region)
         pixels = self._pick_pixels(region)
         # Fingers close along tool y, which is perpendicular to the yaw direction: yaw = long axis.
-        yaw = angle + self.rng.normal(0, 0.3 * self.noise)
+        yaw = angle + self.rng.normal(0, 0.3 * self._noise)
         width = float(np.clip(minor + 0.03, A.GRASP_PARAMETERS[2].low, A.GRASP_PARAMETERS[2].high))
         candidates, cand_pixels = [], []
         for pitch_deg in PITCH_SEARCH_DEG:
@@ -124,7 +132,7 @@ class HeuristicPolicy:
         c = region.mean(0)
         # Push from the wall side of the object towards the centre, fingers on the object's top.
         direction = float(np.arctan2(*(centre - c)[::-1]))  # angle of (d_row, d_col) = (d_x, d_y)
-        direction += self.rng.normal(0, 0.3 * self.noise)
+        direction += self.rng.normal(0, 0.5 * self._noise)
         distance = 0.06
         pixels = self._pick_pixels(region, k=4)
         candidates, cand_pixels = [], []

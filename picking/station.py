@@ -123,9 +123,14 @@ def observation_camera_pose(X_W_source_bin: RigidTransform, height: float) -> Ri
 
 
 def solve_arm_ik(plant: MultibodyPlant, frame_name: str, X_WF: RigidTransform, q_guess: np.ndarray,
+                 q_nominal: np.ndarray | None = None, limit_margin: float = 0.0,
                  position_tolerance: float = 1e-4, angle_tolerance: float = 1e-3) -> np.ndarray | None:
-    """Global IK of one frame pose on the 7-DoF control plant; None when it fails."""
-    ik = InverseKinematics(plant)
+    """Global IK of one frame pose on the 7-DoF control plant; None when it fails.
+
+    The solution stays ``limit_margin`` inside the joint limits (room for differential IK to move on) and
+    as close as it can to ``q_nominal`` (default: the guess), so consecutive waypoints give a continuous
+    joint path."""
+    ik = InverseKinematics(plant, with_joint_limits=False)
     frame = plant.GetFrameByName(frame_name)
     p = X_WF.translation()
     ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p - position_tolerance,
@@ -133,7 +138,9 @@ def solve_arm_ik(plant: MultibodyPlant, frame_name: str, X_WF: RigidTransform, q
     ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), X_WF.rotation(), angle_tolerance)
     prog = ik.get_mutable_prog()
     q = ik.q()
-    prog.AddQuadraticErrorCost(np.eye(len(q_guess)), READY_Q, q)  # prefer postures near "ready"
+    prog.AddBoundingBoxConstraint(plant.GetPositionLowerLimits() + limit_margin,
+                                  plant.GetPositionUpperLimits() - limit_margin, q)
+    prog.AddQuadraticErrorCost(np.eye(len(q_guess)), q_guess if q_nominal is None else q_nominal, q)
     prog.SetInitialGuess(q, q_guess)
     result = Solve(prog)
     return result.GetSolution(q) if result.is_success() else None
@@ -177,7 +184,7 @@ class PickingStation:
         self.X_W_place_bin = plant.GetFrameByName("bin", self.models.place_bin).CalcPoseInWorld(
             plant.CreateDefaultContext())
         self.X_WC_observation = observation_camera_pose(X_W_bin, scenario.camera.observation_height)
-        q_obs = solve_arm_ik(self.control_plant, CAMERA_FRAME, self.X_WC_observation, READY_Q)
+        q_obs = solve_arm_ik(self.control_plant, CAMERA_FRAME, self.X_WC_observation, READY_Q, limit_margin=0.1)
         if q_obs is None:
             raise RuntimeError("no IK solution for the observation pose; check camera.observation_height "
                                "and camera.extrinsic in " + scenario.source)

@@ -41,6 +41,8 @@ from picking.station import BIN_WALL_HEIGHT, READY_Q, make_control_plant, solve_
 WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
 HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
 DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
+IK_LIMIT_MARGIN = 0.05  # rad kept from every joint limit, so differential IK has room to move
+MAX_JOINT_STEP = 0.6  # rad: a larger jump between neighbouring waypoints is not a continuous path
 
 
 @dataclasses.dataclass
@@ -233,21 +235,31 @@ class Validator:
             X = interpolate(p.pre, p.target, s)
             if self._points_hit(_transform(X, body), heightmap).any():
                 return "descent: hand or camera would hit the bin or an object"
-        # The arm: IK for every waypoint, then a collision query of the whole robot against the cell.
-        path = []
-        q = self._q_seed
-        names = ("pre-pose", "target", "end", "retreat")
-        openings = (p.width, p.width, 0.0, 0.0)
-        for name, X, opening in zip(names, p.waypoints(), openings):
-            q = solve_arm_ik(self.control_plant, TCP_FRAME, X, q)
-            if q is None:
-                return f"{name}: out of reach (no IK within the joint limits)"
-            if name != "target" and self._in_collision(q, opening):
+        # The arm: IK for the target first (the hardest pose), then outwards from it along the path, each
+        # seeded by its neighbour so the joint path is continuous for differential IK to follow.
+        target = solve_arm_ik(self.control_plant, TCP_FRAME, p.target, self._q_seed, READY_Q, IK_LIMIT_MARGIN)
+        if target is None:
+            return "target: out of reach (no IK within the joint limits)"
+        path = {"target": target}
+        q = target
+        for s in np.linspace(1, 0, DESCENT_SAMPLES + 1)[1:]:  # back up the descent to the pre-pose
+            q_next = solve_arm_ik(self.control_plant, TCP_FRAME, interpolate(p.pre, p.target, s), q,
+                                  limit_margin=IK_LIMIT_MARGIN)
+            if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
+                return "descent: no continuous joint path within the limits"
+            q = q_next
+        path["pre"] = q
+        q = target
+        for name, X in (("end", p.end), ("retreat", p.retreat)):
+            q_next = solve_arm_ik(self.control_plant, TCP_FRAME, X, q, limit_margin=IK_LIMIT_MARGIN)
+            if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
+                return f"{name}: no continuous joint path within the limits"
+            path[name] = q = q_next
+        openings = {"pre": p.width, "target": p.width, "end": 0.0, "retreat": 0.0}
+        for name in ("pre", "target", "end", "retreat"):
+            if self._in_collision(path[name], openings[name]):
                 return f"{name}: the robot would collide with the cell"
-            path.append(q)
-        if self._in_collision(path[1], p.width):
-            return "target: the robot would collide with the cell"
-        return path
+        return [path["pre"], path["target"], path["end"], path["retreat"]]
 
 
 def _transform(X: RigidTransform, pts: np.ndarray) -> np.ndarray:

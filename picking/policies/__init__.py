@@ -1,1 +1,42 @@
-"""Policies that choose a primitive, a pixel and its parameters from a heightmap."""
+"""Policies that choose a primitive, a pixel and its parameters from a heightmap.
+
+Every policy has ``name``, ``reset(seed)`` and ``act(observation, step=0, grasp_only=False) -> Action``;
+learned ones also leave their last Q-maps in ``last_q_maps`` ({Primitive: (60, 80) array}) for viewers.
+:func:`make_policy` turns a command-line name or a policy file into one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+from picking.perception import Observation
+from picking.primitives import Action
+
+BUILTIN = ("heuristic", "random")
+DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "models" / "policies" / "default.pt"
+
+
+class Policy(Protocol):
+    name: str
+
+    def reset(self, seed: int) -> None: ...
+
+    def act(self, observation: Observation, step: int = 0, grasp_only: bool = False) -> Action: ...
+
+
+def make_policy(spec: str | Path, env, seed: int = 0) -> Policy:
+    """``heuristic``, ``random``, or a policy file written by ``picking-cli train`` (hybrid SAC or the
+    Berscheid baseline, told apart by the format marker inside)."""
+    from picking.heuristic import HeuristicPolicy, RandomPolicy
+
+    if str(spec) == "heuristic":
+        return HeuristicPolicy(env.validator, seed=seed)
+    if str(spec) == "random":
+        return RandomPolicy(seed=seed)
+    path = Path(spec)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such policy file (or use one of: {', '.join(BUILTIN)})")
+    from picking.policies.loading import load_any_policy
+
+    return load_any_policy(path, env, seed=seed)

@@ -62,6 +62,15 @@ class Decision(NamedTuple):
     q_maps: dict[Primitive, np.ndarray]  # (H, W) greedy Q map per primitive, infeasible pixels = -inf
 
 
+def _adam(params, lr: float) -> torch.optim.Adam:
+    """Adam, fused where this torch build supports it for the device (~3.5x faster step on CPU)."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr)
+
+
 class HybridSAC:
     """Networks, optimizers and update rule of the hybrid (discrete pixel + continuous parameters) SAC."""
 
@@ -78,7 +87,7 @@ class HybridSAC:
         self.target_networks = None
         if cfg.use_target_network:
             self.target_networks = copy.deepcopy(self.networks).requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.networks.parameters(), lr=cfg.lr)
+        self.optimizer = _adam(self.networks.parameters(), cfg.lr)
         self.log_alpha = torch.full(
             (cfg.horizon, len(PRIMITIVES)), math.log(cfg.alpha_init), dtype=torch.float32, requires_grad=True
         )

@@ -1,0 +1,398 @@
+"""Evaluation over seeded episodes with the paper's four metrics (Feldman et al., ICRA 2022, Evaluation).
+
+Metrics (pure functions of per-episode :class:`EpisodeRecord` s, all in percent):
+
+* **clearance**: objects removed from the source bin over all episodes, pooled:
+  ``100 * sum(cleared) / sum(objects)``.
+* **completion**: episodes that empty the bin without 10 consecutive failed actions:
+  ``100 * mean(completed)``. The env stops an episode at the 10th failure in a row (or at its action
+  cap), so a record that ends that way is not complete even if later actions would have cleared the bin;
+  :func:`record_from_steps` applies the same rule to a hand-written log.
+* **grasp success**: mean over episodes of ``100 * successful_grasps / grasps``. An episode without any
+  grasp attempt counts as 0 % (it did not grasp anything), so a policy cannot raise this metric by not
+  grasping.
+* **action efficiency**: mean over *completed* episodes of ``100 * objects / actions`` (paper: "# objects
+  in scenario / # actions before completion"; only completed scenes contribute). 0 when no episode
+  completed.
+
+:func:`evaluate` runs the episodes (seeds ``seed + i``) in worker processes ("spawn" context); each worker
+builds its environment and policy once and runs many episodes. The env and the policy are reset with the
+episode's seed, so results do not depend on how episodes are spread over workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+import sys
+import time
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+CONSECUTIVE_FAILURES = "consecutive_failures"
+ACTION_CAP = "action_cap"
+METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
+METRIC_LABELS = {"clearance": "Clearance", "completion": "Completion", "grasp_success": "Grasp success",
+                 "action_efficiency": "Action efficiency"}
+
+
+@dataclasses.dataclass
+class EpisodeRecord:
+    """What one episode did. ``truncated_reason`` is None for an episode that ended by emptying the bin,
+    else ``"consecutive_failures"`` or ``"action_cap"``."""
+
+    seed: int
+    objects: int  # objects in the source bin at the start
+    cleared: int  # objects no longer in the source bin at the end
+    actions: int
+    grasps: int
+    successful_grasps: int
+    shifts: int
+    completed: bool  # the bin was emptied (before 10 failures in a row and the action cap)
+    truncated_reason: str | None = None
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "EpisodeRecord":
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+
+# ---------------------------------------------------------------------- metrics
+def is_completed(record: EpisodeRecord) -> bool:
+    """Completed: flagged so, bin empty, and not cut off by the failure rule or the action cap."""
+    return bool(record.completed) and record.truncated_reason is None and record.cleared >= record.objects
+
+
+def clearance(records: Sequence[EpisodeRecord]) -> float:
+    total = sum(r.objects for r in records)
+    return 100.0 * sum(min(r.cleared, r.objects) for r in records) / total if total else 0.0
+
+
+def completion(records: Sequence[EpisodeRecord]) -> float:
+    return 100.0 * float(np.mean([is_completed(r) for r in records])) if records else 0.0
+
+
+def grasp_success(records: Sequence[EpisodeRecord]) -> float:
+    """Mean per-episode grasp success; episodes with no grasp attempt count as 0 %."""
+    if not records:
+        return 0.0
+    return 100.0 * float(np.mean([r.successful_grasps / r.grasps if r.grasps else 0.0 for r in records]))
+
+
+def action_efficiency(records: Sequence[EpisodeRecord]) -> float:
+    """Mean over completed episodes of objects / actions; 0 when no episode completed."""
+    done = [r for r in records if is_completed(r) and r.actions > 0]
+    return 100.0 * float(np.mean([r.objects / r.actions for r in done])) if done else 0.0
+
+
+def metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """The four paper metrics (percent) plus a few counts."""
+    records = list(records)
+    out = {
+        "clearance": clearance(records),
+        "completion": completion(records),
+        "grasp_success": grasp_success(records),
+        "action_efficiency": action_efficiency(records),
+        "episodes": len(records),
+        "completed_episodes": sum(is_completed(r) for r in records),
+        "objects": sum(r.objects for r in records),
+        "cleared": sum(min(r.cleared, r.objects) for r in records),
+        "actions": sum(r.actions for r in records),
+        "grasps": sum(r.grasps for r in records),
+        "successful_grasps": sum(r.successful_grasps for r in records),
+        "shifts": sum(r.shifts for r in records),
+        "mean_wall_s": float(np.mean([r.wall_s for r in records])) if records else 0.0,
+    }
+    return out
+
+
+def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
+                      max_consecutive_failures: int = 10, action_cap: int | None = None,
+                      wall_s: float = 0.0) -> EpisodeRecord:
+    """An episode record from a per-action log, applying the env's stopping rules.
+
+    Each step is a dict with ``primitive`` ("grasp"/"shift" or a Primitive), ``success`` (the grasp held an
+    object) and optionally ``effective`` (the shift moved something), ``failed`` (overrides the rule
+    "failed = not (success or effective)") and ``objects_left`` (else each successful grasp clears one
+    object). The log is cut at the step where the bin is empty, at the ``max_consecutive_failures``-th
+    failure in a row, or at ``action_cap`` actions (default: no cap), like :class:`~picking.env.PickingEnv`.
+    """
+    left = int(objects)
+    actions = grasps = successes = shifts = run = 0
+    reason: str | None = None
+    for step in steps:
+        if left == 0:
+            break
+        prim = step.get("primitive", "grasp")
+        name = prim.lower() if isinstance(prim, str) else getattr(prim, "name", str(prim)).lower()
+        success = bool(step.get("success", False))
+        effective = bool(step.get("effective", False))
+        failed = bool(step["failed"]) if "failed" in step else not (success or effective)
+        actions += 1
+        grasps += name == "grasp"
+        shifts += name == "shift"
+        successes += int(success)
+        left = int(step["objects_left"]) if "objects_left" in step else max(left - int(success), 0)
+        run = run + 1 if failed else 0
+        if left == 0:
+            break
+        if run >= max_consecutive_failures:
+            reason = CONSECUTIVE_FAILURES
+            break
+        if action_cap is not None and actions >= action_cap:
+            reason = ACTION_CAP
+            break
+    return EpisodeRecord(seed=int(seed), objects=int(objects), cleared=int(objects) - left, actions=actions,
+                         grasps=grasps, successful_grasps=successes, shifts=shifts,
+                         completed=left == 0 and reason is None, truncated_reason=reason, wall_s=float(wall_s))
+
+
+# ---------------------------------------------------------------------- running episodes
+def run_episode(env, policy, seed: int, grasp_only: bool = False) -> EpisodeRecord:
+    """One episode of ``policy`` in ``env`` from ``env.reset(seed)`` (the policy is reset with the seed too)."""
+    start = time.perf_counter()
+    obs, info = env.reset(seed)
+    policy.reset(seed)
+    objects = int(info["objects"])
+    left = int(info["objects_left"])
+    steps = []
+    terminated = truncated = left == 0
+    reason = None
+    step = 0
+    while not (terminated or truncated):
+        action = policy.act(obs, step=step, grasp_only=grasp_only)
+        obs, _, terminated, truncated, info = env.step(action)
+        steps.append({"primitive": info["primitive"], "success": info["success"],
+                      "effective": info["effective"], "failed": info["failed"],
+                      "objects_left": info["objects_left"]})
+        left = int(info["objects_left"])
+        step += 1
+        if truncated:
+            max_failures = env.scenario.episode.max_consecutive_failures
+            reason = CONSECUTIVE_FAILURES if info["consecutive_failures"] >= max_failures else ACTION_CAP
+    wall = time.perf_counter() - start
+    grasps = sum(s["primitive"] == "grasp" for s in steps)
+    return EpisodeRecord(seed=int(seed), objects=objects, cleared=objects - left, actions=len(steps),
+                         grasps=grasps, successful_grasps=sum(bool(s["success"]) for s in steps),
+                         shifts=sum(s["primitive"] == "shift" for s in steps),
+                         completed=left == 0 and reason is None, truncated_reason=reason, wall_s=wall)
+
+
+# Per-process state of a worker (spawn context: each worker imports this module afresh).
+_WORKER: dict[str, Any] = {}
+
+
+def _limit_threads(threads: int) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    if "torch" in sys.modules:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+def _worker_init(scene: str, policy_spec: str, seed: int, threads: int) -> None:
+    from picking.env import PickingEnv
+    from picking.policies import make_policy
+
+    env = PickingEnv(scene, mode="train")
+    _WORKER["env"] = env
+    _WORKER["policy"] = make_policy(policy_spec, env, seed=seed)
+    _limit_threads(threads)
+
+
+def _worker_run(task: tuple[int, bool]) -> dict[str, Any]:
+    seed, grasp_only = task
+    return run_episode(_WORKER["env"], _WORKER["policy"], seed, grasp_only).to_dict()
+
+
+def _scene_name(scene: str) -> str:
+    from picking.scenario import load_scenario
+
+    return load_scenario(scene).name
+
+
+def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, grasp_only: bool = False,
+             workers: int = 1, progress: bool = True) -> dict[str, Any]:
+    """Runs ``episodes`` episodes (seeds ``seed .. seed+episodes-1``) and returns the metrics.
+
+    Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
+    ``seed``, ``grasp_only``, ``workers``, ``wall_s``, ``summary`` (counts, see :func:`metrics`) and
+    ``records`` (per-episode dicts, ordered by seed). ``workers > 1`` runs that many "spawn" processes,
+    each building its own env and policy once; ``workers=1`` runs in this process.
+    """
+    from tqdm import tqdm
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    workers = max(1, min(int(workers), episodes))
+    scene, policy_spec = str(scene), str(policy_spec)
+    tasks = [(seed + i, bool(grasp_only)) for i in range(episodes)]
+    records: list[EpisodeRecord] = []
+    start = time.perf_counter()
+    bar = tqdm(total=episodes, desc="eval", unit="ep", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+
+    def collect(record: EpisodeRecord) -> None:
+        records.append(record)
+        bar.update(1)
+        bar.set_postfix(clearance=f"{clearance(records):.0f}%", grasp=f"{grasp_success(records):.0f}%",
+                        completion=f"{completion(records):.0f}%")
+
+    try:
+        if workers == 1:
+            from picking.env import PickingEnv
+            from picking.policies import make_policy
+
+            env = PickingEnv(scene, mode="train")
+            policy = make_policy(policy_spec, env, seed=seed)
+            for s, g in tasks:
+                collect(run_episode(env, policy, s, g))
+        else:
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(workers, initializer=_worker_init, initargs=(scene, policy_spec, seed, threads)) as pool:
+                for data in pool.imap_unordered(_worker_run, tasks, chunksize=1):
+                    collect(EpisodeRecord.from_dict(data))
+    finally:
+        bar.close()
+    records.sort(key=lambda r: r.seed)
+    summary = metrics(records)
+    return {
+        **{k: summary[k] for k in METRICS},
+        "episodes": len(records),
+        "scene": scene,
+        "scene_name": _scene_name(scene),
+        "policy": policy_spec,
+        "seed": int(seed),
+        "grasp_only": bool(grasp_only),
+        "workers": workers,
+        "wall_s": time.perf_counter() - start,
+        "summary": summary,
+        "records": [r.to_dict() for r in records],
+    }
+
+
+# ---------------------------------------------------------------------- output
+def format_table(result: dict[str, Any]) -> str:
+    """A plain-text table of the metrics and the episodes."""
+    lines = [f"policy {result['policy']}  scene {result['scene']}  episodes {result['episodes']}  "
+             f"seed {result['seed']}{'  grasp-only' if result.get('grasp_only') else ''}", ""]
+    width = max(len(v) for v in METRIC_LABELS.values())
+    for key in METRICS:
+        lines.append(f"  {METRIC_LABELS[key]:<{width}}  {result[key]:6.1f} %")
+    lines.append("")
+    header = f"  {'seed':>6} {'objects':>7} {'cleared':>7} {'actions':>7} {'grasps':>6} {'success':>7} " \
+             f"{'shifts':>6} {'done':>5} {'wall_s':>7}  end"
+    lines.append(header)
+    for r in result["records"]:
+        end = r["truncated_reason"] or "bin empty"
+        lines.append(f"  {r['seed']:>6} {r['objects']:>7} {r['cleared']:>7} {r['actions']:>7} {r['grasps']:>6} "
+                     f"{r['successful_grasps']:>7} {r['shifts']:>6} {'yes' if r['completed'] else 'no':>5} "
+                     f"{r['wall_s']:>7.1f}  {end}")
+    lines.append("")
+    lines.append(f"  wall {result['wall_s']:.1f} s with {result['workers']} worker(s), "
+                 f"{result['summary']['mean_wall_s']:.1f} s per episode")
+    return "\n".join(lines)
+
+
+def _atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    path = os.fspath(path)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _markdown(result: dict[str, Any]) -> str:
+    s = result["summary"]
+    lines = [
+        f"# Evaluation: {result['policy']} on {result['scene']}",
+        "",
+        f"{result['episodes']} episodes, seeds {result['seed']}..{result['seed'] + result['episodes'] - 1}"
+        f"{', grasp only' if result.get('grasp_only') else ''}; {s['completed_episodes']} completed, "
+        f"{s['cleared']}/{s['objects']} objects cleared, {s['actions']} actions "
+        f"({s['grasps']} grasps, {s['successful_grasps']} successful, {s['shifts']} shifts).",
+        "",
+        "| Method | Clearance | Completion | Grasp Succ. | Action Eff. |",
+        "|---|---|---|---|---|",
+        f"| {result['policy']} | {result['clearance']:.1f} | {result['completion']:.1f} | "
+        f"{result['grasp_success']:.1f} | {result['action_efficiency']:.1f} |",
+        "",
+        "Metrics in %. Grasp success counts an episode without a grasp attempt as 0 %; action efficiency "
+        "averages objects/actions over completed episodes only (0 when none completed).",
+        "",
+        "![metrics](metrics.png)",
+        "",
+        "![episodes](episodes.png)",
+        "",
+        "| seed | objects | cleared | actions | grasps | successful | shifts | completed | end | wall s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in result["records"]:
+        lines.append(f"| {r['seed']} | {r['objects']} | {r['cleared']} | {r['actions']} | {r['grasps']} | "
+                     f"{r['successful_grasps']} | {r['shifts']} | {'yes' if r['completed'] else 'no'} | "
+                     f"{r['truncated_reason'] or 'bin empty'} | {r['wall_s']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def _png(fig) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    return buf.getvalue()
+
+
+def write_report(result: dict[str, Any], directory: str | os.PathLike) -> list[str]:
+    """Writes report.md, metrics.png (bar chart of the four metrics), episodes.png (actions and cleared
+    objects per episode) and result.json into ``directory``; returns the paths written."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = os.fspath(directory)
+    os.makedirs(out, exist_ok=True)
+    written = []
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    values = [result[k] for k in METRICS]
+    bars = ax.bar([METRIC_LABELS[k] for k in METRICS], values, color=["#4c72b0", "#55a868", "#c44e52", "#8172b2"])
+    for b, v in zip(bars, values):
+        ax.text(b.get_x() + b.get_width() / 2, v + 1, f"{v:.1f}", ha="center", va="bottom", fontsize=9)
+    ax.set_ylim(0, 110)
+    ax.set_ylabel("%")
+    ax.set_title(f"{result['policy']} on {result['scene_name']} ({result['episodes']} episodes)")
+    _atomic_write_bytes(os.path.join(out, "metrics.png"), _png(fig))
+    plt.close(fig)
+    written.append(os.path.join(out, "metrics.png"))
+
+    recs = result["records"]
+    seeds = [r["seed"] for r in recs]
+    x = np.arange(len(recs))
+    fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(recs) + 2), 3.5))
+    ax.bar(x - 0.2, [r["actions"] for r in recs], 0.4, label="actions")
+    ax.bar(x + 0.2, [r["cleared"] for r in recs], 0.4, label="cleared")
+    ax.plot(x, [r["objects"] for r in recs], "k_", markersize=12, label="objects")
+    ax.set_xticks(x, [str(s) for s in seeds], rotation=90 if len(recs) > 20 else 0, fontsize=8)
+    ax.set_xlabel("episode seed")
+    ax.legend(fontsize=8)
+    ax.set_title("per episode")
+    _atomic_write_bytes(os.path.join(out, "episodes.png"), _png(fig))
+    plt.close(fig)
+    written.append(os.path.join(out, "episodes.png"))
+
+    _atomic_write_bytes(os.path.join(out, "report.md"), _markdown(result).encode())
+    written.append(os.path.join(out, "report.md"))
+    _atomic_write_bytes(os.path.join(out, "result.json"), (json.dumps(result, indent=2) + "\n").encode())
+    written.append(os.path.join(out, "result.json"))
+    return written

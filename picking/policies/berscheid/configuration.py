@@ -1,0 +1,198 @@
+"""Hyperparameters and the discrete action space of the Berscheid et al. (IROS 2019) baseline.
+
+Berscheid, Rühr, Kröger, "Robot Learning of Shifting Objects for Grasping in Cluttered Environments"
+(IROS 2019) and "Improving Data Efficiency of Self-supervised Learning for Robotic Grasping" (ICRA 2019):
+planar (top-down) grasps and shifts on a discrete action space, each scored per pixel by a fully
+convolutional network.
+
+Discrete actions and how they map onto this project's primitives (:mod:`picking.action_space`):
+
+* grasp class ``k = yaw_index * len(grasp_widths) + width_index``: yaw ``-pi/2 + yaw_index * pi / yaw_bins``
+  (16 bins over [-90, 90) deg), opening ``grasp_widths[width_index]``, pitch 0 (top-down);
+* shift class ``k`` (direction index): push direction ``-pi + k * 2 pi / shift_directions``, roll = pitch = 0,
+  yaw = the direction (wrapped into [-pi/2, pi/2) with the hand's half-turn symmetry; the hand's broad side
+  faces the push), distance ``shift_distance`` (3 cm), fingers closed.
+
+:class:`DiscreteActions` holds the normalized parameter table of every class and maps parameters back to
+the nearest class (roll and pitch of foreign actions are ignored).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from picking import action_space as A
+from picking.action_space import Primitive
+
+
+def bf16_supported() -> bool:
+    """True when this CPU runs bf16 matmuls/convs natively (AMX or AVX512-BF16), so autocast pays off."""
+    import torch
+
+    try:
+        if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported():
+            return bool(torch.backends.mkldnn.is_available())
+    except AttributeError:
+        return False
+    return False
+
+
+@dataclasses.dataclass
+class BerscheidConfig:
+    # --- discrete action space (Berscheid et al.: 16 rotations x 3 gripper widths; shifts in directions) ---
+    yaw_bins: int = 16  # grasp yaw classes over [-90, 90) deg
+    grasp_widths: tuple[float, ...] = (0.04, 0.06, 0.08)  # m, finger opening classes
+    shift_directions: int = 8  # push directions over [-180, 180) deg
+    shift_distance: float = 0.03  # m, fixed push length
+    # --- decision rule ---
+    grasp_threshold: float = 0.5  # shift when the best feasible grasp probability is below this
+    shift_window: int = 6  # cells: shift reward = change of max grasp prob. within +-window of the shift pixel
+    shift_reward_feasible_only: bool = True  # ours: that max only over batch-feasible grasps (walls matter here)
+    exact_checks: int = 4  # candidates per decision given to the exact (IK + collision) check
+    candidate_chunk: int = 512  # candidates per batch feasibility call while searching in score order
+    max_candidates: int = 8192  # stop searching for a feasible candidate after this many
+    # --- exploration (training only) ---
+    epsilon_start: float = 1.0  # probability of a uniformly random feasible action at env step 0
+    epsilon_end: float = 0.1  # reached after epsilon_decay_steps and kept
+    epsilon_decay_steps: int = 2000  # env steps of the linear decay
+    explore_top_k: int = 5  # otherwise sample among the k best feasible actions (their "Top-5"; 1: greedy)
+    explore_shift_probability: float = 0.1  # an exploratory step shifts with this probability (else the rule)
+    explore_on_mask: bool = True  # ours: random actions at pixels of the change-detection mask when it has any
+    # --- networks ---
+    channels: tuple[int, ...] = (16, 32, 64)  # U-Net widths at 1, 1/2 and 1/4 resolution
+    use_color: bool = True  # RGB + height input; False: height only (Berscheid used depth only)
+    rgb_mean: float = 0.5
+    rgb_std: float = 0.25
+    height_offset: float = 0.0  # m
+    height_scale: float = 0.05  # m
+    # --- optimisation ---
+    lr: float = 3e-4  # Adam, both networks
+    weight_decay: float = 1e-5  # L2 on the weights (Adam weight_decay)
+    batch_size: int = 16
+    min_grasps: int = 16  # grasp transitions before update() starts
+    min_shifts: int = 8  # shift transitions before the shift network trains
+    balanced_sampling: bool = True  # half successes / half failures (shift: reward > 0 vs <= 0)
+    flip_augmentation: bool = True  # random mirror / half-turn of the scene with the classes remapped
+    replay_capacity: int = 10000  # transitions (~24 KB each)
+    # --- numerics ---
+    use_bf16: bool | None = None  # bf16 autocast; None: only if the CPU supports it natively
+    channels_last: bool = True
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        self.grasp_widths = tuple(float(w) for w in self.grasp_widths)
+        self.channels = tuple(int(c) for c in self.channels)
+        low, high = A.GRASP_PARAMETERS[2].low, A.GRASP_PARAMETERS[2].high
+        if not self.grasp_widths or any(not low - 1e-9 <= w <= high + 1e-9 for w in self.grasp_widths):
+            raise ValueError(f"grasp_widths must lie in [{low}, {high}] m, got {self.grasp_widths}")
+        dlow, dhigh = A.SHIFT_PARAMETERS[3].low, A.SHIFT_PARAMETERS[3].high
+        if not dlow - 1e-9 <= self.shift_distance <= dhigh + 1e-9:
+            raise ValueError(f"shift_distance must lie in [{dlow}, {dhigh}] m, got {self.shift_distance}")
+        if self.yaw_bins < 1 or self.shift_directions < 1:
+            raise ValueError("yaw_bins and shift_directions must be >= 1")
+        if len(self.channels) != 3:
+            raise ValueError(f"channels needs 3 widths, got {self.channels}")
+
+    @property
+    def grasp_classes(self) -> int:
+        return self.yaw_bins * len(self.grasp_widths)
+
+    @property
+    def shift_classes(self) -> int:
+        return self.shift_directions
+
+    def classes(self, primitive: Primitive) -> int:
+        return self.grasp_classes if Primitive(primitive) == Primitive.GRASP else self.shift_classes
+
+    def epsilon(self, env_step: int) -> float:
+        if self.epsilon_decay_steps <= 0:
+            return self.epsilon_end
+        frac = min(max(env_step, 0) / self.epsilon_decay_steps, 1.0)
+        return self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
+
+    def resolved_bf16(self) -> bool:
+        return bf16_supported() if self.use_bf16 is None else bool(self.use_bf16)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values only (tuples as lists), so it loads with ``torch.load(weights_only=True)``."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "BerscheidConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown BerscheidConfig fields: {sorted(unknown)}")
+        return cls(**dict(data))
+
+
+class DiscreteActions:
+    """Normalized parameters of every discrete class, and the way back from parameters to a class."""
+
+    def __init__(self, config: BerscheidConfig):
+        self.config = config
+        self.yaws = -math.pi / 2 + np.arange(config.yaw_bins) * math.pi / config.yaw_bins
+        self.widths = np.asarray(config.grasp_widths, dtype=np.float64)
+        self.directions = -math.pi + np.arange(config.shift_directions) * 2 * math.pi / config.shift_directions
+        grasp = []
+        for yaw in self.yaws:
+            for width in self.widths:
+                grasp.append(A.normalize(Primitive.GRASP, [0.0, yaw, width]))
+        shift = []
+        for direction in self.directions:
+            yaw, roll, pitch = A.wrap_yaw(direction)
+            shift.append(A.normalize(Primitive.SHIFT, [roll, pitch, yaw, config.shift_distance, direction]))
+        self.params = {Primitive.GRASP: np.array(grasp), Primitive.SHIFT: np.array(shift)}
+
+    # ----- class -> physical values / normalized parameters
+    def grasp_values(self, k: int) -> tuple[float, float]:
+        """(yaw rad, width m) of grasp class k."""
+        n = len(self.widths)
+        return float(self.yaws[k // n]), float(self.widths[k % n])
+
+    def shift_direction(self, k: int) -> float:
+        return float(self.directions[k])
+
+    def to_params(self, primitive: Primitive, k: int) -> np.ndarray:
+        return self.params[Primitive(primitive)][int(k)].copy()
+
+    # ----- normalized parameters -> nearest class
+    def grasp_class(self, yaw: float, width: float) -> int:
+        yaw, _, _ = A.wrap_yaw(float(yaw))
+        step = math.pi / self.config.yaw_bins
+        yaw_index = int(round((yaw + math.pi / 2) / step)) % self.config.yaw_bins  # +90 deg wraps onto -90
+        width_index = int(np.argmin(np.abs(self.widths - float(width))))
+        return yaw_index * len(self.widths) + width_index
+
+    def shift_class(self, direction: float) -> int:
+        step = 2 * math.pi / self.config.shift_directions
+        return int(round((A.wrap_angle(float(direction)) + math.pi) / step)) % self.config.shift_directions
+
+    def class_of(self, primitive: Primitive, params: np.ndarray) -> int:
+        """Nearest class of an action's normalized parameters (roll and pitch are ignored)."""
+        primitive = Primitive(primitive)
+        values = A.denormalize(primitive, np.asarray(params, dtype=np.float64)[: A.ACTION_DIMS[primitive]])
+        if primitive == Primitive.GRASP:
+            return self.grasp_class(values[1], values[2])
+        return self.shift_class(values[4])
+
+    # ----- symmetries of the scene (for augmentation)
+    def transform_classes(self, primitive: Primitive, flip_rows: bool, flip_cols: bool) -> np.ndarray:
+        """Class permutation when the scene is mirrored along rows (x -> -x) and/or columns (y -> -y).
+
+        A mirror maps an angle theta (direction (cos, sin) in (x, y)) onto the angle of (sx cos, sy sin);
+        both flips together are a half turn, under which the symmetric hand's yaw class is unchanged.
+        """
+        sx, sy = (-1.0 if flip_rows else 1.0), (-1.0 if flip_cols else 1.0)
+        mirror = lambda a: math.atan2(sy * math.sin(a), sx * math.cos(a))
+        primitive = Primitive(primitive)
+        if primitive == Primitive.GRASP:
+            out = [self.grasp_class(mirror(self.grasp_values(k)[0]), self.grasp_values(k)[1])
+                   for k in range(self.config.grasp_classes)]
+        else:
+            out = [self.shift_class(mirror(d)) for d in self.directions]
+        return np.asarray(out, dtype=np.int64)

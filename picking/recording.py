@@ -1,0 +1,662 @@
+"""Rerun recordings of bin sessions: the cell in 3D as it moves, and every decision the policy takes.
+
+:class:`SessionRecorder` wraps one ``rr.RecordingStream`` (so several can coexist in one process) that
+writes an ``.rrd`` file (to a temporary name, renamed into place by :meth:`SessionRecorder.close`, so a
+reader never sees half a file) and/or streams to a viewer (``spawn`` or ``connect``).
+
+Entity tree::
+
+    world                         right-handed, z up (the station's world = robot base frame)
+      robot/<body>                arm, hand, fingers and the D415: a Transform3D per body, its shapes below
+      cell/<body>                 table, source_bin, place_bin (static)
+      objects/<model>             the session's objects (moving)
+      camera                      X_WC + Pinhole at each capture; camera/rgb, camera/depth images
+      points                      the capture's point cloud (world frame, subsampled)
+      decision/target             chosen TCP pose: Transform3D + axes (+ fingers at the planned opening)
+      decision/plan               pre -> target -> end -> retreat as a line strip
+      decision/rejected           candidates rejected before the choice, labelled with the reason
+    heightmap/rgb|height|mask     the policy's input; heightmap/rgb/{chosen,plan,rejected} overlays
+    q/grasp, q/shift              Q-maps (or, for policies without them, batch-feasibility maps)
+      q/<prim>/chosen, best       chosen pixel (on the chosen primitive), argmax of each map
+    log/actions                   TextLog: one line per decision, rejection and outcome
+    metrics/successes, clearance, objects_left, q_chosen   per decision
+    metrics/hand_width            per control tick
+
+Timelines: ``sim_time`` (simulated seconds) carries everything; ``decision`` (the action index) carries
+the per-decision data and a snapshot of the cell at the capture, so scrubbing ``decision`` shows what the
+policy saw. Motion between captures (every 10 ms control tick) is on ``sim_time`` only.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterable
+
+import cv2
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from picking import action_space as A
+from picking.action_space import Primitive
+
+POINTS_MAX = 20_000
+GREY = (150, 150, 150, 255)
+AXES_LENGTH = 0.08
+MASK_CLASSES = [(0, "background", (30, 30, 30)), (1, "object", (255, 200, 0))]
+REJECTED_BATCH_MAX = 500  # batch checks larger than this (whole maps) are summarized, not drawn
+
+
+def rerun_executable() -> str:
+    """The ``rerun`` binary that ships with the installed rerun-sdk (the viewer and the rrd tools)."""
+    try:
+        import rerun_cli
+
+        binary = Path(rerun_cli.__file__).parent / "rerun"
+        if binary.is_file():
+            return str(binary)
+    except ImportError:
+        pass
+    beside = Path(sys.executable).parent / "rerun"
+    if beside.is_file():
+        return str(beside)
+    found = shutil.which("rerun")
+    if found:
+        return found
+    raise FileNotFoundError("no rerun executable: install rerun-sdk (pip install rerun-sdk)")
+
+
+def verify_recording(path: str | Path, timeout: float = 120.0) -> tuple[bool, str]:
+    """(ok, message) from ``rerun rrd verify``; checks the file exists and starts like an rrd first."""
+    path = Path(path)
+    if not path.is_file():
+        return False, f"{path}: no such file"
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic[:3] != b"RRF":
+        return False, f"{path}: not a rerun recording (no RRF header)"
+    result = subprocess.run([rerun_executable(), "rrd", "verify", str(path)], capture_output=True, text=True,
+                            timeout=timeout)
+    text = (result.stdout + result.stderr).strip()
+    return result.returncode == 0, text
+
+
+def entity_paths(path: str | Path, timeout: float = 120.0) -> list[str]:
+    """Entity paths in an rrd file, from ``rerun rrd stats`` ("Num chunks per entity")."""
+    result = subprocess.run([rerun_executable(), "rrd", "stats", str(path)], capture_output=True, text=True,
+                            timeout=timeout)
+    if result.returncode != 0:
+        raise RuntimeError(f"rerun rrd stats {path} failed: {result.stderr.strip()[-2000:]}")
+    paths, inside = [], False
+    for line in result.stdout.splitlines():
+        if line.startswith("Num chunks per entity"):
+            inside = True
+            continue
+        if inside:
+            if line.startswith("---"):
+                continue
+            if not line.strip():
+                break
+            m = re.match(r"^(/\S*): \d+", line.strip())
+            if m:
+                paths.append(m.group(1))
+            else:
+                break
+    return paths
+
+
+# --------------------------------------------------------------------------- small converters
+def _quat_xyzw(R) -> list[float]:
+    q = R.ToQuaternion()
+    return [q.x(), q.y(), q.z(), q.w()]
+
+
+def _transform(X, scale: float | None = None) -> rr.Transform3D:
+    return rr.Transform3D(translation=X.translation(), quaternion=_quat_xyzw(X.rotation()), scale=scale)
+
+
+def _sanitize(name: str) -> str:
+    name = name.split("::")[-1]
+    return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "geometry"
+
+
+def _rgba(props) -> tuple[int, int, int, int]:
+    if props is None or not props.HasProperty("phong", "diffuse"):
+        return GREY
+    c = props.GetProperty("phong", "diffuse")
+    return tuple(int(round(255 * np.clip(v, 0.0, 1.0))) for v in (c.r(), c.g(), c.b(), c.a()))
+
+
+def shape_archetype(shape, color) -> Any | None:
+    """A rerun archetype for a Drake shape in its own frame (None for unsupported shapes)."""
+    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
+
+    if isinstance(shape, Box):
+        return rr.Boxes3D(half_sizes=[[shape.width() / 2, shape.depth() / 2, shape.height() / 2]],
+                          colors=[color], fill_mode="solid")
+    if isinstance(shape, Cylinder):
+        return rr.Cylinders3D(lengths=[shape.length()], radii=[shape.radius()], colors=[color],
+                              fill_mode="solid")
+    if isinstance(shape, Capsule):
+        # rerun's capsule runs from the origin along +z; Drake's is centred.
+        return rr.Capsules3D(lengths=[shape.length()], radii=[shape.radius()],
+                             translations=[[0.0, 0.0, -shape.length() / 2]], colors=[color], fill_mode="solid")
+    if isinstance(shape, Sphere):
+        return rr.Ellipsoids3D(half_sizes=[[shape.radius()] * 3], colors=[color], fill_mode="solid")
+    if isinstance(shape, Ellipsoid):
+        return rr.Ellipsoids3D(half_sizes=[[shape.a(), shape.b(), shape.c()]], colors=[color], fill_mode="solid")
+    return None
+
+
+def colorize(values: np.ndarray, lo: float | None = None, hi: float | None = None,
+             colormap: int = cv2.COLORMAP_VIRIDIS) -> np.ndarray:
+    """(H, W) floats -> (H, W, 3) uint8 RGB; non-finite cells (infeasible) are dark grey."""
+    values = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(values)
+    out = np.full(values.shape + (3,), 40, np.uint8)
+    if finite.any():
+        lo = float(values[finite].min()) if lo is None else lo
+        hi = float(values[finite].max()) if hi is None else hi
+        scaled = np.clip((np.where(finite, values, lo) - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
+        bgr = cv2.applyColorMap((255 * scaled).astype(np.uint8), colormap)
+        out[finite] = bgr[..., ::-1][finite]
+    return out
+
+
+def _pixel_centre(row: float, col: float) -> list[float]:
+    """Image coordinates (x = column, y = row) of a heightmap cell's centre."""
+    return [col + 0.5, row + 0.5]
+
+
+def world_to_pixel(p_W: np.ndarray, X_W_bin) -> list[float]:
+    """Heightmap image coordinates (x = col, y = row, continuous) of a world point."""
+    p = np.asarray(p_W, float) - X_W_bin.translation()
+    return [(p[1] + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION, (p[0] + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION]
+
+
+def _as_numpy(x) -> np.ndarray:
+    if hasattr(x, "detach"):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- rejected candidates
+class CandidateLog:
+    """Context manager that watches a :class:`~picking.validation.Validator` while a policy decides and
+    keeps what it rejected: exact checks with their reason, and small batch checks (the heuristic's
+    candidate lists; whole-map checks of learned policies are only counted)."""
+
+    def __init__(self, validator):
+        self.validator = validator
+        self.rejected: list[dict] = []  # {primitive, row, col, params, reason, stage}
+        self.batch_checked = 0
+        self.batch_rejected = 0
+        self.exact_checked = 0
+
+    def __enter__(self) -> "CandidateLog":
+        v = self.validator
+        original_check, original_batch = v.check, v.batch_feasible
+
+        def check(action, heightmap):
+            result = original_check(action, heightmap)
+            self.exact_checked += 1
+            if not result.feasible:
+                self.rejected.append({"primitive": Primitive(action.primitive), "row": int(action.row),
+                                      "col": int(action.col), "params": np.asarray(action.params, float),
+                                      "reason": result.reason, "stage": "exact"})
+            return result
+
+        def batch_feasible(primitive, params, heightmap, pixels=None):
+            ok = original_batch(primitive, params, heightmap, pixels)
+            self.batch_checked += len(ok)
+            self.batch_rejected += int((~ok).sum())
+            if pixels is not None and len(ok) <= REJECTED_BATCH_MAX:
+                prm = np.asarray(params, float).reshape(len(ok), -1)
+                for k in np.flatnonzero(~ok):
+                    self.rejected.append({
+                        "primitive": Primitive(primitive), "row": int(pixels[k][0]), "col": int(pixels[k][1]),
+                        "params": prm[k], "stage": "batch",
+                        "reason": "batch check: the gripper would hit the bin or an object (pre-pose or target)"})
+            return ok
+
+        v.check, v.batch_feasible = check, batch_feasible
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for name in ("check", "batch_feasible"):
+            self.validator.__dict__.pop(name, None)
+
+
+def feasibility_maps(env, observation, action) -> dict[Primitive, np.ndarray]:
+    """Stand-in maps for policies without Q-maps: batch feasibility (1/0) at every pixel of the chosen
+    action's parameters (chosen primitive) and of the mid-range parameters (the other one)."""
+    maps = {}
+    for prim in (Primitive.GRASP, Primitive.SHIFT):
+        params = (np.asarray(action.params, float) if prim == action.primitive
+                  else np.zeros(A.ACTION_DIMS[prim]))
+        grid = np.repeat(params[None], A.HEIGHTMAP_SHAPE[0] * A.HEIGHTMAP_SHAPE[1], axis=0)
+        maps[prim] = env.validator.batch_feasible(prim, grid, observation.heightmap).reshape(
+            A.HEIGHTMAP_SHAPE).astype(np.float64)
+    return maps
+
+
+# --------------------------------------------------------------------------- blueprint
+def default_blueprint() -> rrb.Blueprint:
+    """3D cell beside a grid of the 2D views; the action log and the session's plots below."""
+    images = rrb.Grid(
+        rrb.Spatial2DView(origin="world/camera", contents=["$origin", "$origin/rgb"], name="Wrist RGB"),
+        rrb.Spatial2DView(origin="world/camera", contents=["$origin", "$origin/depth"], name="Wrist depth"),
+        rrb.Spatial2DView(origin="heightmap/rgb", name="Heightmap RGB (row = bin x, col = bin y)"),
+        rrb.Spatial2DView(origin="heightmap/height", name="Heightmap height (m above table)"),
+        rrb.Spatial2DView(origin="heightmap/mask", name="Object mask"),
+        rrb.Spatial2DView(origin="q/grasp", name="Q grasp"),
+        rrb.Spatial2DView(origin="q/shift", name="Q shift"),
+        grid_columns=2,
+    )
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(origin="metrics", contents=["$origin/clearance"], name="Clearance %"),
+        rrb.TimeSeriesView(origin="metrics", contents=["$origin/successes", "$origin/objects_left"],
+                           name="Successful grasps / objects left"),
+        rrb.TimeSeriesView(origin="metrics", contents=["$origin/q_chosen"], name="Q of the chosen action"),
+        rrb.TimeSeriesView(origin="metrics", contents=["$origin/hand_width"], name="Hand width (m)"),
+    )
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(rrb.Spatial3DView(origin="world", name="Cell"), images, column_shares=[3, 2]),
+            rrb.Horizontal(rrb.TextLogView(origin="log", name="Actions"), plots, column_shares=[3, 2]),
+            row_shares=[3, 1],
+        ),
+        rrb.TimePanel(timeline="sim_time"),
+        rrb.SelectionPanel(state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+# --------------------------------------------------------------------------- the recorder
+class SessionRecorder:
+    """Records bin sessions to an ``.rrd`` file and/or a viewer.
+
+    Use: ``rec = SessionRecorder(path)``; build ``PickingEnv(..., observer=rec.on_tick)``; then
+    ``rec.attach(env.station)``, ``rec.begin_session(env, info)``, per action ``rec.log_decision(...)``
+    before ``env.step`` and ``rec.log_outcome(...)`` after it, and ``rec.close()`` (also a context manager).
+    """
+
+    def __init__(self, path: str | Path | None = None, *, spawn: bool = False, connect: str | None = None,
+                 application_id: str = "picking", recording_name: str | None = None,
+                 points_max: int = POINTS_MAX, spawn_port: int = 9876):
+        if path is None and not spawn and connect is None:
+            raise ValueError("SessionRecorder needs a file path, spawn=True or a connect address")
+        self.path = Path(path) if path is not None else None
+        self.points_max = points_max
+        self.stream = rr.RecordingStream(application_id, recording_id=None)
+        self.stream.set_log_time_enabled(False)  # sim_time and decision are the meaningful timelines
+        if recording_name:
+            self.stream.send_recording_name(recording_name)
+        self._tmp: Path | None = None
+        sinks = []
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{id(self):x}.part")
+            sinks.append(rr.FileSink(str(self._tmp)))
+        if spawn:
+            rr.spawn(port=spawn_port, connect=False, hide_welcome_screen=True)
+            connect = connect or f"rerun+http://127.0.0.1:{spawn_port}/proxy"
+        if connect is not None:
+            sinks.append(rr.GrpcSink(_grpc_url(connect)))
+        self.stream.set_sinks(*sinks, default_blueprint=default_blueprint())
+        self.station = None
+        self._bodies: dict[int, str] = {}  # moving body index -> entity path
+        self._object_paths: dict[int, str] = {}
+        self._object_geometry: dict[int, list] = {}
+        self._shown_objects: set[int] = set()
+        self._motion: dict[str, list] = {}
+        self._width: list[tuple[float, float]] = []
+        self._rng = np.random.default_rng(0)
+        self._objects_at_start = 0
+        self._successes = 0
+        self._closed = False
+
+    # ------------------------------------------------------------------ time
+    def _time(self, decision: int | None = None) -> None:
+        self.stream.reset_time()
+        self.stream.set_time("sim_time", duration=float(self.station.context.get_time()))
+        if decision is not None:
+            self.stream.set_time("decision", sequence=int(decision))
+
+    def log(self, entity: str, *archetypes, static: bool = False) -> None:
+        self.stream.log(entity, *archetypes, static=static)
+
+    # ------------------------------------------------------------------ the cell
+    def attach(self, station) -> None:
+        """Logs the cell's geometry once (static): one entity per body, one child per shape."""
+        if self.station is station:
+            return
+        from pydrake.all import BodyIndex, Role
+
+        self.station = station
+        plant, inspector = station.plant, station.scene_graph.model_inspector()
+        models = station.models
+        robot_models = {models.arm, models.hand, models.camera}
+        object_bodies = {int(station.object_body(o).index()): o for o in station.objects}
+        welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(plant.world_body())}
+        names = [plant.get_body(BodyIndex(i)).name() for i in range(plant.num_bodies())]
+        ctx = station.plant_context
+        self.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for i in range(plant.num_bodies()):
+            body = plant.get_body(BodyIndex(i))
+            frame_id = plant.GetBodyFrameIdIfExists(body.index())
+            if frame_id is None or body.index() == plant.world_body().index():
+                continue
+            geometries = inspector.GetGeometries(frame_id, Role.kIllustration) or \
+                inspector.GetGeometries(frame_id, Role.kPerception)
+            if not geometries:
+                continue
+            model_name = plant.GetModelInstanceName(body.model_instance())
+            if i in object_bodies:
+                path = f"world/objects/{model_name}"
+            else:
+                name = body.name() if names.count(body.name()) == 1 else model_name
+                group = "robot" if body.model_instance() in robot_models else "cell"
+                path = f"world/{group}/{_sanitize(name)}"
+            if i in object_bodies:
+                self._object_paths[i] = path
+                self._object_geometry[i] = geometries
+                continue
+            self._log_shapes(path, geometries)
+            if i in welded:
+                self.log(path, _transform(plant.EvalBodyPoseInWorld(ctx, body)), static=True)
+            else:
+                self._bodies[i] = path
+
+    def _log_shapes(self, path: str, geometries) -> None:
+        inspector = self.station.scene_graph.model_inspector()
+        used: set[str] = set()
+        for g in geometries:
+                props = inspector.GetIllustrationProperties(g) or inspector.GetPerceptionProperties(g)
+                archetype = shape_archetype(inspector.GetShape(g), _rgba(props))
+                if archetype is None:
+                    continue
+                child = _sanitize(inspector.GetName(g))
+                while child in used:
+                    child += "_"
+                used.add(child)
+                self.log(f"{path}/{child}", _transform(inspector.GetPoseInFrame(g)), archetype, static=True)
+
+    def begin_session(self, env, info: dict | None = None, policy: str = "", scene: str = "") -> None:
+        """After ``env.reset``: shows this session's objects (hides the parked ones) and a snapshot."""
+        self.attach(env.station)
+        st = self.station
+        active = {int(st.object_body(o).index()) for o in st.active_objects()}
+        self._objects_at_start = int((info or {}).get("objects", len(active)))
+        self._successes = 0
+        self._time()
+        for i, path in self._object_paths.items():
+            if i in active and i not in self._shown_objects:
+                self._log_shapes(path, self._object_geometry[i])  # objects appear once they are used
+                self._shown_objects.add(i)
+            elif i not in active and i in self._shown_objects:
+                self.log(path, rr.Transform3D(scale=0.0))  # parked far away: keep it out of the view
+        self.snapshot()
+        seed = (info or {}).get("seed", "")
+        self.log("log/actions", rr.TextLog(
+            f"session: scene {scene or st.scenario.source} seed {seed} policy {policy or '?'}; "
+            f"{self._objects_at_start} objects in the source bin", level=rr.TextLogLevel.INFO))
+        self.log("metrics/successes", rr.Scalars(0.0))
+        self.log("metrics/clearance", rr.Scalars(0.0))
+        self.log("metrics/objects_left", rr.Scalars(float(self._objects_at_start)))
+
+    def _moving_paths(self) -> dict[int, str]:
+        st = self.station
+        paths = dict(self._bodies)
+        for o in st.active_objects():
+            i = int(st.object_body(o).index())
+            if i in self._object_paths:
+                paths[i] = self._object_paths[i]
+        return paths
+
+    def snapshot(self, decision: int | None = None) -> None:
+        """Every moving body's pose now, logged immediately (captures teleports and settling)."""
+        self.flush_motion()
+        st = self.station
+        self._time(decision)
+        poses = st.plant.get_body_poses_output_port().Eval(st.plant_context)
+        for i, path in self._moving_paths().items():
+            self.log(path, _transform(poses[i], 1.0))
+        self.log("metrics/hand_width", rr.Scalars(float(st.output("hand.width_measured")[0])))
+
+    def on_tick(self, station) -> None:
+        """The env's observer: buffers every moving body's pose and the hand width at this tick."""
+        if self.station is None:
+            self.attach(station)
+        t = float(station.context.get_time())
+        poses = station.plant.get_body_poses_output_port().Eval(station.plant_context)
+        for i, path in self._moving_paths().items():
+            X = poses[i]
+            self._motion.setdefault(path, []).append((t, *X.translation(), *_quat_xyzw(X.rotation())))
+        self._width.append((t, float(station.output("hand.width_measured")[0])))
+
+    __call__ = on_tick
+
+    def flush_motion(self) -> None:
+        """Sends the buffered ticks as columns (one chunk per body)."""
+        for path, rows in self._motion.items():
+            if not rows:
+                continue
+            a = np.asarray(rows, dtype=np.float64)
+            self.stream.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=a[:, 0])],
+                                     columns=rr.Transform3D.columns(translation=a[:, 1:4], quaternion=a[:, 4:8],
+                                                                    scale=np.ones((len(a), 3))))
+        self._motion = {}
+        if self._width:
+            a = np.asarray(self._width, dtype=np.float64)
+            self.stream.send_columns("metrics/hand_width", indexes=[rr.TimeColumn("sim_time", duration=a[:, 0])],
+                                     columns=rr.Scalars.columns(scalars=a[:, 1]))
+            self._width = []
+
+    # ------------------------------------------------------------------ decisions
+    def log_decision(self, index: int, observation, action, q_maps: dict | None = None,
+                     rejected: Iterable[dict] = (), q_kind: str = "Q", note: str = "") -> None:
+        """What the policy saw and chose, before the action runs. ``q_maps`` {Primitive: (60, 80)};
+        ``q_kind`` "Q" or "feasibility" (stand-in maps, see :func:`feasibility_maps`)."""
+        st = self.station
+        X_W_bin = st.X_W_source_bin
+        self.snapshot(index)
+        self._time(index)
+        obs = observation
+
+        # The wrist camera and the cloud.
+        h, w = obs.depth.shape
+        k = st.depth_camera.core().intrinsics()
+        self.log("world/camera", _transform(obs.X_WC), rr.Pinhole(
+            image_from_camera=[[k.focal_x(), 0, k.center_x()], [0, k.focal_y(), k.center_y()], [0, 0, 1]],
+            resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.08))
+        self.log("world/camera/rgb", rr.Image(obs.rgb).compress(jpeg_quality=90))
+        self.log("world/camera/depth", rr.DepthImage(obs.depth.astype(np.float32), meter=1.0,
+                                                     colormap="turbo"))
+        points, colors = obs.points, obs.colors
+        if len(points) > self.points_max:
+            keep = np.sort(self._rng.choice(len(points), self.points_max, replace=False))
+            points, colors = points[keep], colors[keep]
+        self.log("world/points", rr.Points3D(points, colors=colors, radii=0.0015))
+
+        # The heightmap.
+        hm = obs.heightmap
+        rgb = (np.clip(hm[:3].transpose(1, 2, 0), 0, 1) * 255).astype(np.uint8)
+        self.log("heightmap/rgb", rr.Image(rgb))
+        self.log("heightmap/height", rr.DepthImage(hm[3].astype(np.float32), meter=1.0, colormap="viridis"))
+        self.log("heightmap/mask", rr.AnnotationContext(MASK_CLASSES), static=False)
+        self.log("heightmap/mask", rr.SegmentationImage(obs.mask.astype(np.uint8)))
+
+        # The choice, and the plan it implies.
+        from picking.primitives import plan as make_plan
+
+        prim = Primitive(action.primitive)
+        chosen_px = [_pixel_centre(action.row, action.col)]
+        plan = make_plan(action, hm, X_W_bin)
+        q_text = f"{action.q_value:.3f}" if action.q_value is not None else "n/a"
+        label = f"{prim.name.lower()} Q={q_text}"
+        self.log("heightmap/rgb/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)], labels=[label]))
+        waypoints = [X.translation() for X in plan.waypoints()]
+        self.log("heightmap/rgb/plan", rr.LineStrips2D([[world_to_pixel(p, X_W_bin) for p in waypoints]],
+                                                       colors=[(255, 0, 255)], radii=0.3))
+        self.log("world/decision/target", _transform(plan.target), rr.Arrows3D(
+            origins=np.zeros((3, 3)), vectors=AXES_LENGTH * np.eye(3),
+            colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=["x", "y (fingers close)", "z (approach)"],
+            show_labels=False))
+        finger = plan.width / 2 + 0.006
+        self.log("world/decision/target/fingers", rr.Boxes3D(
+            centers=[[0, finger, -0.02], [0, -finger, -0.02]], half_sizes=[[0.01, 0.006, 0.025]] * 2,
+            colors=[(255, 0, 255, 120)] * 2, fill_mode="solid"))
+        self.log("world/decision/plan", rr.LineStrips3D([waypoints], colors=[(255, 0, 255)], radii=0.002),
+                 rr.Points3D(waypoints, radii=0.005, colors=[(255, 0, 255)],
+                             labels=["pre", "target", "end", "retreat"]))
+
+        # Q-maps (shared colour scale over both primitives), chosen pixel and each map's best.
+        if q_maps:
+            arrays = {Primitive(p): _as_numpy(v).reshape(A.HEIGHTMAP_SHAPE) for p, v in q_maps.items()}
+            finite = [a[np.isfinite(a)] for a in arrays.values()]
+            finite = np.concatenate(finite) if finite else np.zeros(0)
+            lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+            if q_kind != "Q":
+                lo, hi = 0.0, 1.0
+            for p in (Primitive.GRASP, Primitive.SHIFT):
+                entity = f"q/{p.name.lower()}"
+                if p not in arrays:
+                    self.log(entity, rr.Clear(recursive=True))
+                    continue
+                a = arrays[p]
+                self.log(entity, rr.Image(colorize(a, lo, hi)))
+                if p == prim:
+                    self.log(f"{entity}/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)],
+                                                             labels=[label]))
+                else:
+                    self.log(f"{entity}/chosen", rr.Clear(recursive=False))
+                if q_kind == "Q" and np.isfinite(a).any():
+                    r, c = np.unravel_index(int(np.nanargmax(np.where(np.isfinite(a), a, -np.inf))), a.shape)
+                    self.log(f"{entity}/best", rr.Points2D([_pixel_centre(r, c)], radii=0.8,
+                                                           colors=[(255, 255, 255)],
+                                                           labels=[f"max {a[r, c]:.3f}"]))
+                else:
+                    self.log(f"{entity}/best", rr.Clear(recursive=False))
+        else:
+            for p in ("grasp", "shift"):
+                self.log(f"q/{p}", rr.Clear(recursive=True))
+
+        # Candidates the policy rejected on the way (and why).
+        rejected = list(rejected)
+        pts3, pts2, labels = [], [], []
+        for r in rejected:
+            from picking.primitives import Action
+
+            x, y = A.pixel_to_xy(r["row"], r["col"])
+            p_W = X_W_bin @ np.array([x, y, 0.0])
+            p_W[2] = float(hm[3, r["row"], r["col"]])
+            pts3.append(p_W)
+            pts2.append(_pixel_centre(r["row"], r["col"]))
+            labels.append(r["reason"])
+        self.log("world/decision/rejected", rr.Points3D(np.reshape(pts3, (-1, 3)), radii=0.004,
+                                                        colors=[(230, 40, 40)], labels=labels, show_labels=False))
+        self.log("heightmap/rgb/rejected", rr.Points2D(np.reshape(pts2, (-1, 2)), radii=0.6,
+                                                       colors=[(230, 40, 40)], labels=labels, show_labels=False))
+        reasons: dict[str, int] = {}
+        for r in rejected:
+            reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
+        for r in [r for r in rejected if r["stage"] == "exact"][:20]:
+            desc = Action(r["primitive"], r["row"], r["col"], r["params"]).describe()
+            self.log("log/actions", rr.TextLog(f"#{index} rejected candidate {desc}: {r['reason']}",
+                                               level=rr.TextLogLevel.DEBUG))
+        if reasons:
+            summary = "; ".join(f"{n}x {reason}" for reason, n in reasons.items())
+            self.log("log/actions", rr.TextLog(f"#{index} {len(rejected)} candidates rejected before the choice: "
+                                               f"{summary}", level=rr.TextLogLevel.DEBUG))
+        maps = {"Q": "Q-maps", "feasibility": "q/* show batch feasibility (no Q-maps)"}.get(q_kind, q_kind)
+        self.log("log/actions", rr.TextLog(
+            f"#{index} decision: {action.describe()} Q={q_text} source={action.source} ({maps})"
+            + (f"; {note}" if note else ""), level=rr.TextLogLevel.INFO))
+        self.log("metrics/q_chosen", rr.Scalars(float(action.q_value) if action.q_value is not None else np.nan))
+
+    def log_outcome(self, index: int, action, info: dict) -> str:
+        """After ``env.step``: the validation result and what happened; returns the outcome text."""
+        self.flush_motion()
+        self.snapshot()
+        self._time(index)
+        outcome = describe_outcome(action, info)
+        level = rr.TextLogLevel.INFO if (info.get("success") or info.get("effective")) else rr.TextLogLevel.WARN
+        validation = "ok" if info.get("feasible") else f"rejected: {info.get('reason')}"
+        q_text = f"{action.q_value:.3f}" if action.q_value is not None else "n/a"
+        self.log("log/actions", rr.TextLog(
+            f"#{index} {action.describe()} Q={q_text} | validation {validation} | {outcome}", level=level))
+        if not info.get("feasible"):
+            plan = info.get("plan")
+            if plan is not None:
+                p = plan.target.translation()
+                self.log("world/decision/rejected", rr.Points3D([p], radii=0.008, colors=[(230, 40, 40)],
+                                                                labels=[f"rejected: {info.get('reason')}"]))
+        self._successes = int(info.get("successful_grasps", self._successes))
+        left = int(info.get("objects_left", 0))
+        n = max(self._objects_at_start, 1)
+        self.log("metrics/successes", rr.Scalars(float(self._successes)))
+        self.log("metrics/objects_left", rr.Scalars(float(left)))
+        self.log("metrics/clearance", rr.Scalars(100.0 * (self._objects_at_start - left) / n))
+        return outcome
+
+    def end_session(self, summary: dict) -> None:
+        self._time()
+        text = ", ".join(f"{k}={v}" for k, v in summary.items() if k != "recording")
+        self.log("log/actions", rr.TextLog(f"session ended: {text}", level=rr.TextLogLevel.INFO))
+
+    # ------------------------------------------------------------------ closing
+    def close(self) -> Path | None:
+        """Flushes, closes the sinks and renames the file into place; returns its path."""
+        if self._closed:
+            return self.path
+        self._closed = True
+        if self.station is not None:
+            self.flush_motion()
+        self.stream.flush()
+        self.stream.disconnect()
+        if self._tmp is not None:
+            for _ in range(50):  # the file sink finishes on its own thread
+                if self._tmp.exists():
+                    break
+                time.sleep(0.05)
+            os.replace(self._tmp, self.path)
+        return self.path
+
+    def __enter__(self) -> "SessionRecorder":
+        return self
+
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is not None and self._tmp is not None and not self._closed:
+            # Keep what was recorded up to the error: it is still a valid (shorter) recording.
+            pass
+        self.close()
+
+
+def describe_outcome(action, info: dict) -> str:
+    if not info.get("feasible"):
+        return f"not executed ({info.get('reason')})"
+    left = info.get("objects_left")
+    if Primitive(action.primitive) == Primitive.GRASP:
+        if info.get("success"):
+            return f"grasped {info.get('held') or 'an object'}, placed in the second bin; {left} left"
+        width = info.get("width")
+        return f"grasp failed (nothing held, width {100 * width:.1f} cm); {left} left" if width is not None \
+            else f"grasp failed; {left} left"
+    return f"shift {'moved objects' if info.get('effective') else 'moved nothing'}; {left} left"
+
+
+def _grpc_url(address: str) -> str:
+    """``host:port``, ``http://host:port`` or a full ``rerun+http://host:port/proxy`` -> the gRPC url."""
+    if address.startswith("rerun"):
+        return address
+    address = address.removeprefix("http://").removeprefix("https://").rstrip("/")
+    if ":" not in address:
+        address = f"{address}:9876"
+    return f"rerun+http://{address}/proxy"
