@@ -134,16 +134,18 @@ class HeuristicPolicy:
         direction = float(np.arctan2(*(centre - c)[::-1]))  # angle of (d_row, d_col) = (d_x, d_y)
         direction += self.rng.normal(0, 0.5 * self._noise)
         distance = 0.06
-        pixels = self._pick_pixels(region, k=4)
+        # Press on the object's side away from the wall, so the hand stays clear of the wall.
+        away = (region - c) @ np.array([np.cos(direction), np.sin(direction)])
+        pixels = region[np.argsort(-away)[: max(3, len(region) // 4)]]
+        pixels = pixels[self.rng.choice(len(pixels), size=min(4, len(pixels)), replace=False)]
         candidates, cand_pixels = [], []
-        for pitch_deg in (0, 20, -20, 30, -30):
-            # yaw = direction puts the hand's broad side across the push, like a blade, and its narrow
-            # side towards the wall; pitch tilts it along the push, away from the wall.
-            yaw, _, pitch = A.wrap_yaw(direction, 0.0, np.radians(pitch_deg))
-            params = A.normalize(Primitive.SHIFT, [0.0, pitch, yaw, distance, A.wrap_angle(direction)])
-            for p in pixels:
-                candidates.append(params)
-                cand_pixels.append(p)
+        for pitch_deg in (20, 30, 10, 0, -20, -30):
+            for turn in (0.0, 0.4, -0.4):
+                yaw, _, pitch = A.wrap_yaw(direction + turn, 0.0, np.radians(pitch_deg))
+                params = A.normalize(Primitive.SHIFT, [0.0, pitch, yaw, distance, A.wrap_angle(direction + turn)])
+                for p in pixels:
+                    candidates.append(params)
+                    cand_pixels.append(p)
         candidates, cand_pixels = np.array(candidates), np.array(cand_pixels)
         return self._first_feasible(Primitive.SHIFT, candidates, cand_pixels, heightmap, require_feasible=False)
 
