@@ -149,6 +149,10 @@ class BerscheidReplay:
                 if tuple(int(v) for v in data["shape"]) != self.shape:
                     raise ValueError(f"{path}: heightmap shape {tuple(data['shape'])} is not {self.shape}")
                 arrays = {name: data[name] for name in self._ARRAYS}
+        except ValueError as exc:
+            message = str(exc)
+            raise ValueError(message if message.startswith(f"{path}:") else f"{path}: not a {REPLAY_FORMAT} "
+                             f"file ({message})") from exc
         except (OSError, KeyError, EOFError) as exc:
             raise ValueError(f"{path}: cannot read the replay memory ({exc})") from exc
         n = len(arrays["reward"])
@@ -321,7 +325,7 @@ class _Scorer:
         if flat is None:  # nothing feasible at all: the best-scoring grasp (the env will reject it)
             primitive, flat = Primitive.GRASP, int(order(Primitive.GRASP)[0])
         q = float(scores[primitive].ravel()[flat])
-        source = "random" if uniform else ("explore" if exploring and top_k > 1 else "policy")
+        source = "random" if uniform else "policy"
         self.last_decision = {"primitive": primitive.name.lower(), "best_grasp_q": best_grasp_q,
                               "uniform": bool(uniform), "forced_shift": bool(force_shift)}
         return self._action(primitive, flat, shape, q=q, source=source)

@@ -1,0 +1,154 @@
+"""Metrics on hand-written episode logs, and `picking-cli eval` of the heuristic on the one-cube scene."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from picking.evaluation import (
+    ACTION_CAP,
+    CONSECUTIVE_FAILURES,
+    EpisodeRecord,
+    action_efficiency,
+    clearance,
+    completion,
+    grasp_success,
+    metrics,
+    record_from_steps,
+)
+
+G_OK = {"primitive": "grasp", "success": True}
+G_FAIL = {"primitive": "grasp", "success": False}
+S_MOVED = {"primitive": "shift", "success": False, "effective": True}
+S_NOTHING = {"primitive": "shift", "success": False, "effective": False}
+
+
+def test_record_from_steps_counts_and_completes():
+    r = record_from_steps(7, 3, [G_FAIL, G_OK, S_MOVED, G_OK, G_FAIL, G_OK, G_OK])
+    # the bin is empty after the 6th action: the 7th is never taken
+    assert (r.seed, r.objects, r.cleared, r.actions) == (7, 3, 3, 6)
+    assert (r.grasps, r.successful_grasps, r.shifts) == (5, 3, 1)
+    assert r.completed and r.truncated_reason is None
+
+
+def test_ten_consecutive_failures_end_the_episode():
+    # 9 failures, a moving shift (resets the run), then 10 failures: cut at the 10th, later successes ignored
+    steps = [G_FAIL] * 9 + [S_MOVED] + [G_FAIL, S_NOTHING] * 5 + [G_OK, G_OK]
+    r = record_from_steps(0, 2, steps)
+    assert r.actions == 20 and r.cleared == 0
+    assert not r.completed and r.truncated_reason == CONSECUTIVE_FAILURES
+    # one success among them: the run restarts and the bin is emptied before another 10 failures
+    steps = [G_FAIL] * 9 + [G_OK] + [G_FAIL] * 9 + [G_OK]
+    r = record_from_steps(0, 2, steps)
+    assert r.completed and r.actions == 20 and r.truncated_reason is None
+    # exactly 10 failures in a row at the end of a log that would clear on action 11
+    r = record_from_steps(0, 1, [G_FAIL] * 10 + [G_OK])
+    assert not r.completed and r.cleared == 0 and r.actions == 10
+    assert completion([r]) == 0.0
+
+
+def test_action_cap_ends_the_episode():
+    r = record_from_steps(0, 2, [G_OK, S_MOVED, S_MOVED, S_MOVED, G_OK], action_cap=4)
+    assert r.actions == 4 and r.cleared == 1 and r.truncated_reason == ACTION_CAP and not r.completed
+
+
+def test_metrics_known_answers():
+    a = record_from_steps(0, 4, [G_OK, G_OK, G_OK, G_OK])  # 4 objects in 4 actions
+    b = record_from_steps(1, 4, [G_FAIL, S_MOVED, G_OK, G_OK, G_OK, G_OK, G_FAIL, G_FAIL])  # 4 in 6 actions
+    c = record_from_steps(2, 4, [G_OK] + [G_FAIL] * 10)  # 1 of 4, cut by the failure rule
+    d = record_from_steps(3, 2, [S_NOTHING] * 10)  # no grasp attempt at all
+    recs = [a, b, c, d]
+    assert b.actions == 6 and b.completed
+    assert clearance(recs) == pytest.approx(100 * (4 + 4 + 1 + 0) / 14)  # pooled over all objects
+    assert completion(recs) == pytest.approx(50.0)
+    # per-episode grasp success: 100 %, 4/5, 1/11, and 0 % for the episode without a grasp attempt
+    assert grasp_success(recs) == pytest.approx(100 * (1 + 4 / 5 + 1 / 11 + 0) / 4)
+    # only completed episodes: (4/4 + 4/6) / 2; c (objects/actions = 4/11) and d do not count
+    assert action_efficiency(recs) == pytest.approx(100 * (1 + 4 / 6) / 2)
+    m = metrics(recs)
+    assert m["episodes"] == 4 and m["completed_episodes"] == 2 and m["objects"] == 14 and m["cleared"] == 9
+
+
+def test_metrics_edge_cases():
+    assert action_efficiency([record_from_steps(0, 1, [G_FAIL] * 10)]) == 0.0  # nothing completed
+    assert grasp_success([record_from_steps(0, 1, [S_NOTHING] * 10)]) == 0.0
+    assert metrics([])["clearance"] == 0.0
+    # a record flagged completed but cut by the failure rule does not count as complete
+    bad = EpisodeRecord(0, 1, 1, 10, 10, 1, 0, True, CONSECUTIVE_FAILURES)
+    assert completion([bad]) == 0.0 and action_efficiency([bad]) == 0.0
+    r = EpisodeRecord.from_dict({**bad.to_dict(), "unknown": 1})
+    assert r == bad
+
+
+def _strip_timing(result: dict) -> dict:
+    out = {k: v for k, v in result.items() if k not in ("wall_s", "workers", "summary", "report")}
+    out["records"] = [{k: v for k, v in r.items() if k != "wall_s"} for r in result["records"]]
+    return out
+
+
+@pytest.fixture(scope="module")
+def heuristic_cube(tmp_path_factory):
+    """`picking-cli eval --policy heuristic --scene cube_center --episodes 2 --json --report DIR`."""
+    from cli.main import main
+
+    report = tmp_path_factory.mktemp("report")
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["eval", "--policy", "heuristic", "--scene", "cube_center", "--episodes", "2", "--seed", "3",
+                   "--workers", "1", "--json", "--no-progress", "--report", str(report)])
+    assert rc == 0
+    return json.loads(buf.getvalue()), report
+
+
+def test_cli_eval_heuristic_cube(heuristic_cube):
+    result, report = heuristic_cube
+    assert result["episodes"] == 2 and len(result["records"]) == 2
+    assert [r["seed"] for r in result["records"]] == [3, 4]
+    assert result["scene"] == "cube_center" and result["policy"] == "heuristic" and result["seed"] == 3
+    for key in ("clearance", "completion", "grasp_success", "action_efficiency"):
+        assert 0.0 <= result[key] <= 100.0
+    for r in result["records"]:
+        assert r["objects"] == 1 and 0 <= r["cleared"] <= 1 and r["actions"] >= 1
+        assert r["successful_grasps"] <= r["grasps"] <= r["actions"]
+    assert result["clearance"] > 0  # the heuristic picks a lone cube in the middle of the bin
+    for name in ("report.md", "metrics.png", "episodes.png", "result.json"):
+        assert (report / name).stat().st_size > 0
+    assert "| Clearance |" in (report / "report.md").read_text()
+    assert not list(report.glob("*.tmp*"))
+
+
+def test_eval_same_seed_same_result(heuristic_cube):
+    from picking.evaluation import evaluate
+
+    first, _ = heuristic_cube
+    again = evaluate("cube_center", "heuristic", episodes=2, seed=3, workers=1, progress=False)
+    assert _strip_timing(again) == _strip_timing(first)
+    two = evaluate("cube_center", "heuristic", episodes=2, seed=3, workers=2, progress=False)
+    assert two["workers"] == 2
+    assert _strip_timing(two) == _strip_timing(first)
+
+
+def test_cli_eval_table_and_errors(capsys, tmp_path):
+    from cli.main import main
+
+    assert main(["eval", "--policy", str(tmp_path / "missing.pt"), "--scene", "cube_center"]) == 2
+    assert "missing.pt" in capsys.readouterr().err
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a policy")
+    assert main(["eval", "--policy", str(junk), "--scene", "cube_center", "--no-progress"]) == 2
+    assert "junk.pt" in capsys.readouterr().err
+
+
+def test_format_table():
+    from picking.evaluation import format_table
+
+    recs = [record_from_steps(0, 2, [G_OK, G_OK]).to_dict()]
+    result = {"policy": "p", "scene": "s", "episodes": 1, "seed": 0, "workers": 1, "wall_s": 1.0,
+              "clearance": 100.0, "completion": 100.0, "grasp_success": 100.0, "action_efficiency": 100.0,
+              "records": recs, "summary": metrics([EpisodeRecord.from_dict(recs[0])])}
+    text = format_table(result)
+    assert "Clearance" in text and "bin empty" in text
