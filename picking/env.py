@@ -35,7 +35,7 @@ class PickingEnv:
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.mode = mode
         self.station = make_station(self.scenario)
-        self.validator = Validator(self.scenario, self.station.X_W_source_bin)
+        self.validator = Validator(self.scenario)
         self.executor = Executor(self.station, teleport=teleport, observer=observer)
         self.intrinsics = Intrinsics.from_depth_camera(self.station.depth_camera)
         self._noise_rng = np.random.default_rng(0)

@@ -80,12 +80,12 @@ def _shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndar
 class Validator:
     """Collision-query model of the cell (no objects, no renderer) plus the IK model of the arm."""
 
-    def __init__(self, scenario: Scenario, X_W_bin: RigidTransform):
-        self.X_W_bin = X_W_bin
+    def __init__(self, scenario: Scenario):
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
         self.models = add_cell(plant, scenario)
         plant.Finalize()
+        self.X_W_bin = plant.GetFrameByName("bin", self.models.source_bin).CalcPoseInWorld(plant.CreateDefaultContext())
         self.plant, self.scene_graph = plant, scene_graph
         self.diagram = builder.Build()
         self.context = self.diagram.CreateDefaultContext()

@@ -1,0 +1,42 @@
+"""`picking-cli train`: train a policy; running the same command again resumes from the last checkpoint."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", default="train", help="training scene (default: train, 1-4 cubes and rods)")
+    p.add_argument("--out", required=True, help="run folder, e.g. runs/hybrid (checkpoints, metrics, policy.pt)")
+    p.add_argument("--steps", type=int, default=2000, help="total env steps (default: 2000)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="env workers as Ray actors (default: 1; 0 runs one worker in-process without Ray)")
+    p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local Ray")
+    p.add_argument("--algo", default="hybrid_sac", choices=("hybrid_sac", "berscheid"),
+                   help="hybrid_sac (the paper's method) or berscheid (the baseline)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--updates-per-step", type=float, default=1.0, help="learner updates per env step (default: 1)")
+    p.add_argument("--checkpoint-every", type=float, default=300.0, help="seconds between checkpoints (default: 300)")
+    p.add_argument("--warmup", type=int, default=32, help="env steps before the first update (default: 32)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
+
+
+def main(args: argparse.Namespace) -> int:
+    import torch
+
+    from picking.training import TrainConfig, Trainer
+
+    torch.set_num_threads(1)  # the learner shares the machine with the env workers
+    config = TrainConfig(scene=args.scene, algo=args.algo, steps=args.steps, workers=args.workers,
+                         updates_per_step=args.updates_per_step, warmup_steps=args.warmup,
+                         checkpoint_every_s=args.checkpoint_every, seed=args.seed, ray_address=args.ray_address)
+    trainer = Trainer(config, args.out, progress=not args.no_progress)
+    if trainer.env_steps:
+        print(f"resuming {args.out} at env step {trainer.env_steps} ({trainer.updates} updates)")
+    summary = trainer.train()
+    print(json.dumps(summary) if args.json else
+          f"trained {summary['env_steps']} env steps, {summary['updates']} updates in {summary['wall_s']} s; "
+          f"policy: {summary['policy']}")
+    return 0

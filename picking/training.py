@@ -1,0 +1,343 @@
+"""Training: environment workers as Ray actors beside one learner, with atomic checkpoints and resume.
+
+Each round, every worker plays ``steps_per_round`` env steps with the latest weights (epsilon-greedy
+between the change-detection heuristic and the policy, paper appendix) and sends back its transitions;
+meanwhile the learner runs ``updates_per_step`` updates per collected step. Every
+``checkpoint_every_s`` seconds the run folder gets, each written to a temporary file and renamed:
+
+* ``replay.npz``      the replay memory
+* ``checkpoint.pt``   networks, optimizers, alpha, RNG states, counters, worker episode seeds
+* ``policy.pt``       the current policy, in the shipped format
+* ``metrics.jsonl``   one line per round (appended) and ``metrics.rrd`` rerun scalars
+
+Running the same command again resumes from ``checkpoint.pt``; a SIGKILL loses at most the steps since it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from picking.primitives import Action
+
+CHECKPOINT_FORMAT = "picking.training"
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    scene: str = "train"  # scene file or name used for training episodes
+    algo: str = "hybrid_sac"  # hybrid_sac (paper) or berscheid (baseline)
+    steps: int = 2000  # total env steps to train for (resuming counts the steps already done)
+    workers: int = 1  # env workers (Ray actors); each needs about one CPU core
+    steps_per_round: int = 4  # env steps each worker plays between weight syncs
+    updates_per_step: float = 1.0  # learner updates per collected env step
+    warmup_steps: int = 32  # env steps collected before the first update
+    checkpoint_every_s: float = 300.0  # wall seconds between checkpoints
+    heuristic_noise: float = 0.3  # randomness of the heuristic's exploration actions (0-1)
+    seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
+    ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
+
+
+class Learner(Protocol):
+    algo: str
+
+    def act(self, obs, env_step: int, episode_step: int, explore: bool) -> Action: ...
+    def actor_weights(self) -> dict: ...
+    def load_actor_weights(self, weights: dict) -> None: ...
+    def add(self, transition: dict) -> None: ...
+    def update(self) -> dict[str, float]: ...
+    def state_dict(self) -> dict[str, Any]: ...
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+    def save_replay(self, path: Path) -> None: ...
+    def load_replay(self, path: Path) -> None: ...
+    def export_policy(self, path: Path, metadata: dict | None = None) -> None: ...
+
+
+def make_learner(algo: str, validator, seed: int) -> Learner:
+    if algo == "hybrid_sac":
+        from picking.policies.hybrid_sac.configuration import HybridSACConfig
+        from picking.policies.hybrid_sac.learner import HybridSACLearner
+
+        return HybridSACLearner(HybridSACConfig(seed=seed), validator, seed=seed)
+    if algo == "berscheid":
+        from picking.policies.berscheid import BerscheidConfig, BerscheidLearner
+
+        return BerscheidLearner(BerscheidConfig(seed=seed), validator, seed)
+    raise ValueError(f"unknown algo {algo!r}; choose hybrid_sac or berscheid")
+
+
+def epsilon(env_step: int, start: float = 0.9, end: float = 0.2, decay_steps: int = 2000) -> float:
+    """Probability of a heuristic action (paper: 0.9 -> 0.2 linearly over 2000 env steps)."""
+    return start + min(env_step / decay_steps, 1.0) * (end - start)
+
+
+class EnvWorker:
+    """Plays episodes in its own environment; run as a Ray actor (or in-process for tests)."""
+
+    def __init__(self, scene: str, algo: str, worker_id: int, seed: int, heuristic_noise: float,
+                 learner: Learner | None = None):
+        """``learner``: act with this learner itself (in-process training) instead of a copy."""
+        torch.set_num_threads(1)
+        from picking.env import PickingEnv
+        from picking.heuristic import HeuristicPolicy
+
+        self.env = PickingEnv(scene, mode="train")
+        self.learner = learner if learner is not None else make_learner(algo, self.env.validator, seed)
+        self.heuristic = HeuristicPolicy(self.env.validator, seed=seed + 7919 * worker_id, noise=heuristic_noise)
+        self.worker_id = worker_id
+        self.seed = seed
+        self.rng = np.random.default_rng(seed + 104729 * (worker_id + 1))
+        self.episode = 0
+        self.obs = None
+        self.episode_step = 0
+
+    def set_state(self, episode: int, rng_state: dict | None) -> None:
+        """Resume: continue with the next episode seed and the saved exploration RNG."""
+        self.episode = episode
+        if rng_state is not None:
+            self.rng.bit_generator.state = rng_state
+
+    def get_state(self) -> dict:
+        return {"episode": self.episode, "rng": self.rng.bit_generator.state}
+
+    def _episode_seed(self) -> int:
+        return self.seed * 1_000_003 + self.worker_id * 100_003 + self.episode
+
+    def run(self, weights: dict | None, n_steps: int, env_step: int, finish_episode: bool = False) -> dict:
+        """Plays ``n_steps`` env steps (and on to the end of the episode with ``finish_episode``)."""
+        if weights is not None:
+            self.learner.load_actor_weights(weights)
+        transitions, episodes = [], []
+        k = 0
+        while k < n_steps or (finish_episode and self.obs is not None):
+            if self.obs is None:
+                self.obs, _ = self.env.reset(self._episode_seed())
+                self.heuristic.reset(self._episode_seed())
+                self.episode_step = 0
+            use_heuristic = self.rng.uniform() < epsilon(env_step + k)
+            if use_heuristic:
+                action = self.heuristic.act(self.obs)
+            else:
+                action = self.learner.act(self.obs, env_step + k, self.episode_step, explore=True)
+            next_obs, reward, terminated, truncated, info = self.env.step(action)
+            transitions.append({
+                "heightmap": self.obs.heightmap, "primitive": int(action.primitive), "pixel": (action.row, action.col),
+                "params": np.asarray(action.params, np.float32), "reward": reward,
+                "next_heightmap": next_obs.heightmap, "done": bool(terminated), "step": self.episode_step,
+                "source": action.source, "feasible": info["feasible"],
+            })
+            self.obs = next_obs
+            self.episode_step += 1
+            if terminated or truncated:
+                episodes.append({k2: info[k2] for k2 in ("objects", "objects_left", "actions", "grasps",
+                                                         "successful_grasps", "shifts")} | {"completed": terminated})
+                self.obs = None
+                self.episode += 1
+            k += 1
+        return {"transitions": transitions, "episodes": episodes, "state": self.get_state()}
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _atomic_torch_save(obj: Any, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class Trainer:
+    def __init__(self, config: TrainConfig, out: Path, progress: bool = True):
+        self.config = config
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.progress = progress
+        from picking.scenario import load_scenario
+        from picking.validation import Validator
+
+        # The learner needs the cell's geometry (feasibility masks), not a simulator.
+        self.learner = make_learner(config.algo, Validator(load_scenario(config.scene)), config.seed)
+        self.env_steps = 0
+        self.updates = 0
+        self.episodes: list[dict] = []
+        self.worker_states: list[dict | None] = [None] * max(config.workers, 1)
+        self.grasp_window: deque = deque(maxlen=100)
+        self.wall_s = 0.0
+        self._resume()
+
+    # ---------------------------------------------------------------- checkpoints
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out / "checkpoint.pt"
+
+    def _resume(self) -> None:
+        if not self.checkpoint_path.exists():
+            _atomic_write_text(self.out / "config.json", json.dumps(dataclasses.asdict(self.config), indent=2))
+            return
+        data = torch.load(self.checkpoint_path, map_location="cpu", weights_only=True)
+        if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"{self.checkpoint_path}: not a picking training checkpoint")
+        if data["algo"] != self.config.algo:
+            raise ValueError(f"{self.checkpoint_path}: trained with --algo {data['algo']}, not {self.config.algo}")
+        self.learner.load_state_dict(data["learner"])
+        self.learner.load_replay(self.out / "replay.npz")
+        self.env_steps, self.updates = int(data["env_steps"]), int(data["updates"])
+        self.episodes = list(data["episodes"])
+        self.wall_s = float(data["wall_s"])
+        self.grasp_window.extend(data["grasp_window"])
+        saved = list(data["worker_states"])
+        n = max(self.config.workers, 1)
+        self.worker_states = (saved + [None] * n)[:n]
+
+    def checkpoint(self) -> None:
+        # Replay first: a checkpoint never points at a replay memory older than itself.
+        self.learner.save_replay(self.out / "replay.npz")
+        _atomic_torch_save({
+            "format": CHECKPOINT_FORMAT, "algo": self.config.algo, "learner": self.learner.state_dict(),
+            "env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
+            "wall_s": self.wall_s, "grasp_window": list(self.grasp_window), "worker_states": self.worker_states,
+        }, self.checkpoint_path)
+        self.learner.export_policy(self.out / "policy.pt", {
+            "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
+            "updates": self.updates, "wall_s": round(self.wall_s, 1)})
+
+    # ---------------------------------------------------------------- loop
+    def _workers(self):
+        cfg = self.config
+        if cfg.workers == 0:  # in-process and deterministic: the worker acts with the learner itself
+            return [EnvWorker(cfg.scene, cfg.algo, 0, cfg.seed, cfg.heuristic_noise, self.learner)], False
+        import ray
+
+        if not ray.is_initialized():
+            if cfg.ray_address:
+                ray.init(address=cfg.ray_address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=max(cfg.workers, 1) + 1, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(num_cpus=1)(EnvWorker)
+        return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise) for w in range(cfg.workers)], True
+
+    def train(self) -> dict:
+        cfg = self.config
+        workers, is_ray = self._workers()
+        call = (lambda w, m, *a: getattr(w, m).remote(*a)) if is_ray else (lambda w, m, *a: getattr(w, m)(*a))
+        get = __import__("ray").get if is_ray else (lambda x: x)
+        for w, state in zip(workers, self.worker_states):
+            if state is not None:
+                get(call(w, "set_state", state["episode"], state["rng"]))
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.steps, initial=min(self.env_steps, cfg.steps), unit="step", dynamic_ncols=True)
+        metrics_file = open(self.out / "metrics.jsonl", "a")
+        recording = self._rerun_recording()
+        last_checkpoint = time.monotonic()
+        t_start = time.monotonic() - self.wall_s
+        try:
+            while self.env_steps < cfg.steps:
+                n = 1 if not is_ray else cfg.steps_per_round
+                n = max(1, min(n, (cfg.steps - self.env_steps) // len(workers)))
+                last_round = self.env_steps + n * len(workers) >= cfg.steps
+                weights = self.learner.actor_weights() if is_ray and self.env_steps >= cfg.warmup_steps else None
+                # A run ends at an episode boundary, so stopping and resuming replays nothing differently.
+                pending = [call(w, "run", weights, n, self.env_steps, last_round) for w in workers]
+                losses: dict[str, float] = {}
+                if is_ray:  # the learner trains while the workers play
+                    losses = self._updates(self._updates_due(self.env_steps + n * len(workers)))
+                results = get(pending)
+                for w, result in enumerate(results):
+                    self.worker_states[w] = result["state"]
+                    for tr in result["transitions"]:
+                        self.learner.add(tr)
+                        self.env_steps += 1
+                        if tr["primitive"] == 0 and tr["feasible"]:
+                            self.grasp_window.append(float(tr["reward"]))
+                        if not is_ray:  # in-process: updates interleave with steps, a pure function of the step
+                            losses = self._updates(self._updates_due(self.env_steps)) or losses
+                    self.episodes.extend(result["episodes"])
+                self.wall_s = time.monotonic() - t_start
+                line = self._log(losses, metrics_file, recording)
+                if bar is not None:
+                    bar.update(max(0, min(self.env_steps, cfg.steps) - bar.n))
+                    bar.set_postfix(grasp=f"{line['grasp_success_100']:.0f}%", eps=f"{line['epsilon']:.2f}",
+                                    episodes=len(self.episodes), updates=self.updates)
+                if time.monotonic() - last_checkpoint > cfg.checkpoint_every_s:
+                    self.checkpoint()
+                    last_checkpoint = time.monotonic()
+        finally:
+            metrics_file.close()
+            if bar is not None:
+                bar.close()
+        self.checkpoint()
+        return self.summary()
+
+    def _updates_due(self, env_steps: int) -> int:
+        """Updates to run now so that the total is updates_per_step x the steps past warm-up."""
+        target = int(self.config.updates_per_step * max(0, env_steps - self.config.warmup_steps + 1))
+        return max(0, target - self.updates)
+
+    def _updates(self, n: int) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for _ in range(n):
+            m = self.learner.update()
+            if m:
+                self.updates += 1
+                out = m
+        return out
+
+    def _log(self, losses: dict, metrics_file, recording) -> dict:
+        recent = self.episodes[-20:]
+        line = {
+            "env_step": self.env_steps, "updates": self.updates, "episodes": len(self.episodes),
+            "wall_s": round(self.wall_s, 1), "epsilon": epsilon(self.env_steps),
+            "grasp_success_100": 100.0 * float(np.mean(self.grasp_window)) if self.grasp_window else 0.0,
+            "clearance_20": 100.0 * sum(e["objects"] - e["objects_left"] for e in recent)
+            / max(sum(e["objects"] for e in recent), 1),
+            **{k: v for k, v in losses.items() if "/" not in k or k.startswith(("critic_loss", "actor_loss", "alpha/"))},
+        }
+        metrics_file.write(json.dumps(line) + "\n")
+        metrics_file.flush()
+        if recording is not None:
+            import rerun as rr
+
+            recording.set_time("env_step", sequence=self.env_steps)
+            for key in ("grasp_success_100", "clearance_20", "epsilon"):
+                recording.log(f"train/{key}", rr.Scalars(line[key]))
+            for key, value in losses.items():
+                if key.startswith(("critic_loss", "actor_loss")):
+                    recording.log(f"train/{key}", rr.Scalars(value))
+        return line
+
+    def _rerun_recording(self):
+        try:
+            import rerun as rr
+        except ImportError:
+            return None
+        rec = rr.RecordingStream("picking_train", recording_id=f"train-{self.out.name}")
+        # One file per (re)start, so a resumed run never overwrites the scalars of an earlier one.
+        k = len(list(self.out.glob("metrics*.rrd")))
+        rec.save(str(self.out / ("metrics.rrd" if k == 0 else f"metrics-{k}.rrd")))
+        return rec
+
+    def summary(self) -> dict:
+        done = self.episodes
+        return {
+            "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
+            "updates": self.updates, "episodes": len(done), "wall_s": round(self.wall_s, 1),
+            "grasp_success_last_100": round(100.0 * float(np.mean(self.grasp_window)), 1) if self.grasp_window else None,
+            "policy": str(self.out / "policy.pt"),
+        }
