@@ -259,22 +259,25 @@ def default_blueprint() -> rrb.Blueprint:
         rrb.Spatial2DView(origin="q/shift", name="Q shift"),
         grid_columns=2,
     )
-    plots = rrb.Vertical(
+    plots = rrb.Grid(
         rrb.TimeSeriesView(origin="metrics", contents=["$origin/clearance"], name="Clearance %"),
         rrb.TimeSeriesView(origin="metrics", contents=["$origin/successes", "$origin/objects_left"],
-                           name="Successful grasps / objects left"),
+                           name="Successful grasps, objects left"),
         rrb.TimeSeriesView(origin="metrics", contents=["$origin/q_chosen"], name="Q of the chosen action"),
         rrb.TimeSeriesView(origin="metrics", contents=["$origin/hand_width"], name="Hand width (m)"),
+        grid_columns=2,
     )
+    # The depth image under the camera's pinhole would also be drawn as a second cloud in 3D.
+    cell = rrb.Spatial3DView(origin="world", contents=["+ $origin/**", "- $origin/camera/depth"], name="Cell")
     return rrb.Blueprint(
         rrb.Vertical(
-            rrb.Horizontal(rrb.Spatial3DView(origin="world", name="Cell"), images, column_shares=[3, 2]),
-            rrb.Horizontal(rrb.TextLogView(origin="log", name="Actions"), plots, column_shares=[3, 2]),
-            row_shares=[3, 1],
+            rrb.Horizontal(cell, images, column_shares=[3, 2]),
+            rrb.Horizontal(rrb.TextLogView(origin="log", name="Actions"), plots, column_shares=[1, 1]),
+            row_shares=[5, 2],
         ),
-        rrb.TimePanel(timeline="sim_time"),
+        rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        collapse_panels=False,
+        rrb.TimePanel(timeline="sim_time", state="collapsed"),
     )
 
 
@@ -305,7 +308,8 @@ class SessionRecorder:
             self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{id(self):x}.part")
             sinks.append(rr.FileSink(str(self._tmp)))
         if spawn:
-            rr.spawn(port=spawn_port, connect=False, hide_welcome_screen=True)
+            rr.spawn(port=spawn_port, connect=False, hide_welcome_screen=True, executable_path=rerun_executable(),
+                     recording=self.stream)
             connect = connect or f"rerun+http://127.0.0.1:{spawn_port}/proxy"
         if connect is not None:
             sinks.append(rr.GrpcSink(_grpc_url(connect)))
@@ -378,15 +382,15 @@ class SessionRecorder:
         inspector = self.station.scene_graph.model_inspector()
         used: set[str] = set()
         for g in geometries:
-                props = inspector.GetIllustrationProperties(g) or inspector.GetPerceptionProperties(g)
-                archetype = shape_archetype(inspector.GetShape(g), _rgba(props))
-                if archetype is None:
-                    continue
-                child = _sanitize(inspector.GetName(g))
-                while child in used:
-                    child += "_"
-                used.add(child)
-                self.log(f"{path}/{child}", _transform(inspector.GetPoseInFrame(g)), archetype, static=True)
+            props = inspector.GetIllustrationProperties(g) or inspector.GetPerceptionProperties(g)
+            archetype = shape_archetype(inspector.GetShape(g), _rgba(props))
+            if archetype is None:
+                continue
+            child = _sanitize(inspector.GetName(g))
+            while child in used:
+                child += "_"
+            used.add(child)
+            self.log(f"{path}/{child}", _transform(inspector.GetPoseInFrame(g)), archetype, static=True)
 
     def begin_session(self, env, info: dict | None = None, policy: str = "", scene: str = "") -> None:
         """After ``env.reset``: shows this session's objects (hides the parked ones) and a snapshot."""
@@ -494,14 +498,15 @@ class SessionRecorder:
         self.log("heightmap/mask", rr.SegmentationImage(obs.mask.astype(np.uint8)))
 
         # The choice, and the plan it implies.
-        from picking.primitives import plan as make_plan
+        from picking.primitives import Action, plan as make_plan
 
         prim = Primitive(action.primitive)
         chosen_px = [_pixel_centre(action.row, action.col)]
         plan = make_plan(action, hm, X_W_bin)
         q_text = f"{action.q_value:.3f}" if action.q_value is not None else "n/a"
         label = f"{prim.name.lower()} Q={q_text}"
-        self.log("heightmap/rgb/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)], labels=[label]))
+        self.log("heightmap/rgb/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)], labels=[label],
+                                                     show_labels=False))
         waypoints = [X.translation() for X in plan.waypoints()]
         self.log("heightmap/rgb/plan", rr.LineStrips2D([[world_to_pixel(p, X_W_bin) for p in waypoints]],
                                                        colors=[(255, 0, 255)], radii=0.3))
@@ -515,7 +520,7 @@ class SessionRecorder:
             colors=[(255, 0, 255, 120)] * 2, fill_mode="solid"))
         self.log("world/decision/plan", rr.LineStrips3D([waypoints], colors=[(255, 0, 255)], radii=0.002),
                  rr.Points3D(waypoints, radii=0.005, colors=[(255, 0, 255)],
-                             labels=["pre", "target", "end", "retreat"]))
+                             labels=["pre", "target", "end", "retreat"], show_labels=False))
 
         # Q-maps (shared colour scale over both primitives), chosen pixel and each map's best.
         if q_maps:
@@ -534,14 +539,14 @@ class SessionRecorder:
                 self.log(entity, rr.Image(colorize(a, lo, hi)))
                 if p == prim:
                     self.log(f"{entity}/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)],
-                                                             labels=[label]))
+                                                             labels=[label], show_labels=False))
                 else:
                     self.log(f"{entity}/chosen", rr.Clear(recursive=False))
                 if q_kind == "Q" and np.isfinite(a).any():
                     r, c = np.unravel_index(int(np.nanargmax(np.where(np.isfinite(a), a, -np.inf))), a.shape)
                     self.log(f"{entity}/best", rr.Points2D([_pixel_centre(r, c)], radii=0.8,
                                                            colors=[(255, 255, 255)],
-                                                           labels=[f"max {a[r, c]:.3f}"]))
+                                                           labels=[f"max {a[r, c]:.3f}"], show_labels=False))
                 else:
                     self.log(f"{entity}/best", rr.Clear(recursive=False))
         else:
@@ -552,8 +557,6 @@ class SessionRecorder:
         rejected = list(rejected)
         pts3, pts2, labels = [], [], []
         for r in rejected:
-            from picking.primitives import Action
-
             x, y = A.pixel_to_xy(r["row"], r["col"])
             p_W = X_W_bin @ np.array([x, y, 0.0])
             p_W[2] = float(hm[3, r["row"], r["col"]])
@@ -619,8 +622,14 @@ class SessionRecorder:
         self._closed = True
         if self.station is not None:
             self.flush_motion()
-        self.stream.flush()
-        self.stream.disconnect()
+        try:
+            self.stream.flush(timeout_sec=30.0)
+        except RuntimeError as e:  # a viewer that never answered: the file sink is still complete
+            print(f"rerun: could not deliver to the viewer: {e}", file=sys.stderr)
+        try:
+            self.stream.disconnect()
+        except RuntimeError as e:
+            print(f"rerun: {e}", file=sys.stderr)
         if self._tmp is not None:
             for _ in range(50):  # the file sink finishes on its own thread
                 if self._tmp.exists():

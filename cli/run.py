@@ -1,0 +1,136 @@
+"""`picking-cli run`: one bin session (capture -> heightmap -> policy -> validation -> execution -> place in
+the second bin, until the source bin is empty or the session is truncated), recorded with rerun.
+
+One line per action on the terminal; ``--json`` prints a summary object at the end (the per-action
+lines then go to stderr). Without ``--record`` the recording goes to ``runs/sessions/session-<seed>.rrd``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_RECORD_DIR = Path("runs/sessions")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", default="random", help="scene file or name in scenes/ (default: random)")
+    p.add_argument("--policy", default=None,
+                   help="heuristic, random, or a policy file (default: models/policies/default.pt if it "
+                        "exists, else heuristic)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p.add_argument("--record", metavar="FILE.rrd", default=None,
+                   help=f"recording file (default: {DEFAULT_RECORD_DIR}/session-<seed>.rrd)")
+    p.add_argument("--no-record", action="store_true", help="do not write a recording file")
+    viewer = p.add_mutually_exclusive_group()
+    viewer.add_argument("--spawn", action="store_true", help="also stream to a newly spawned native viewer")
+    viewer.add_argument("--connect", metavar="ADDR", default=None,
+                        help="also stream to a running viewer (host:port or rerun+http://host:port/proxy)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
+    p.add_argument("--teleport", action="store_true",
+                   help="skip free-space travel (set the arm at each pre-pose); faster, less to watch")
+
+
+def _resolve_policy(spec: str | None, err) -> str:
+    from picking.policies import DEFAULT_POLICY
+
+    if spec is not None:
+        return spec
+    if DEFAULT_POLICY.is_file():
+        return str(DEFAULT_POLICY)
+    print(f"picking-cli run: no trained policy at {DEFAULT_POLICY} (train one with `picking-cli train`); "
+          "falling back to the heuristic policy", file=err)
+    return "heuristic"
+
+
+def main(args: argparse.Namespace) -> int:
+    from picking.env import PickingEnv
+    from picking.policies import make_policy
+    from picking.recording import CandidateLog, SessionRecorder, feasibility_maps
+    from picking.scenario import load_scenario
+
+    t_start = time.perf_counter()
+    out = sys.stderr if args.json else sys.stdout  # keep stdout pure JSON with --json
+    scenario = load_scenario(args.scene)
+    policy_spec = _resolve_policy(args.policy, sys.stderr)
+    record = None if args.no_record else Path(args.record or DEFAULT_RECORD_DIR / f"session-{args.seed}.rrd")
+    if record is None and not (args.spawn or args.connect):
+        print("picking-cli run: --no-record without --spawn or --connect: nothing will be recorded", file=sys.stderr)
+
+    recorder = None
+    if record is not None or args.spawn or args.connect:
+        recorder = SessionRecorder(record, spawn=args.spawn, connect=args.connect,
+                                   recording_name=f"{scenario.name or Path(scenario.source).stem} seed {args.seed}")
+    try:
+        env = PickingEnv(scenario, mode="session", teleport=args.teleport,
+                         observer=recorder.on_tick if recorder else None)
+        try:
+            policy = make_policy(policy_spec, env, seed=args.seed)
+        except FileNotFoundError as e:
+            print(f"picking-cli run: {e}", file=sys.stderr)
+            return 2
+        policy_name = getattr(policy, "name", str(policy_spec))
+        obs, info = env.reset(args.seed)
+        policy.reset(args.seed)
+        if recorder:
+            recorder.attach(env.station)
+            recorder.begin_session(env, info, policy=policy_name, scene=scenario.source)
+        objects = int(info["objects"])
+        print(f"session: scene {scenario.source}, seed {args.seed}, policy {policy_name}, {objects} objects"
+              + (f", recording {record}" if record else ""), file=out, flush=True)
+        step_info: dict = {**info}
+        terminated = objects == 0
+        index = 0
+        while not terminated:
+            t0 = time.perf_counter()
+            with CandidateLog(env.validator) as candidates:
+                action = policy.act(obs, step=index)
+            q_maps = getattr(policy, "last_q_maps", None) or None
+            if recorder:
+                q_kind = "Q"
+                if not q_maps:
+                    q_maps, q_kind = feasibility_maps(env, obs, action), "feasibility"
+                recorder.log_decision(index, obs, action, q_maps=q_maps, rejected=candidates.rejected,
+                                      q_kind=q_kind)
+            obs, _, terminated, truncated, step_info = env.step(action)
+            outcome = recorder.log_outcome(index, action, step_info) if recorder else _outcome(action, step_info)
+            q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
+            valid = "ok" if step_info["feasible"] else f"rejected ({step_info['reason']})"
+            print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
+                  f"({time.perf_counter() - t0:.1f} s)", file=out, flush=True)
+            index += 1
+            if truncated:
+                print(f"session truncated after {index} actions "
+                      f"({step_info['consecutive_failures']} failures in a row)", file=out)
+                break
+        left = int(step_info.get("objects_left", objects))
+        summary = {
+            "scene": scenario.source, "seed": args.seed, "policy": policy_name, "objects": objects,
+            "cleared": objects - left, "actions": int(step_info.get("actions", 0)),
+            "grasps": int(step_info.get("grasps", 0)), "successful_grasps": int(step_info.get("successful_grasps", 0)),
+            "shifts": int(step_info.get("shifts", 0)), "completed": bool(left == 0),
+            "wall_s": round(time.perf_counter() - t_start, 2), "recording": str(record) if record else None,
+        }
+        if recorder:
+            recorder.end_session(summary)
+    finally:
+        if recorder:
+            recorder.close()
+    summary["wall_s"] = round(time.perf_counter() - t_start, 2)
+    print(f"cleared {summary['cleared']}/{objects} objects in {summary['actions']} actions "
+          f"({summary['successful_grasps']}/{summary['grasps']} grasps, {summary['shifts']} shifts), "
+          f"{summary['wall_s']} s", file=out)
+    if record:
+        print(f"recording: {record}  (open with: picking-cli view {record})", file=out)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _outcome(action, info: dict) -> str:
+    from picking.recording import describe_outcome
+
+    return describe_outcome(action, info)

@@ -1,0 +1,161 @@
+"""The rerun recording of a bin session: `picking-cli run` writes a valid .rrd (checked with the rerun
+CLI's `rrd verify`) holding the entity tree that picking/recording.py documents, on both timelines; and
+the pieces around it (shape conversion, atomic file writing, candidate logging, `picking-cli view` errors).
+
+One short session (scenes/cube_center.yaml: one cube, heuristic policy, --teleport) is run once for the
+module, about 10-20 s on 2 cores.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+EXPECTED_ENTITIES = [
+    "/world",
+    "/world/robot/panda_link3", "/world/robot/panda_link3/upper_arm_upper",  # capsule
+    "/world/robot/panda_link1/joint2",  # cylinder
+    "/world/robot/panda_hand/housing", "/world/robot/panda_leftfinger", "/world/robot/d415",
+    "/world/cell/table/top", "/world/cell/source_bin/floor", "/world/cell/place_bin/wall_pos_x",
+    "/world/objects/object_00_cube", "/world/objects/object_00_cube/visual",
+    "/world/camera", "/world/camera/rgb", "/world/camera/depth", "/world/points",
+    "/world/decision/target", "/world/decision/target/fingers", "/world/decision/plan",
+    "/world/decision/rejected",
+    "/heightmap/rgb", "/heightmap/height", "/heightmap/mask", "/heightmap/rgb/chosen", "/heightmap/rgb/plan",
+    "/q/grasp", "/q/shift", "/q/grasp/chosen",
+    "/log/actions",
+    "/metrics/successes", "/metrics/clearance", "/metrics/q_chosen", "/metrics/hand_width",
+]
+
+
+def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cli.main", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    """(summary, path, stdout) of one recorded 1-object session."""
+    path = tmp_path_factory.mktemp("recording") / "session.rrd"
+    result = _cli("run", "--scene", "scenes/cube_center.yaml", "--policy", "heuristic", "--seed", "0",
+                  "--teleport", "--record", str(path), "--json")
+    assert result.returncode == 0, result.stderr[-4000:]
+    return json.loads(result.stdout), path, result.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_run_summary_and_lines(session):
+    summary, path, log = session
+    for key in ("objects", "cleared", "actions", "grasps", "successful_grasps", "shifts", "completed", "wall_s",
+                "recording"):
+        assert key in summary, key
+    assert summary["objects"] == 1 and summary["recording"] == str(path)
+    assert summary["actions"] >= 1 and summary["grasps"] + summary["shifts"] == summary["actions"]
+    assert summary["completed"] == (summary["cleared"] == 1)
+    # One terminal line per action: index, primitive with parameters, Q, validation, outcome.
+    lines = [l for l in log.splitlines() if re.match(r"^\[\s*\d+\]", l)]
+    assert len(lines) == summary["actions"], log
+    assert re.search(r"(grasp|shift) @\(\d+,\d+\) .*Q=.*validation: .*-> ", lines[0]), lines[0]
+    # Written atomically: only the final file is left, no temporary part.
+    assert path.is_file() and [p.name for p in path.parent.iterdir()] == [path.name]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_recording_verifies_and_has_the_entity_tree(session):
+    from picking.recording import entity_paths, rerun_executable, verify_recording
+
+    _, path, _ = session
+    result = subprocess.run([rerun_executable(), "rrd", "verify", str(path)], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert verify_recording(path)[0]
+    paths = set(entity_paths(path))
+    missing = [e for e in EXPECTED_ENTITIES if e not in paths]
+    assert not missing, f"missing {missing}; have {sorted(paths)}"
+    # Parked (unused) objects are not drawn; there is exactly the scene's one cube.
+    assert [p for p in paths if re.fullmatch(r"/world/objects/[^/]+", p)] == ["/world/objects/object_00_cube"]
+    stats = subprocess.run([rerun_executable(), "rrd", "stats", str(path)], capture_output=True, text=True,
+                           timeout=120).stdout
+    timelines = stats.split("Num chunks per index", 1)[1].split("Num chunks per component", 1)[0]
+    assert "sim_time" in timelines and "decision" in timelines, timelines
+
+
+def test_shapes_map_to_rerun_archetypes():
+    import rerun as rr
+    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Mesh, Sphere
+
+    from picking.recording import shape_archetype
+
+    color = (10, 20, 30, 255)
+    assert isinstance(shape_archetype(Box(0.1, 0.2, 0.3), color), rr.Boxes3D)
+    assert isinstance(shape_archetype(Cylinder(0.05, 0.2), color), rr.Cylinders3D)
+    capsule = shape_archetype(Capsule(0.05, 0.2), color)
+    assert isinstance(capsule, rr.Capsules3D)
+    # rerun's capsule starts at its origin: shifted by half its length to sit centred like Drake's.
+    assert np.allclose(capsule.translations.as_arrow_array().to_pylist()[0], [0.0, 0.0, -0.1])
+    assert isinstance(shape_archetype(Sphere(0.05), color), rr.Ellipsoids3D)
+    assert isinstance(shape_archetype(Ellipsoid(0.1, 0.2, 0.3), color), rr.Ellipsoids3D)
+    assert shape_archetype(Mesh("/nonexistent.obj"), color) is None
+
+
+def test_file_appears_only_on_close(tmp_path):
+    import rerun as rr
+
+    from picking.recording import SessionRecorder, verify_recording
+
+    path = tmp_path / "sub" / "r.rrd"
+    recorder = SessionRecorder(path)
+    recorder.log("log/actions", rr.TextLog("hello"), static=True)
+    assert not path.exists()
+    assert recorder.close() == path
+    assert path.is_file() and sorted(p.name for p in path.parent.iterdir()) == ["r.rrd"]
+    assert verify_recording(path)[0]
+    with pytest.raises(ValueError):
+        SessionRecorder(None)
+
+
+def test_candidate_log_records_rejections_and_restores_the_validator():
+    from picking.action_space import Primitive
+    from picking.primitives import Action
+    from picking.recording import CandidateLog
+
+    class Result:
+        def __init__(self, feasible, reason):
+            self.feasible, self.reason = feasible, reason
+
+    class FakeValidator:
+        def check(self, action, heightmap):
+            return Result(action.row == 0, "ok" if action.row == 0 else "target: out of reach")
+
+        def batch_feasible(self, primitive, params, heightmap, pixels=None):
+            return np.array([True, False])
+
+    v = FakeValidator()
+    with CandidateLog(v) as log:
+        v.check(Action(Primitive.GRASP, 0, 0, np.zeros(3)), None)
+        v.check(Action(Primitive.GRASP, 5, 7, np.zeros(3)), None)
+        v.batch_feasible(Primitive.SHIFT, np.zeros((2, 5)), None, np.array([[1, 2], [3, 4]]))
+    assert [(r["row"], r["col"], r["stage"]) for r in log.rejected] == [(5, 7, "exact"), (3, 4, "batch")]
+    assert log.rejected[0]["reason"] == "target: out of reach"
+    assert "check" not in v.__dict__ and "batch_feasible" not in v.__dict__
+
+
+def test_view_rejects_missing_and_invalid_files(tmp_path, capsys):
+    from cli.main import main
+
+    assert main(["view", str(tmp_path / "missing.rrd")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    bogus = tmp_path / "bogus.rrd"
+    bogus.write_bytes(b"this is not a recording")
+    assert main(["view", str(bogus)]) == 2
+    assert "not a valid rerun recording" in capsys.readouterr().err
