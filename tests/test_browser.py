@@ -129,14 +129,14 @@ def test_web_viewer_shows_the_recording(web_viewer, tmp_path):
             page.on("console", lambda m: console.append(f"{m.type}: {m.text}"))
             page.goto(web_viewer, timeout=60_000)
             start = time.monotonic()
-            held, colours, png = 0, 0, b""
+            held, colours, png, history = 0, 0, b"", []
             while time.monotonic() - start < timeout:
                 page.wait_for_timeout(3000)  # (a playwright wait: console events keep flowing)
                 held = page.evaluate(RECORDING_BYTES_JS)
                 assert held not in (-2, -3), "the viewer crashed:\n" + "\n".join(console[-30:])
-                if held > 50_000:
-                    # Data is in; give the renderer a moment, then judge the picture.
-                    page.wait_for_timeout(3000)
+                history.append(held)
+                # The recording streams in over seconds: judge the picture once it stopped growing.
+                if held > 50_000 and history[-3:] == [held] * 3:
                     png = page.screenshot(timeout=120_000)
                     colours = _colours(png)
                     if colours >= MIN_COLOURS:

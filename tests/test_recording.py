@@ -159,3 +159,28 @@ def test_view_rejects_missing_and_invalid_files(tmp_path, capsys):
     bogus.write_bytes(b"this is not a recording")
     assert main(["view", str(bogus)]) == 2
     assert "not a valid rerun recording" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(300)
+def test_q_maps_of_a_learned_policy_are_recorded(make_env, tmp_path):
+    """The Q-map branch (a learned policy's maps, infeasible pixels at -inf), without running a policy."""
+    from picking.action_space import HEIGHTMAP_SHAPE, Primitive
+    from picking.primitives import Action
+    from picking.recording import SessionRecorder, entity_paths, verify_recording
+
+    env = make_env("scenes/cube_center.yaml", mode="session", teleport=True)
+    obs, info = env.reset(0)
+    q_grasp = np.linspace(0.0, 1.0, HEIGHTMAP_SHAPE[0] * HEIGHTMAP_SHAPE[1]).reshape(HEIGHTMAP_SHAPE)
+    q_grasp[:10] = -np.inf
+    q_shift = np.full(HEIGHTMAP_SHAPE, -np.inf)  # no feasible shift at all
+    action = Action(Primitive.GRASP, 59, 79, np.zeros(3), q_value=1.0, source="policy")
+    path = tmp_path / "q.rrd"
+    with SessionRecorder(path) as recorder:
+        recorder.attach(env.station)
+        recorder.begin_session(env, info, policy="fake")
+        recorder.log_decision(0, obs, action, q_maps={Primitive.GRASP: q_grasp, Primitive.SHIFT: q_shift})
+        recorder.log_outcome(0, action, {"feasible": False, "reason": "target: out of reach", "plan": None,
+                                         "objects_left": 1, "successful_grasps": 0})
+    assert verify_recording(path)[0]
+    paths = set(entity_paths(path))
+    assert {"/q/grasp", "/q/grasp/chosen", "/q/grasp/best", "/q/shift", "/metrics/q_chosen"} <= paths
