@@ -44,6 +44,7 @@ class TrainConfig:
     heuristic_noise: float = 0.3  # randomness of the heuristic's exploration actions (0-1)
     seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
     ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
+    batch_size: int | None = None  # learner mini-batch; None keeps the algorithm's default (16, paper)
 
 
 class Learner(Protocol):
@@ -52,7 +53,7 @@ class Learner(Protocol):
     def act(self, obs, env_step: int, episode_step: int, explore: bool) -> Action: ...
     def actor_weights(self) -> dict: ...
     def load_actor_weights(self, weights: dict) -> None: ...
-    def add(self, transition: dict) -> None: ...
+    def add_transition(self, transition: dict) -> None: ...
     def update(self) -> dict[str, float]: ...
     def state_dict(self) -> dict[str, Any]: ...
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
@@ -61,16 +62,18 @@ class Learner(Protocol):
     def export_policy(self, path: Path, metadata: dict | None = None) -> None: ...
 
 
-def make_learner(algo: str, validator, seed: int) -> Learner:
+def make_learner(algo: str, validator, seed: int, batch_size: int | None = None) -> Learner:
+    overrides = {"seed": seed} | ({"batch_size": batch_size} if batch_size else {})
     if algo == "hybrid_sac":
         from picking.policies.hybrid_sac.configuration import HybridSACConfig
         from picking.policies.hybrid_sac.learner import HybridSACLearner
 
-        return HybridSACLearner(HybridSACConfig(seed=seed), validator, seed=seed)
+        return HybridSACLearner(HybridSACConfig(**overrides), validator, seed=seed)
     if algo == "berscheid":
         from picking.policies.berscheid import BerscheidConfig, BerscheidLearner
 
-        return BerscheidLearner(BerscheidConfig(seed=seed), validator, seed)
+        small = {"batch_size": batch_size, "min_grasps": batch_size, "min_shifts": batch_size} if batch_size else {}
+        return BerscheidLearner(BerscheidConfig(**small), validator, seed)
     raise ValueError(f"unknown algo {algo!r}; choose hybrid_sac or berscheid")
 
 
@@ -170,7 +173,8 @@ class Trainer:
         from picking.validation import Validator
 
         # The learner needs the cell's geometry (feasibility masks), not a simulator.
-        self.learner = make_learner(config.algo, Validator(load_scenario(config.scene)), config.seed)
+        self.learner = make_learner(config.algo, Validator(load_scenario(config.scene)), config.seed,
+                                    config.batch_size)
         self.env_steps = 0
         self.updates = 0
         self.episodes: list[dict] = []
@@ -262,7 +266,7 @@ class Trainer:
                 for w, result in enumerate(results):
                     self.worker_states[w] = result["state"]
                     for tr in result["transitions"]:
-                        self.learner.add(tr)
+                        self.learner.add_transition(tr)
                         self.env_steps += 1
                         if tr["primitive"] == 0 and tr["feasible"]:
                             self.grasp_window.append(float(tr["reward"]))

@@ -407,6 +407,16 @@ class BerscheidLearner(_Scorer):
         self.num_added += 1
         self.last_reward = r
 
+    def add_transition(self, transition: dict) -> None:
+        """The training loop's form of :meth:`add` (a dict of arrays, see picking/training.py)."""
+        from types import SimpleNamespace
+
+        action = Action(Primitive(transition["primitive"]), int(transition["pixel"][0]), int(transition["pixel"][1]),
+                        np.asarray(transition["params"]))
+        self.add(SimpleNamespace(heightmap=transition["heightmap"]), action, transition["reward"],
+                 SimpleNamespace(heightmap=transition["next_heightmap"]), transition["done"],
+                 {"feasible": transition.get("feasible", True)})
+
     # ----- learning
     def _sample(self, primitive: Primitive) -> np.ndarray | None:
         cfg = self.config

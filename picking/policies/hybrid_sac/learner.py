@@ -44,7 +44,7 @@ class HybridSACLearner:
         self.agent.networks.load_state_dict(weights)
 
     # -- learning ------------------------------------------------------------------------------------
-    def add(self, transition: dict) -> None:
+    def add_transition(self, transition: dict) -> None:
         self.replay.add(transition["heightmap"], transition["primitive"], transition["pixel"],
                         transition["params"], transition["reward"], transition["next_heightmap"],
                         transition["done"], transition["step"])

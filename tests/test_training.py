@@ -1,0 +1,71 @@
+"""The training loop end to end with a tiny budget: it learns from real episodes, checkpoints atomically,
+and a stopped run resumed from its checkpoint ends in exactly the state of an uninterrupted run."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from picking.training import TrainConfig, Trainer
+
+SCENE = "scenes/cube_center.yaml"  # one cube: short episodes
+
+
+def _config(steps: int, algo: str = "hybrid_sac") -> TrainConfig:
+    return TrainConfig(scene=SCENE, algo=algo, steps=steps, workers=0, warmup_steps=2, batch_size=2,
+                       updates_per_step=1.0, checkpoint_every_s=1e9, seed=3)
+
+
+def _weights(trainer: Trainer) -> dict:
+    return trainer.learner.state_dict()
+
+
+def _assert_same(a, b, path="state"):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _assert_same(a[k], b[k], f"{path}.{k}")
+    elif torch.is_tensor(a):
+        assert torch.equal(a, b), path
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, f"{path}[{i}]")
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("algo", ["hybrid_sac", "berscheid"])
+def test_training_smoke_writes_checkpoint_and_policy(tmp_path, algo):
+    trainer = Trainer(_config(4, algo), tmp_path / "run", progress=False)
+    summary = trainer.train()
+    assert summary["env_steps"] >= 4 and summary["updates"] >= 1
+    run = tmp_path / "run"
+    for name in ("checkpoint.pt", "replay.npz", "policy.pt", "metrics.jsonl", "config.json"):
+        assert (run / name).is_file(), name
+    assert not list(run.glob("*.tmp")), "a temporary file was left behind"
+    lines = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert lines[-1]["env_step"] == summary["env_steps"]
+    data = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)
+    assert data["format"] == f"picking.{algo}"
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    straight = Trainer(_config(6), tmp_path / "straight", progress=False)
+    straight.train()
+    first = Trainer(_config(3), tmp_path / "resumed", progress=False)
+    first.train()
+    resumed = Trainer(_config(6), tmp_path / "resumed", progress=False)
+    assert resumed.env_steps == first.env_steps and resumed.updates == first.updates
+    resumed.train()
+    assert resumed.env_steps == straight.env_steps and resumed.updates == straight.updates
+    assert len(resumed.episodes) == len(straight.episodes)
+    _assert_same(_weights(resumed), _weights(straight))
+
+
+def test_resume_refuses_another_algo(tmp_path):
+    Trainer(_config(1), tmp_path / "run", progress=False).train()
+    with pytest.raises(ValueError, match="hybrid_sac"):
+        Trainer(_config(2, "berscheid"), tmp_path / "run", progress=False)
