@@ -148,7 +148,7 @@ class HybridSAC:
         k = self.networks.network_index(t)
         with self._autocast(bf16):
             maps = self.networks.q_maps(x, k)
-        return {p: {name: v.float() for name, v in m.items()} for p, m in maps.items()}
+        return {p: {name: v.float() for name, v in m.items() if name != "embedding"} for p, m in maps.items()}
 
     @torch.no_grad()
     def act(
@@ -192,9 +192,9 @@ class HybridSAC:
             mean = maps[primitive]["mean"][0, :, row, col]
             log_std = maps[primitive]["log_std"][0, :, row, col]
             params, _ = squashed_gaussian(mean, log_std, False, self.act_generator)
-            fcn = self.networks.fcn(k, primitive)
+            point = maps[primitive]["embedding"][:, :, row, col]  # (1, 64): the critic needs only this pixel
             with self._autocast(bf16):
-                raw = fcn.critic_at(x, torch.tensor([[row, col]], device=self.device), params[None].to(self.device))
+                raw = self.networks.fcn(k, primitive).critic_points(point, params[None].to(self.device))
             q_value = float(self.networks.q_value(k, raw)[0])
         return Decision(primitive, int(row), int(col), params.cpu().numpy().astype(np.float64), q_value, q_maps)
 
@@ -419,7 +419,8 @@ def _load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...
     return data
 
 
-def save_policy(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None) -> None:
+def save_policy(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None,
+                dtype: torch.dtype | None = None) -> None:
     """Writes the networks (inference only) atomically: {"format", "version", "config", "networks", "metadata"}.
 
     ``metadata`` must hold only plain values (str, int, float, bool, None, lists, dicts) so that it loads
@@ -430,7 +431,8 @@ def save_policy(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, A
             "format": POLICY_FORMAT,
             "version": VERSION,
             "config": agent.config.to_dict(),
-            "networks": agent.networks.state_dict(),
+            "networks": {k: (v.to(dtype) if dtype is not None and v.is_floating_point() else v)
+                         for k, v in agent.networks.state_dict().items()},
             "metadata": dict(metadata or {}),
         },
         path,

@@ -289,11 +289,13 @@ class HybridPolicyNetworks(nn.Module):
         return torch.sigmoid(raw.float()) if self.is_last(t) else raw.float()
 
     def q_maps(self, heightmap: torch.Tensor, t: int) -> dict[Primitive, dict[str, torch.Tensor]]:
-        """Greedy (tanh(mean)) action map and its Q map (as Q, see :meth:`q_value`) for both primitives."""
+        """Per primitive: embedding, greedy (tanh(mean)) action map, its Q map (B, H, W) (as Q, see
+        :meth:`q_value`), and the Gaussian's mean and log_std maps."""
         out = {}
         for p in PRIMITIVES:
             maps = self.fcn(t, p)(heightmap, deterministic=True)
             out[p] = {
+                "embedding": maps["embedding"],
                 "action": maps["action"],
                 "q": self.q_value(t, maps["q"][:, 0]),
                 "mean": maps["mean"],

@@ -1,0 +1,89 @@
+"""Speed of the hybrid SAC policy on this machine; prints one JSON object.
+
+ms per decision: ``HybridSAC.act`` on one 60x80 heightmap (both primitives' FCNs, full action and Q maps,
+argmax), bf16 autocast + channels_last vs fp32. ms per update: ``HybridSAC.update`` on a batch of 16
+(both step networks x both primitives, bootstrap targets, rotation augmentation, Adam), per precision.
+
+    .venv/bin/python benchmarks/bench_policy.py [--threads 2] [--repeats 20] [--update-repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
+from picking.policies.hybrid_sac import HybridSAC, HybridSACConfig, ReplayMemory, bf16_supported
+
+
+def _heightmap(rng: np.random.Generator) -> np.ndarray:
+    hm = np.zeros((4, *HEIGHTMAP_SHAPE), np.float32)
+    hm[:3] = 0.3
+    for _ in range(int(rng.integers(1, 5))):
+        r, c = int(rng.integers(0, 50)), int(rng.integers(0, 70))
+        hm[:3, r : r + 8, c : c + 8] = rng.random((3, 1, 1))
+        hm[3, r : r + 8, c : c + 8] = rng.uniform(0.02, 0.06)
+    return hm
+
+
+def _timed(fn, repeats: int, warmup: int) -> dict[str, float]:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return {"median_ms": round(statistics.median(times), 2), "min_ms": round(min(times), 2), "repeats": repeats}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
+    parser.add_argument("--repeats", type=int, default=20, help="timed act() calls per precision")
+    parser.add_argument("--update-repeats", type=int, default=3, help="timed update() calls per precision")
+    parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--skip-fp32-update", action="store_true", help="fp32 updates take seconds each")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+
+    rng = np.random.default_rng(0)
+    memory = ReplayMemory(64, HEIGHTMAP_SHAPE, seed=0)
+    for i in range(64):
+        p = Primitive(i % 2)
+        memory.add(_heightmap(rng), p, (int(rng.integers(60)), int(rng.integers(80))), rng.uniform(-1, 1, ACTION_DIMS[p]),
+                   float(i % 3 == 0), _heightmap(rng), bool(i % 5 == 0), i % 2, next_masks=rng.random((2, 60, 80)) < 0.5)
+    states = [_heightmap(rng) for _ in range(8)]
+
+    result: dict[str, object] = {
+        "cpu": platform.processor() or platform.machine(),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "bf16_supported": bf16_supported(),
+        "batch_size": args.batch_size,
+        "heightmap": list(HEIGHTMAP_SHAPE),
+    }
+    agent = HybridSAC(HybridSACConfig(batch_size=args.batch_size, use_bf16=True))
+    result["parameters_per_fcn"] = sum(p.numel() for p in agent.networks.fcn(0, Primitive.GRASP).parameters())
+    counter = iter(range(10**9))
+    for name, bf16 in (("bf16", True), ("fp32", False)):
+        result[f"act_{name}"] = _timed(lambda: agent.act(states[next(counter) % len(states)], t=0, bf16=bf16), args.repeats, 3)
+    for name, bf16 in (("bf16", True), ("fp32", False)):
+        if name == "fp32" and args.skip_fp32_update:
+            continue
+        learner = HybridSAC(HybridSACConfig(batch_size=args.batch_size, use_bf16=bf16))
+        batches = [memory.sample(args.batch_size) for _ in range(args.update_repeats + 1)]
+        it = iter(batches)
+        result[f"update_{name}"] = _timed(lambda: learner.update(next(it)), args.update_repeats, 1)
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,446 @@
+"""Fast CPU tests of the hybrid SAC policy: maps, targets, augmentation, replay, files, learning runs."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive, denormalize, normalize, pixel_to_xy
+from picking.policies.hybrid_sac import (
+    FCN,
+    HybridSAC,
+    HybridSACConfig,
+    PixelEncoder,
+    ReplayMemory,
+    augment_batch,
+    load_policy,
+    load_training_state,
+    save_policy,
+    save_training_state,
+)
+
+torch.set_num_threads(2)
+
+SMALL = (16, 20)  # heightmap grid of the learning-run tests (the FCN is size-agnostic)
+
+
+def small_config(**overrides) -> HybridSACConfig:
+    values = dict(heightmap_shape=SMALL, batch_size=4, actor_pixels=8, seed=3)
+    values.update(overrides)
+    return HybridSACConfig(**values)
+
+
+def random_heightmap(rng: np.random.Generator, shape=HEIGHTMAP_SHAPE) -> np.ndarray:
+    hm = np.zeros((4, *shape), np.float32)
+    hm[:3] = rng.random((3, *shape)) * 0.2
+    for _ in range(int(rng.integers(1, 4))):
+        r, c = int(rng.integers(0, shape[0] - 3)), int(rng.integers(0, shape[1] - 3))
+        hm[:3, r : r + 4, c : c + 4] = rng.random((3, 1, 1))
+        hm[3, r : r + 4, c : c + 4] = rng.uniform(0.02, 0.06)
+    return hm
+
+
+def filled_replay(n: int, shape=SMALL, seed: int = 0, success_rate: float = 0.3) -> ReplayMemory:
+    rng = np.random.default_rng(seed)
+    memory = ReplayMemory(capacity=max(n, 1), heightmap_shape=shape, seed=seed)
+    for i in range(n):
+        p = Primitive(int(rng.integers(2)))
+        mask = rng.random((2, *shape)) < 0.7
+        memory.add(
+            random_heightmap(rng, shape),
+            p,
+            (int(rng.integers(shape[0])), int(rng.integers(shape[1]))),
+            rng.uniform(-1, 1, ACTION_DIMS[p]),
+            float(rng.random() < success_rate),
+            random_heightmap(rng, shape),
+            bool(rng.random() < 0.2),
+            int(rng.integers(3)),
+            next_masks=mask,
+        )
+    return memory
+
+
+def fixed_batches(n: int, batch_size: int = 4, seed: int = 0) -> list[dict[str, np.ndarray]]:
+    memory = filled_replay(24, seed=seed)
+    return [memory.sample(batch_size) for _ in range(n)]
+
+
+def state_equal(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+# ---------------------------------------------------------------------------------------------- maps
+def test_map_shapes_and_critic_at_matches_map():
+    agent = HybridSAC(HybridSACConfig(use_bf16=False))
+    x = torch.as_tensor(np.stack([random_heightmap(np.random.default_rng(s)) for s in range(2)]))
+    for t in range(agent.horizon):
+        for p in (Primitive.GRASP, Primitive.SHIFT):
+            fcn = agent.networks.fcn(t, p)
+            with torch.no_grad():
+                out = fcn(x)
+                d = ACTION_DIMS[p]
+                assert out["embedding"].shape == (2, 64, 60, 80)
+                assert out["action"].shape == (2, d, 60, 80)
+                assert out["mean"].shape == out["log_std"].shape == (2, d, 60, 80)
+                assert out["log_prob"].shape == (2, 60, 80)
+                assert out["q"].shape == (2, 1, 60, 80)
+                assert float(out["action"].abs().max()) <= 1.0
+                pixels = torch.tensor([[3, 70], [59, 0]])
+                actions = out["action"][torch.arange(2), :, pixels[:, 0], pixels[:, 1]]
+                at = fcn.critic_at(x, pixels, actions)
+                assert at.shape == (2,)
+                expected = out["q"][torch.arange(2), 0, pixels[:, 0], pixels[:, 1]]
+                torch.testing.assert_close(at, expected, rtol=1e-4, atol=1e-5)
+    maps = agent.predict_maps(x, t=1)
+    assert maps[Primitive.SHIFT]["q"].shape == (2, 60, 80)
+    assert 0.0 <= float(maps[Primitive.GRASP]["q"].min()) and float(maps[Primitive.GRASP]["q"].max()) <= 1.0
+
+
+def test_encoder_keeps_odd_sizes():
+    with torch.no_grad():
+        assert PixelEncoder()(torch.zeros(1, 4, 61, 83)).shape == (1, 64, 61, 83)
+
+
+def test_squashed_gaussian_log_prob_matches_change_of_variables():
+    from picking.policies.hybrid_sac import squashed_gaussian
+
+    mean, log_std = torch.tensor([[0.3, -1.0]]), torch.tensor([[-0.5, 0.2]])
+    g = torch.Generator().manual_seed(0)
+    action, log_prob = squashed_gaussian(mean, log_std, False, g)
+    u = torch.atanh(action.double())
+    normal = torch.distributions.Normal(mean.double(), log_std.double().exp())
+    expected = (normal.log_prob(u) - torch.log(1 - action.double() ** 2)).sum(-1)
+    torch.testing.assert_close(log_prob.double(), expected, rtol=1e-4, atol=1e-4)
+
+
+# ---------------------------------------------------------------------------------------------- targets
+def _constant_last_critic(agent: HybridSAC, q_grasp: float, q_shift: float) -> None:
+    """Makes Phi_{H-1} output Q = q_grasp / q_shift at every pixel (critic's last layer: zero weight)."""
+    with torch.no_grad():
+        for p, q in ((Primitive.GRASP, q_grasp), (Primitive.SHIFT, q_shift)):
+            last = agent.networks.fcn(agent.horizon - 1, p).critic.layers[-1]
+            last.weight.zero_()
+            last.bias.fill_(math.log(q / (1 - q)))
+
+
+def test_bellman_targets_use_next_networks_max_q():
+    agent = HybridSAC(small_config(use_bf16=False, rotation_augmentation=False))
+    _constant_last_critic(agent, 0.7, 0.4)
+    batch = agent._to_torch(fixed_batches(1)[0])
+    batch["reward"] = torch.tensor([1.0, 0.0, 1.0, 0.0])
+    batch["done"] = torch.tensor([False, False, True, True])
+    ys = agent.targets(batch)
+    torch.testing.assert_close(ys[1], batch["reward"])  # t = H: y = r
+    torch.testing.assert_close(ys[0], torch.tensor([1 + 0.99 * 0.7, 0.99 * 0.7, 1.0, 0.0]))
+    # no feasible grasp pixel in s' -> the max comes from the shift map; nothing feasible -> 0
+    batch["next_mask"][:, Primitive.GRASP] = False
+    batch["next_mask"][0] = False
+    batch["done"][:] = False
+    torch.testing.assert_close(agent.targets(batch)[0], torch.tensor([1.0, 0.99 * 0.4, 1 + 0.99 * 0.4, 0.99 * 0.4]))
+
+
+def test_max_next_q_equals_max_of_predicted_maps():
+    agent = HybridSAC(small_config(use_bf16=False))
+    batch = agent._to_torch(fixed_batches(1)[0])
+    maps = agent.predict_maps(batch["next_heightmap"], t=1)
+    qs = torch.stack([maps[p]["q"] for p in (Primitive.GRASP, Primitive.SHIFT)], dim=1)
+    expected = qs.masked_fill(~batch["next_mask"], -math.inf).flatten(1).max(1).values
+    torch.testing.assert_close(agent.max_next_q(batch["next_heightmap"], 1, batch["next_mask"]), expected)
+
+
+def test_critic_losses_are_bce_at_last_step_and_mse_before():
+    agent = HybridSAC(small_config(use_bf16=False, rotation_augmentation=False))
+    _constant_last_critic(agent, 0.7, 0.4)
+    batch = agent._to_torch(fixed_batches(1, seed=5)[0])
+    batch["primitive"] = torch.tensor([0, 0, 1, 1])
+    batch["reward"] = torch.tensor([1.0, 0.0, 0.0, 1.0])
+    batch["done"] = torch.zeros(4, dtype=torch.bool)
+    ys = agent.targets(batch)
+    train = torch.ones(4, dtype=torch.bool)
+    for t in (0, 1):
+        for p in (Primitive.GRASP, Primitive.SHIFT):
+            fcn = agent.networks.fcn(t, p)
+            sel = batch["primitive"] == int(p)
+            with torch.no_grad():
+                raw = fcn.critic_at(batch["heightmap"][sel], batch["pixel"][sel], batch["params"][sel, : ACTION_DIMS[p]])
+            if t == 1:
+                expected = F.binary_cross_entropy_with_logits(raw, batch["reward"][sel])
+            else:
+                expected = F.mse_loss(raw, batch["reward"][sel] + 0.99 * 0.7)
+            _, metrics, _ = agent._fcn_losses(t, p, fcn, batch, ys[t], train)
+            assert metrics["critic_loss"] == pytest.approx(float(expected), rel=1e-5, abs=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------- augmentation
+def _marked_batch(pixel, primitive, params_physical):
+    hm = np.zeros((1, 4, *HEIGHTMAP_SHAPE), np.float32)
+    r, c = pixel
+    hm[0, :, r, c] = [1.0, 0.5, 0.25, 0.04]
+    hm[0, 3, 0, 0] = 0.01  # a corner cell: rotated out of the grid by 90 deg
+    params = np.zeros((1, 5), np.float32)
+    d = ACTION_DIMS[primitive]
+    params[0, :d] = normalize(primitive, np.asarray(params_physical))
+    return {
+        "heightmap": torch.as_tensor(hm),
+        "next_heightmap": torch.as_tensor(hm * 2),
+        "next_mask": torch.as_tensor(hm[:, :2] > 0),
+        "pixel": torch.tensor([pixel]),
+        "primitive": torch.tensor([int(primitive)]),
+        "params": torch.as_tensor(params),
+    }
+
+
+def test_rotation_by_90_degrees_moves_pixel_and_angles():
+    # (39, 39) lies 9.5 cells along +x (rows) and -0.5 along y from the centre (29.5, 39.5) of the 60x80 grid;
+    # a +90 deg turn about z maps +x to +y, so it lands 0.5 cells along +x and 9.5 along +y: (30, 49).
+    grasp = [0.2, 0.3, 0.05]  # pitch, yaw, width
+    out = augment_batch(_marked_batch((39, 39), Primitive.GRASP, grasp), theta=torch.tensor([math.pi / 2]))
+    assert out["pixel"].tolist() == [[30, 49]]
+    x, y = pixel_to_xy(39, 39)
+    assert pixel_to_xy(30, 49) == pytest.approx((-y, x))  # Rz(90) (x, y) = (-y, x) in the bin frame
+    hm, nxt = out["heightmap"][0], out["next_heightmap"][0]
+    torch.testing.assert_close(hm[:, 30, 49], torch.tensor([1.0, 0.5, 0.25, 0.04]))
+    torch.testing.assert_close(nxt[:, 30, 49], torch.tensor([2.0, 1.0, 0.5, 0.08]))
+    assert float(hm[3].sum()) == pytest.approx(0.04)  # the corner cell left the grid, nothing else moved in
+    assert float(hm[:, :, :10].abs().sum()) == 0.0  # columns rotated in from outside: height and colour 0
+    assert bool(out["next_mask"][0, 0, 30, 49]) and int(out["next_mask"].sum()) == 2
+    pitch, yaw, width = denormalize(Primitive.GRASP, out["params"][0, :3].numpy())
+    # yaw 0.3 + pi/2 leaves [-pi/2, pi/2): the half-turn symmetry gives yaw - pi and a mirrored pitch
+    assert yaw == pytest.approx(0.3 + math.pi / 2 - math.pi, abs=1e-5)
+    assert pitch == pytest.approx(-0.2, abs=1e-5) and width == pytest.approx(0.05, abs=1e-6)
+
+    shift = [0.1, -0.2, -0.5, 0.06, 0.4]  # roll, pitch, yaw, distance, direction
+    out = augment_batch(_marked_batch((39, 39), Primitive.SHIFT, shift), theta=torch.tensor([math.pi / 2]))
+    roll, pitch, yaw, distance, direction = denormalize(Primitive.SHIFT, out["params"][0].numpy())
+    assert yaw == pytest.approx(-0.5 + math.pi / 2, abs=1e-5)  # stays inside the yaw range, no mirroring
+    assert (roll, pitch) == pytest.approx((0.1, -0.2), abs=1e-5)
+    assert direction == pytest.approx(0.4 + math.pi / 2, abs=1e-5)
+    assert distance == pytest.approx(0.06, abs=1e-6)
+
+
+def test_rotation_that_leaves_the_grid_is_refused_and_random_angles_keep_the_mark():
+    # (59, 0) is a corner: +90 deg would put it at row 69 -> the forced angle falls back to 0
+    out = augment_batch(_marked_batch((59, 0), Primitive.GRASP, [0.0, 0.0, 0.05]), theta=torch.tensor([math.pi / 2]))
+    assert out["pixel"].tolist() == [[59, 0]] and float(out["rotation"][0]) == 0.0
+    g = torch.Generator().manual_seed(0)
+    for _ in range(10):
+        batch = _marked_batch((20, 30), Primitive.SHIFT, [0.0, 0.0, 0.0, 0.05, 0.0])
+        batch["heightmap"][0, :, 19:22, 29:32] = 1.0  # a 3x3 patch, so nearest sampling keeps it under the pixel
+        out = augment_batch(batch, g)
+        r, c = out["pixel"][0].tolist()
+        assert 0 <= r < 60 and 0 <= c < 80
+        assert float(out["heightmap"][0, 3, r, c]) == 1.0
+        theta = float(out["rotation"][0])
+        direction = denormalize(Primitive.SHIFT, out["params"][0].numpy())[4]
+        assert math.cos(direction - theta) == pytest.approx(1.0, abs=1e-5)
+
+
+# ---------------------------------------------------------------------------------------------- replay
+def test_balanced_sampling_gives_half_successes():
+    memory = filled_replay(40, success_rate=0.1, seed=1)
+    assert 0 < memory.num_successes < 10
+    for _ in range(5):
+        batch = memory.sample(16)
+        assert int((batch["reward"] > 0.5).sum()) == 8
+    only_failures = filled_replay(10, success_rate=0.0)
+    assert only_failures.sample(16)["reward"].sum() == 0 and len(only_failures.sample(16)["reward"]) == 16
+    batch = memory.sample(16)
+    assert batch["heightmap"].shape == (16, 4, *SMALL) and batch["heightmap"].dtype == np.float32
+    assert batch["next_mask"].shape == (16, 2, *SMALL) and batch["params"].shape == (16, 5)
+
+
+def test_replay_save_load_round_trip(tmp_path):
+    memory = filled_replay(12)
+    for _ in range(2):  # ring buffer: overwrites the oldest two
+        memory.add(np.zeros((4, *SMALL)), Primitive.GRASP, (1, 2), [0.1, 0.2, 0.3], 1.0, np.ones((*SMALL, 4)), True, 1)
+    path = tmp_path / "replay.npz"
+    memory.save(path)
+    assert not (tmp_path / "replay.npz.tmp").exists()
+    loaded = ReplayMemory.load(path)
+    assert len(loaded) == len(memory) == 12
+    for key in ("rgb", "height", "next_mask", "primitive", "pixel", "params", "reward", "done", "step"):
+        np.testing.assert_array_equal(getattr(loaded, key), getattr(memory, key))
+    assert loaded.ptr == memory.ptr == 2
+    a, b = memory.sample(6), loaded.sample(6)  # the sampling RNG travels with the file
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    smaller = ReplayMemory.load(path, capacity=5)  # keeps the newest five, oldest first
+    assert len(smaller) == 5 and smaller.ptr == 0
+    np.testing.assert_array_equal(smaller.reward, memory.reward[[9, 10, 11, 0, 1]])
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="bad.npz"):
+        ReplayMemory.load(bad)
+
+
+# ---------------------------------------------------------------------------------------------- files
+def test_policy_save_load_round_trip(tmp_path):
+    agent = HybridSAC(small_config(use_bf16=False, seed=7))
+    path = tmp_path / "policy.pt"
+    save_policy(path, agent, metadata={"env_steps": 123})
+    assert not (tmp_path / "policy.pt.tmp").exists()
+    loaded = load_policy(path, use_bf16=False)
+    assert loaded.metadata == {"env_steps": 123} and loaded.config.seed == 7
+    assert state_equal(agent.networks.state_dict(), loaded.networks.state_dict())
+    hm = random_heightmap(np.random.default_rng(0), SMALL)
+    a, b = agent.act(hm, t=1), loaded.act(hm, t=1)
+    assert (a.primitive, a.row, a.col) == (b.primitive, b.row, b.col)
+    np.testing.assert_array_equal(a.params, b.params)
+
+
+def test_load_policy_rejects_other_files(tmp_path):
+    cases = {
+        "random.bin": lambda p: p.write_bytes(b"\x00garbage" * 10),
+        "plain_dict.pt": lambda p: torch.save({"weights": torch.zeros(2)}, p),
+        "other_format.pt": lambda p: torch.save({"format": "picking.other", "version": 1}, p),
+        "missing_keys.pt": lambda p: torch.save({"format": "picking.hybrid_sac", "version": 1}, p),
+        "tensor.pt": lambda p: torch.save(torch.zeros(3), p),
+        "training_state.pt": lambda p: save_training_state(p, HybridSAC(small_config())),
+    }
+    for name, write in cases.items():
+        path = tmp_path / name
+        write(path)
+        with pytest.raises(ValueError, match=re.escape(str(path))):
+            load_policy(path)
+    with pytest.raises(FileNotFoundError):
+        load_policy(tmp_path / "absent.pt")
+
+
+# ---------------------------------------------------------------------------------------------- learning
+def test_smoke_twenty_updates_change_every_network():
+    agent = HybridSAC(small_config())
+    before = {k: v.clone() for k, v in agent.networks.state_dict().items()}
+    alpha_before = agent.alpha().clone()
+    memory = filled_replay(30)
+    for _ in range(20):
+        metrics = agent.update(memory.sample(agent.config.batch_size))
+    assert all(math.isfinite(v) for v in metrics.values())
+    assert metrics["num_updates"] == 20 and agent.num_updates == 20
+    for t in range(agent.horizon):
+        for p in ("grasp", "shift"):
+            for module in ("encoder", "actor", "critic", "state_bridge", "action_bridge"):
+                prefix = f"steps.{t}.{p}.{module}."
+                changed = [not torch.equal(before[k], v) for k, v in agent.networks.state_dict().items() if k.startswith(prefix)]
+                assert changed and any(changed), prefix
+    assert not torch.equal(alpha_before, agent.alpha())
+
+
+def test_updates_are_deterministic_for_a_seed():
+    batches = fixed_batches(4)
+    states = []
+    for _ in range(2):
+        agent = HybridSAC(small_config())
+        for batch in batches:
+            agent.update(batch)
+        states.append(agent.networks.state_dict())
+    assert state_equal(*states)
+    other = HybridSAC(small_config(seed=4))
+    assert not state_equal(states[0], other.networks.state_dict())
+
+
+def test_resume_equals_uninterrupted_run(tmp_path):
+    batches = fixed_batches(20, seed=2)
+    straight = HybridSAC(small_config(use_target_network=True))
+    for batch in batches:
+        straight.update(batch)
+    first = HybridSAC(small_config(use_target_network=True))
+    for batch in batches[:10]:
+        first.update(batch)
+    save_training_state(tmp_path / "state.pt", first)
+    resumed = load_training_state(tmp_path / "state.pt")  # a fresh learner built from the saved config
+    for batch in batches[10:]:
+        resumed.update(batch)
+    assert resumed.num_updates == 20
+    assert state_equal(straight.networks.state_dict(), resumed.networks.state_dict())
+    assert state_equal(straight.target_networks.state_dict(), resumed.target_networks.state_dict())
+    assert torch.equal(straight.log_alpha, resumed.log_alpha)
+
+
+def test_train_all_steps_off_trains_only_the_recorded_step():
+    agent = HybridSAC(small_config(train_all_steps=False, rotation_augmentation=False))
+    batch = fixed_batches(1)[0]
+    batch["step"][:] = 0  # every transition from the first step: Phi_1 gets no gradient
+    before = {k: v.clone() for k, v in agent.networks.state_dict().items()}
+    agent.update(batch)
+    after = agent.networks.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before if k.startswith("steps.1."))
+    assert not all(torch.equal(before[k], after[k]) for k in before if k.startswith("steps.0."))
+
+
+# ---------------------------------------------------------------------------------------------- acting
+def test_act_respects_masks_and_samples_reproducibly():
+    agent = HybridSAC(small_config())
+    hm = random_heightmap(np.random.default_rng(0), SMALL)
+    masks = np.zeros((2, *SMALL), bool)
+    masks[Primitive.SHIFT, 5, 7] = True
+    d = agent.act(hm, feasible_masks=masks, t=0)
+    assert (d.primitive, d.row, d.col) == (Primitive.SHIFT, 5, 7) and d.params.shape == (5,)
+    assert np.isneginf(d.q_maps[Primitive.GRASP]).all()
+    d = agent.act(hm, feasible_masks={Primitive.GRASP: masks[1], Primitive.SHIFT: masks[0]}, t=0)
+    assert (d.primitive, d.row, d.col) == (Primitive.GRASP, 5, 7) and d.params.shape == (3,)
+    d = agent.act(hm, feasible_masks=np.zeros((2, *SMALL), bool))  # nothing feasible: masks ignored
+    assert np.isfinite(d.q_value)
+    agent.act_generator.manual_seed(11)
+    s1 = agent.act(hm, greedy=False)
+    agent.act_generator.manual_seed(11)
+    s2 = agent.act(hm, greedy=False)
+    np.testing.assert_array_equal(s1.params, s2.params)
+    assert np.all(np.abs(s1.params) <= 1.0)
+    g = agent.act(hm, greedy=True)
+    assert (g.primitive, g.row, g.col) == (s1.primitive, s1.row, s1.col)
+    assert not np.array_equal(g.params, s1.params)
+
+
+def test_bf16_and_fp32_choose_the_same_action():
+    """Both precisions pick the same primitive and pixel where the fp32 decision has a clear margin.
+
+    A freshly initialised network's Q maps are almost flat (margins ~1e-6), so this test uses He-initialised
+    weights, whose maps vary strongly with the input like a trained network's, and offers each primitive a
+    fixed set of 6 feasible pixels per scene, keeping scenes whose fp32 top-2 margin is clear.
+    """
+    agent = HybridSAC(HybridSACConfig(seed=0, use_bf16=True))
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for m in agent.networks.modules():
+            if isinstance(m, torch.nn.Conv2d):
+                m.weight.copy_(torch.randn(m.weight.shape, generator=g) * math.sqrt(2.0 / m.weight[0].numel()))
+                m.bias.copy_(torch.randn(m.bias.shape, generator=g) * 0.1)
+    rng = np.random.default_rng(0)
+    compared = 0
+    for _ in range(16):
+        if compared == 4:
+            break
+        hm = random_heightmap(rng)
+        masks = np.zeros((2, *HEIGHTMAP_SHAPE), bool)
+        for p in range(2):
+            masks[p, rng.integers(0, 60, 6), rng.integers(0, 80, 6)] = True
+        q32 = agent.predict_maps(hm, t=0, bf16=False)
+        top = np.sort(np.concatenate([q32[p]["q"][0].numpy()[masks[int(p)]] for p in q32]))[-2:]
+        if top[1] - top[0] < 1.0:  # bf16 error of these maps is ~0.2-0.4 at ~20 spread
+            continue
+        compared += 1
+        d32 = agent.act(hm, masks, t=0, bf16=False)
+        d16 = agent.act(hm, masks, t=0, bf16=True)
+        assert (d32.primitive, d32.row, d32.col) == (d16.primitive, d16.row, d16.col)
+        assert d16.q_value == pytest.approx(d32.q_value, rel=0.05, abs=0.5)
+        np.testing.assert_allclose(d16.params, d32.params, atol=0.05)
+    assert compared >= 3
+
+
+def test_config_schedule_and_defaults():
+    cfg = HybridSACConfig()
+    assert (cfg.lr, cfg.alpha_lr, cfg.batch_size, cfg.gamma, cfg.horizon, cfg.alpha_init) == (1e-4, 1e-4, 16, 0.99, 2, 0.01)
+    assert cfg.target_entropy(Primitive.GRASP) == -3.0 and cfg.target_entropy(Primitive.SHIFT) == -5.0
+    assert cfg.epsilon(0) == pytest.approx(0.9) and cfg.epsilon(1000) == pytest.approx(0.55)
+    assert cfg.epsilon(2000) == pytest.approx(0.2) and cfg.epsilon(10**6) == pytest.approx(0.2)
+    assert HybridSACConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError):
+        HybridSACConfig.from_dict({"no_such_field": 1})
+    agent = HybridSAC(HybridSACConfig(alpha_init=0.01))
+    torch.testing.assert_close(agent.alpha(), torch.full((2, 2), 0.01))
+    assert agent.networks.network_index(0) == 0 and agent.networks.network_index(5) == 1
