@@ -47,7 +47,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     parser.add_argument("--repeats", type=int, default=20, help="timed act() calls per precision")
-    parser.add_argument("--update-repeats", type=int, default=3, help="timed update() calls per precision")
+    parser.add_argument("--update-repeats", type=int, default=3, help="timed update() calls per precision (0: none)")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--skip-fp32-update", action="store_true", help="fp32 updates take seconds each")
     args = parser.parse_args()
@@ -76,7 +76,7 @@ def main() -> None:
     for name, bf16 in (("bf16", True), ("fp32", False)):
         result[f"act_{name}"] = _timed(lambda: agent.act(states[next(counter) % len(states)], t=0, bf16=bf16), args.repeats, 3)
     for name, bf16 in (("bf16", True), ("fp32", False)):
-        if name == "fp32" and args.skip_fp32_update:
+        if args.update_repeats <= 0 or (name == "fp32" and args.skip_fp32_update):
             continue
         learner = HybridSAC(HybridSACConfig(batch_size=args.batch_size, use_bf16=bf16))
         batches = [memory.sample(args.batch_size) for _ in range(args.update_repeats + 1)]
