@@ -24,7 +24,7 @@ from picking.policies.hybrid_sac import (
     save_training_state,
 )
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # the machine is shared: 2 threads collapse under contention
 
 SMALL = (16, 20)  # heightmap grid of the learning-run tests (the FCN is size-agnostic)
 
