@@ -21,6 +21,21 @@ def _median(values) -> float | None:
     return round(statistics.median(values), 4) if values else None
 
 
+def _render_ms(station) -> float:
+    """One fresh RGB + depth render from the wrist camera's pose (the sensor's outputs are cached, so
+    this renders through SceneGraph directly, as the sensor does)."""
+    from picking.station import camera_cores
+
+    color, depth = camera_cores(station.scenario)
+    query = station.output("query_object")
+    X_WC = station.output("camera.pose")
+    world = station.scene_graph.world_frame_id()
+    t = time.perf_counter()
+    query.RenderColorImage(color, world, X_WC)
+    query.RenderDepthImage(depth, world, X_WC)
+    return 1e3 * (time.perf_counter() - t)
+
+
 def main(args: argparse.Namespace) -> int:
     from picking.action_space import ACTION_DIMS, Primitive
     from picking.env import PickingEnv
@@ -33,6 +48,7 @@ def main(args: argparse.Namespace) -> int:
     policy = HeuristicPolicy(env.validator, seed=args.seed)
     rng = np.random.default_rng(args.seed)
     resets, sim_rates, captures, renders, grasps, shifts, validations, batch = [], [], [], [], [], [], [], []
+    validations_feasible = []
     for episode in range(args.episodes):
         seed = args.seed + episode
         t = time.perf_counter()
@@ -41,9 +57,7 @@ def main(args: argparse.Namespace) -> int:
         stats = info["reset"]
         sim_rates.append(stats["wall_s"] / max(stats["simulated_s"], 1e-9))
         for _ in range(3):
-            t = time.perf_counter()
-            env.station.capture()
-            renders.append(1e3 * (time.perf_counter() - t))
+            renders.append(_render_ms(env.station))
             t = time.perf_counter()
             env.capture()
             captures.append(1e3 * (time.perf_counter() - t))
@@ -64,6 +78,7 @@ def main(args: argparse.Namespace) -> int:
             done = terminated or truncated
             if info["feasible"]:
                 (grasps if action.primitive == Primitive.GRASP else shifts).append(info["timings"]["step_s"])
+                validations_feasible.append(info["timings"]["validate_ms"])
     result = {
         "scene": args.scene,
         "episodes": args.episodes,
@@ -72,19 +87,14 @@ def main(args: argparse.Namespace) -> int:
         "wall_s_per_sim_s_settling": _median(sim_rates),
         "render_rgbd_ms": _median(renders),
         "capture_heightmap_ms": _median(captures),
-        "validation_ms_per_candidate": _median(validations),
+        "validation_ms_per_candidate": _median(validations),  # random candidates (most fail early)
+        "validation_ms_feasible": _median(validations_feasible),  # full IK path + collision queries
         "batch_validation_ms_per_map": _median(batch),
         "grasp_wall_s": _median(grasps),
         "shift_wall_s": _median(shifts),
         "grasps_timed": len(grasps),
         "shifts_timed": len(shifts),
     }
-    try:  # the learned policy's decision time, when it is installed
-        from picking.policies.hybrid_sac.benchmark import decision_ms
-
-        result["policy_decision_ms"] = decision_ms()
-    except ImportError:
-        pass
     if args.json:
         print(json.dumps(result))
     else:

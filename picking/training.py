@@ -89,6 +89,10 @@ class EnvWorker:
                  learner: Learner | None = None):
         """``learner``: act with this learner itself (in-process training) instead of a copy."""
         torch.set_num_threads(1)
+        try:  # Ray starts its workers niced; the simulation is this run's main work, so undo that
+            os.setpriority(os.PRIO_PROCESS, 0, 0)
+        except (OSError, PermissionError):
+            pass
         from picking.env import PickingEnv
         from picking.heuristic import HeuristicPolicy
 

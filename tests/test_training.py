@@ -69,3 +69,15 @@ def test_resume_refuses_another_algo(tmp_path):
     Trainer(_config(1), tmp_path / "run", progress=False).train()
     with pytest.raises(ValueError, match="hybrid_sac"):
         Trainer(_config(2, "berscheid"), tmp_path / "run", progress=False)
+
+
+@pytest.mark.parametrize("algo", ["hybrid_sac", "berscheid"])
+def test_training_with_a_ray_worker(tmp_path, algo):
+    ray = pytest.importorskip("ray")
+    config = _config(3, algo)
+    config.workers, config.warmup_steps = 1, 1
+    try:
+        summary = Trainer(config, tmp_path / "run", progress=False).train()
+    finally:
+        ray.shutdown()
+    assert summary["env_steps"] >= 3 and (tmp_path / "run" / "policy.pt").is_file()

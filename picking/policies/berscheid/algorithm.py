@@ -500,6 +500,13 @@ class BerscheidLearner(_Scorer):
         metrics["replay/size"] = float(len(self.replay))
         return metrics
 
+    # ----- weights for env workers (picking/training.py)
+    def actor_weights(self) -> dict:
+        return {k: v.detach().cpu().clone() for k, v in self.networks.state_dict().items()}
+
+    def load_actor_weights(self, weights: dict) -> None:
+        self.networks.load_state_dict(weights)
+
     # ----- state
     def state_dict(self) -> dict[str, Any]:
         """Networks, optimizers, counters and RNG state; tensors and plain values only."""

@@ -218,7 +218,8 @@ class HybridSAC:
     def max_next_q(self, next_heightmap: torch.Tensor, t: int, next_mask: torch.Tensor | None = None) -> torch.Tensor:
         """max over primitives and feasible pixels of step network t's greedy Q on s' (B,); 0 if none feasible.
 
-        The actor and critic heads run only at feasible pixels (all pixels without a mask).
+        The heads run at every pixel and infeasible ones are masked afterwards: compacting to the feasible
+        pixels gave a new tensor shape each update, and oneDNN's bf16 kernel cache grew without bound.
         """
         nets = self.target_networks if self.target_networks is not None else self.networks
         x = self._heightmaps(next_heightmap)
@@ -228,16 +229,11 @@ class HybridSAC:
             for p in PRIMITIVES:
                 fcn = nets.fcn(t, p)
                 points = FCN.to_points(fcn.embed(x))  # (B*H*W, C)
-                owner = torch.arange(b, device=self.device).repeat_interleave(h * w)
-                if next_mask is not None:
-                    keep = next_mask[:, int(p)].reshape(-1).to(self.device)
-                    points, owner = points[keep], owner[keep]
-                if points.shape[0] == 0:
-                    continue
                 mean, _ = fcn.actor_points(points)
-                q = nets.q_value(t, fcn.critic_points(points, torch.tanh(mean))).cpu()
-                per_state = torch.full((b,), -math.inf).scatter_reduce(0, owner.cpu(), q, reduce="amax")
-                best = torch.maximum(best, per_state)
+                q = nets.q_value(t, fcn.critic_points(points, torch.tanh(mean))).float().cpu().view(b, h * w)
+                if next_mask is not None:
+                    q = q.masked_fill(~next_mask[:, int(p)].reshape(b, h * w).cpu(), -math.inf)
+                best = torch.maximum(best, q.max(dim=1).values)
         return torch.where(torch.isfinite(best), best, torch.zeros_like(best))
 
     def targets(self, batch: dict[str, torch.Tensor]) -> dict[int, torch.Tensor]:
