@@ -10,14 +10,19 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import torch
 
+from picking import action_space as A
 from picking.action_space import Primitive
 from picking.primitives import Action
 
 from .algorithm import HybridSAC, load_policy
+from .model import FCN
 from .configuration import HybridSACConfig
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
+EXACT_CHECKS = 8  # best batch-feasible candidates given to the exact check, in order of Q
+SEARCH_PIXELS = 4  # distinct high-Q pixels per primitive for the orientation search
 
 
 def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int,
@@ -69,10 +74,83 @@ class HybridSACPolicy:
     def act(self, observation, step: int = 0, grasp_only: bool = False) -> Action:
         # Grasp-only (paper, appendix): the last step network, which values the grasp of this step alone.
         t = self.agent.horizon - 1 if grasp_only else self.step_network
-        _, masks = feasibility_masks(self.agent, self.validator, observation.heightmap, t, grasp_only)
-        if grasp_only and not masks[Primitive.GRASP].any():
-            masks[Primitive.GRASP][:] = True  # nothing feasible: still answer with the best grasp
-        decision = self.agent.act(observation.heightmap, masks, t=t, greedy=True)
-        self.last_q_maps = decision.q_maps
-        return Action(decision.primitive, decision.row, decision.col, decision.params,
-                      q_value=decision.q_value, source="policy")
+        heightmap = observation.heightmap
+        maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only)
+        ranked = []  # (q, primitive, row, col) of every pixel that passed the batch check
+        self.last_q_maps = {}
+        for p, mask in masks.items():
+            q = maps[p]["q"][0].numpy()
+            self.last_q_maps[p] = np.where(mask, q, -np.inf)
+            ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
+        ranked.sort(key=lambda item: -item[0])
+        if not ranked:  # nothing passes the batch check: answer with the best grasp anyway
+            q = maps[Primitive.GRASP]["q"][0].numpy()
+            r, c = np.unravel_index(int(np.argmax(q)), q.shape)
+            ranked = [(float(q[r, c]), Primitive.GRASP, int(r), int(c))]
+        # The best candidates in turn through the exact check (IK + collision queries, as the env will do),
+        # so a greedy policy does not repeat an action the arm cannot reach.
+        first = None
+        for q_value, p, r, c in ranked[:EXACT_CHECKS]:
+            action = Action(p, r, c, maps[p]["action"][0, :, r, c].numpy().astype(np.float64), q_value=q_value,
+                            source="policy")
+            first = first or action
+            if self.validator.check(action, heightmap).feasible:
+                return action
+        # None of the actor's own poses is reachable there: search orientations at the best pixels (paper,
+        # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
+        # feasible one the critic values most.
+        return self._orientation_search(heightmap, t, ranked, grasp_only) or first
+
+    @torch.no_grad()
+    def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool) -> Action | None:
+        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]] = {}
+        for _, p, r, c in ranked:
+            chosen = pixels_by_primitive.setdefault(p, [])
+            if len(chosen) < SEARCH_PIXELS and all(abs(r - r2) + abs(c - c2) > 3 for r2, c2 in chosen):
+                chosen.append((r, c))
+        x = self.agent._heightmaps(heightmap)
+        candidates = []  # (q, primitive, row, col, params)
+        for p, pixels in pixels_by_primitive.items():
+            if grasp_only and p == Primitive.SHIFT:
+                continue
+            fcn = self.agent.networks.fcn(t, p)
+            with self.agent._autocast():
+                emb = fcn.embed(x)
+                mean, _ = fcn.actor_points(FCN.gather(emb, torch.tensor([pixels])))
+            base = torch.tanh(mean.float()).numpy()
+            params, where = [], []
+            for (r, c), a in zip(pixels, base):
+                for variant in _orientation_variants(p, a):
+                    params.append(variant)
+                    where.append((r, c))
+            params, where = np.array(params), np.array(where)
+            ok = self.validator.batch_feasible(p, params, heightmap, where)
+            if not ok.any():
+                continue
+            params, where = params[ok], where[ok]
+            with self.agent._autocast():
+                points = FCN.gather(emb, torch.tensor(where[None]))
+                q = self.agent.networks.q_value(t, fcn.critic_points(points, torch.tensor(params, dtype=torch.float32)))
+            candidates += [(float(v), p, int(rc[0]), int(rc[1]), a) for v, rc, a in zip(q.numpy(), where, params)]
+        candidates.sort(key=lambda item: -item[0])
+        for q_value, p, r, c, a in candidates[:EXACT_CHECKS]:
+            action = Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
+            if self.validator.check(action, heightmap).feasible:
+                return action
+        return None
+
+
+def _orientation_variants(primitive: Primitive, normalized: np.ndarray) -> list[np.ndarray]:
+    """The actor's parameters with other tilts and yaws (normalized), the actor's own first."""
+    physical = A.denormalize(primitive, normalized)
+    yaw_i, (roll_i, pitch_i) = A.YAW_INDEX[primitive], A.ROLL_PITCH_INDEX[primitive]
+    out = [np.asarray(normalized, dtype=np.float64)]
+    for d_yaw in (0.0, np.pi / 4, -np.pi / 4, np.pi / 2):
+        for pitch in np.radians([0, 15, -15, 30, -30]):
+            v = physical.copy()
+            yaw, roll, pitch_w = A.wrap_yaw(v[yaw_i] + d_yaw, v[roll_i] if roll_i is not None else 0.0, pitch)
+            v[yaw_i], v[pitch_i] = yaw, pitch_w
+            if roll_i is not None:
+                v[roll_i] = roll
+            out.append(A.normalize(primitive, v))
+    return out

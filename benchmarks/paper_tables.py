@@ -1,0 +1,92 @@
+"""The paper's Tables I and II (and their G / U ablations) for our policy and the baseline, side by side.
+
+Runs ``picking.evaluation.evaluate`` for every (setting, variant, policy) cell with the same seeds and
+writes ``DIR/cells/<cell>.json`` (one per cell, so an interrupted run keeps what it finished and a rerun
+skips it) and ``DIR/tables.md`` with the paper's numbers beside ours.
+
+    .venv/bin/python benchmarks/paper_tables.py --episodes 100 --workers 2 --out runs/tables
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from picking.evaluation import evaluate
+
+SETTINGS = {"random": ("random", "unseen"), "close_to_wall": ("close_to_wall", "unseen_close_to_wall")}
+POLICIES = {"Ours": "models/policies/default.pt", "Berscheid et al.": "models/policies/berscheid.pt",
+            "Heuristic": "heuristic"}
+# Paper, Tables I-II and appendix (clearance, completion, grasp success, action efficiency).
+PAPER = {
+    ("random", "full", "Berscheid et al."): (72, 32, 30, 70), ("random", "full", "Ours"): (96, 85, 80, 76),
+    ("random", "G", "Berscheid et al."): (68.3, 21.7, 27.4, 64.5), ("random", "G", "Ours"): (85, 51, 55, 85),
+    ("random", "U", "Berscheid et al."): (31.9, 1.5, 43.5, 41.9), ("random", "U", "Ours"): (82.4, 53, 46, 73),
+    ("close_to_wall", "full", "Berscheid et al."): (48, 1, 15, 66),
+    ("close_to_wall", "full", "Ours"): (88, 66, 40, 34),
+    ("close_to_wall", "G", "Berscheid et al."): (23.8, 1.6, 7.7, 62.3),
+    ("close_to_wall", "G", "Ours"): (72, 30, 33, 72),
+    ("close_to_wall", "U", "Berscheid et al."): (33.7, 0.9, 11.6, 80),
+    ("close_to_wall", "U", "Ours"): (77, 49, 39, 62),
+}
+METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
+
+
+def cells(policies: list[str]):
+    for setting, (scene, unseen) in SETTINGS.items():
+        for variant in ("full", "G", "U"):
+            for name in policies:
+                yield setting, variant, name, (unseen if variant == "U" else scene), variant == "G"
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seed", type=int, default=1000, help="first episode seed (training used other seeds)")
+    p.add_argument("--out", default="runs/tables")
+    p.add_argument("--policies", default="Ours,Berscheid et al.", help="comma-separated names from POLICIES")
+    args = p.parse_args()
+    out = Path(args.out)
+    (out / "cells").mkdir(parents=True, exist_ok=True)
+    names = [n.strip() for n in args.policies.split(",")]
+    results = {}
+    for setting, variant, name, scene, grasp_only in cells(names):
+        key = f"{setting}-{variant}-{name.split()[0].lower()}"
+        path = out / "cells" / f"{key}.json"
+        if path.exists():
+            results[(setting, variant, name)] = json.loads(path.read_text())
+            continue
+        print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
+        result = evaluate(scene, POLICIES[name], episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
+                          workers=args.workers)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(result, indent=1))
+        os.replace(tmp, path)
+        results[(setting, variant, name)] = result
+    lines = [f"Episodes per cell: {args.episodes} (seeds {args.seed}..{args.seed + args.episodes - 1}); "
+             "paper's numbers (100 episodes, MuJoCo) in parentheses.", ""]
+    for setting in SETTINGS:
+        lines += [f"**{setting}**", "", "| method | clearance | completion | grasp success | action efficiency |",
+                  "|---|---|---|---|---|"]
+        for variant in ("full", "G", "U"):
+            for name in names:
+                r = results.get((setting, variant, name))
+                if r is None:
+                    continue
+                paper = PAPER.get((setting, variant, name))
+                cols = [f"{r[m]:.0f}" + (f" ({paper[i]:g})" if paper else "") for i, m in enumerate(METRICS)]
+                label = name + ("" if variant == "full" else f" ({variant})")
+                lines.append(f"| {label} | " + " | ".join(cols) + " |")
+        lines.append("")
+    tmp = out / "tables.md.tmp"
+    tmp.write_text("\n".join(lines))
+    os.replace(tmp, out / "tables.md")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
