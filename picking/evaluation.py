@@ -31,6 +31,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from picking import atomic
+
 CONSECUTIVE_FAILURES = "consecutive_failures"
 ACTION_CAP = "action_cap"
 METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
@@ -300,16 +302,6 @@ def format_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    path = os.fspath(path)
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _markdown(result: dict[str, Any]) -> str:
     s = result["summary"]
     lines = [
@@ -372,7 +364,7 @@ def write_report(result: dict[str, Any], directory: str | os.PathLike) -> list[s
     ax.set_ylim(0, 110)
     ax.set_ylabel("%")
     ax.set_title(f"{result['policy']} on {result['scene_name']} ({result['episodes']} episodes)")
-    _atomic_write_bytes(os.path.join(out, "metrics.png"), _png(fig))
+    atomic.write_bytes(os.path.join(out, "metrics.png"), _png(fig))
     plt.close(fig)
     written.append(os.path.join(out, "metrics.png"))
 
@@ -387,12 +379,12 @@ def write_report(result: dict[str, Any], directory: str | os.PathLike) -> list[s
     ax.set_xlabel("episode seed")
     ax.legend(fontsize=8)
     ax.set_title("per episode")
-    _atomic_write_bytes(os.path.join(out, "episodes.png"), _png(fig))
+    atomic.write_bytes(os.path.join(out, "episodes.png"), _png(fig))
     plt.close(fig)
     written.append(os.path.join(out, "episodes.png"))
 
-    _atomic_write_bytes(os.path.join(out, "report.md"), _markdown(result).encode())
+    atomic.write_bytes(os.path.join(out, "report.md"), _markdown(result).encode())
     written.append(os.path.join(out, "report.md"))
-    _atomic_write_bytes(os.path.join(out, "result.json"), (json.dumps(result, indent=2) + "\n").encode())
+    atomic.write_bytes(os.path.join(out, "result.json"), (json.dumps(result, indent=2) + "\n").encode())
     written.append(os.path.join(out, "result.json"))
     return written

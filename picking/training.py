@@ -26,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from picking import atomic
 from picking.primitives import Action
 
 CHECKPOINT_FORMAT = "picking.training"
@@ -49,6 +50,8 @@ class TrainConfig:
 
 class Learner(Protocol):
     algo: str
+
+    config: Any  # the algorithm's hyperparameters; config.epsilon(env_step) is the exploration schedule
 
     def act(self, obs, env_step: int, episode_step: int, explore: bool) -> Action: ...
     def actor_weights(self) -> dict: ...
@@ -75,11 +78,6 @@ def make_learner(algo: str, validator, seed: int, batch_size: int | None = None)
         small = {"batch_size": batch_size, "min_grasps": batch_size, "min_shifts": batch_size} if batch_size else {}
         return BerscheidLearner(BerscheidConfig(**small), validator, seed)
     raise ValueError(f"unknown algo {algo!r}; choose hybrid_sac or berscheid")
-
-
-def epsilon(env_step: int, start: float = 0.9, end: float = 0.2, decay_steps: int = 2000) -> float:
-    """Probability of a heuristic action (paper: 0.9 -> 0.2 linearly over 2000 env steps)."""
-    return start + min(env_step / decay_steps, 1.0) * (end - start)
 
 
 class EnvWorker:
@@ -129,7 +127,7 @@ class EnvWorker:
                 self.obs, _ = self.env.reset(self._episode_seed())
                 self.heuristic.reset(self._episode_seed())
                 self.episode_step = 0
-            use_heuristic = self.rng.uniform() < epsilon(env_step + k)
+            use_heuristic = self.rng.uniform() < self.learner.config.epsilon(env_step + k)
             if use_heuristic:
                 action = self.heuristic.act(self.obs)
             else:
@@ -150,21 +148,6 @@ class EnvWorker:
                 self.episode += 1
             k += 1
         return {"transitions": transitions, "episodes": episodes, "state": self.get_state()}
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _atomic_torch_save(obj: Any, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class Trainer:
@@ -194,7 +177,7 @@ class Trainer:
 
     def _resume(self) -> None:
         if not self.checkpoint_path.exists():
-            _atomic_write_text(self.out / "config.json", json.dumps(dataclasses.asdict(self.config), indent=2))
+            atomic.write_text(self.out / "config.json", json.dumps(dataclasses.asdict(self.config), indent=2))
             return
         data = torch.load(self.checkpoint_path, map_location="cpu", weights_only=True)
         if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
@@ -214,7 +197,7 @@ class Trainer:
     def checkpoint(self) -> None:
         # Replay first: a checkpoint never points at a replay memory older than itself.
         self.learner.save_replay(self.out / "replay.npz")
-        _atomic_torch_save({
+        atomic.torch_save({
             "format": CHECKPOINT_FORMAT, "algo": self.config.algo, "learner": self.learner.state_dict(),
             "env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
             "wall_s": self.wall_s, "grasp_window": list(self.grasp_window), "worker_states": self.worker_states,
@@ -311,7 +294,7 @@ class Trainer:
         recent = self.episodes[-20:]
         line = {
             "env_step": self.env_steps, "updates": self.updates, "episodes": len(self.episodes),
-            "wall_s": round(self.wall_s, 1), "epsilon": epsilon(self.env_steps),
+            "wall_s": round(self.wall_s, 1), "epsilon": self.learner.config.epsilon(self.env_steps),
             "grasp_success_100": 100.0 * float(np.mean(self.grasp_window)) if self.grasp_window else 0.0,
             "clearance_20": 100.0 * sum(e["objects"] - e["objects_left"] for e in recent)
             / max(sum(e["objects"] for e in recent), 1),

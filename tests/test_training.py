@@ -45,7 +45,7 @@ def test_training_smoke_writes_checkpoint_and_policy(tmp_path, algo):
     run = tmp_path / "run"
     for name in ("checkpoint.pt", "replay.npz", "policy.pt", "metrics.jsonl", "config.json"):
         assert (run / name).is_file(), name
-    assert not list(run.glob("*.tmp")), "a temporary file was left behind"
+    assert not list(run.glob("*.tmp*")), "a temporary file was left behind"
     lines = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert lines[-1]["env_step"] == summary["env_steps"]
     data = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from picking import atomic
 from picking.action_space import HEIGHTMAP_SHAPE, Primitive
 from picking.primitives import Action
 
@@ -54,16 +55,6 @@ def _adam(params, lr: float, weight_decay: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
     except (RuntimeError, TypeError, ValueError):
         return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
-
-
-def _atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
-    path = Path(path)
-    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 # ---------------------------------------------------------------------- replay memory
@@ -541,7 +532,7 @@ class BerscheidLearner(_Scorer):
 
     def export_policy(self, path: str | os.PathLike, metadata: dict[str, Any] | None = None) -> None:
         """The networks for inference, atomically: {"format", "version", "config", "networks", "metadata"}."""
-        _atomic_torch_save({
+        atomic.torch_save({
             "format": POLICY_FORMAT,
             "version": VERSION,
             "config": self.config.to_dict(),

@@ -27,18 +27,7 @@ import numpy as np
 
 from picking import action_space as A
 from picking.action_space import Primitive
-
-
-def bf16_supported() -> bool:
-    """True when this CPU runs bf16 matmuls/convs natively (AMX or AVX512-BF16), so autocast pays off."""
-    import torch
-
-    try:
-        if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported():
-            return bool(torch.backends.mkldnn.is_available())
-    except AttributeError:
-        return False
-    return False
+from picking.policies.numerics import bf16_supported, linear_schedule
 
 
 @dataclasses.dataclass
@@ -109,10 +98,7 @@ class BerscheidConfig:
         return self.grasp_classes if Primitive(primitive) == Primitive.GRASP else self.shift_classes
 
     def epsilon(self, env_step: int) -> float:
-        if self.epsilon_decay_steps <= 0:
-            return self.epsilon_end
-        frac = min(max(env_step, 0) / self.epsilon_decay_steps, 1.0)
-        return self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
+        return linear_schedule(env_step, self.epsilon_start, self.epsilon_end, self.epsilon_decay_steps)
 
     def resolved_bf16(self) -> bool:
         return bf16_supported() if self.use_bf16 is None else bool(self.use_bf16)

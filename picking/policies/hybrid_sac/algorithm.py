@@ -40,6 +40,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from picking import atomic
 from picking.action_space import ACTION_DIMS, Primitive
 
 from .configuration import HybridSACConfig
@@ -387,16 +388,6 @@ class HybridSAC:
 
 
 # ---------------------------------------------------------------------- files
-def _atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]) -> dict[str, Any]:
     if not Path(path).is_file():
         raise FileNotFoundError(f"no such policy file: {path}")
@@ -422,7 +413,7 @@ def save_policy(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, A
     ``metadata`` must hold only plain values (str, int, float, bool, None, lists, dicts) so that it loads
     with ``weights_only=True``.
     """
-    _atomic_torch_save(
+    atomic.torch_save(
         {
             "format": POLICY_FORMAT,
             "version": VERSION,
@@ -455,7 +446,7 @@ def load_policy(path: str | os.PathLike, use_bf16: bool | None = None, device: s
 
 def save_training_state(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None) -> None:
     """Writes ``agent.state_dict()`` (networks, optimizers, alpha, RNGs, counters) atomically for resuming."""
-    _atomic_torch_save(
+    atomic.torch_save(
         {"format": TRAINING_FORMAT, "version": VERSION, "state": agent.state_dict(), "metadata": dict(metadata or {})},
         path,
     )

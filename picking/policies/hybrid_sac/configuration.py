@@ -10,23 +10,7 @@ import dataclasses
 from typing import Any
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
-
-
-def bf16_supported() -> bool:
-    """True when this CPU runs bf16 matmuls/convs natively (AMX or AVX512-BF16), so autocast pays off."""
-    import torch
-
-    try:
-        if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported():
-            return bool(torch.backends.mkldnn.is_available())
-    except AttributeError:  # older torch without the private probes: try a tiny bf16 conv
-        try:
-            with torch.autocast("cpu", dtype=torch.bfloat16):
-                torch.nn.functional.conv2d(torch.zeros(1, 1, 3, 3), torch.zeros(1, 1, 1, 1))
-            return False  # it runs, but we cannot tell whether it is fast: stay in fp32
-        except Exception:
-            return False
-    return False
+from picking.policies.numerics import bf16_supported, linear_schedule
 
 
 @dataclasses.dataclass
@@ -86,10 +70,7 @@ class HybridSACConfig:
 
     def epsilon(self, env_step: int) -> float:
         """Linear epsilon schedule: epsilon_start -> epsilon_end over epsilon_decay_steps env steps."""
-        if self.epsilon_decay_steps <= 0:
-            return self.epsilon_end
-        frac = min(max(env_step, 0) / self.epsilon_decay_steps, 1.0)
-        return self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
+        return linear_schedule(env_step, self.epsilon_start, self.epsilon_end, self.epsilon_decay_steps)
 
     def resolved_bf16(self) -> bool:
         """use_bf16 with None resolved against the hardware."""
