@@ -21,8 +21,8 @@ from .model import FCN
 from .configuration import HybridSACConfig
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
-EXACT_CHECKS = 8  # best batch-feasible candidates given to the exact check, in order of Q
-SEARCH_PIXELS = 4  # distinct high-Q pixels per primitive for the orientation search
+EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
+SEARCH_PIXELS = 8  # distinct high-Q pixels per primitive for the orientation search
 
 
 def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int,
@@ -76,6 +76,9 @@ class HybridSACPolicy:
         t = self.agent.horizon - 1 if grasp_only else self.step_network
         heightmap = observation.heightmap
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only)
+        if not any(m.any() for m in masks.values()):  # no high-Q pixel is feasible: check the whole map
+            maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only,
+                                            candidates=heightmap.shape[-2] * heightmap.shape[-1])
         ranked = []  # (q, primitive, row, col) of every pixel that passed the batch check
         self.last_q_maps = {}
         for p, mask in masks.items():
