@@ -23,6 +23,8 @@ from .configuration import HybridSACConfig
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
 SEARCH_PIXELS = 8  # distinct high-Q pixels per primitive for the orientation search
+UNCHANGED_M = 0.002  # m: a heightmap that moved less than this everywhere is the same scene
+REPEAT_CELLS = 2  # cells (L1) around an action already tried in the same scene that are skipped
 
 
 def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int,
@@ -70,6 +72,22 @@ class HybridSACPolicy:
 
     def reset(self, seed: int) -> None:
         self.agent.act_generator.manual_seed(int(seed))
+        self._tried: list[tuple[Primitive, int, int]] = []
+        self._last_height: np.ndarray | None = None
+
+    def _untried(self, heightmap: np.ndarray, ranked: list) -> list:
+        """Drops candidates next to actions already tried in this very scene. An unchanged heightmap means
+        the last action achieved nothing; a greedy policy would repeat it until the episode ends."""
+        if self._last_height is None or np.abs(heightmap[3] - self._last_height).max() > UNCHANGED_M:
+            self._tried = []
+        self._last_height = heightmap[3].copy()
+        fresh = [c for c in ranked if all(c[1] != p or abs(c[2] - r) + abs(c[3] - col) > REPEAT_CELLS
+                                          for p, r, col in self._tried)]
+        return fresh or ranked
+
+    def _remember(self, action: Action) -> Action:
+        self._tried.append((action.primitive, action.row, action.col))
+        return action
 
     def act(self, observation, step: int = 0, grasp_only: bool = False) -> Action:
         # Grasp-only (paper, appendix): the last step network, which values the grasp of this step alone.
@@ -86,6 +104,7 @@ class HybridSACPolicy:
             self.last_q_maps[p] = np.where(mask, q, -np.inf)
             ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
         ranked.sort(key=lambda item: -item[0])
+        ranked = self._untried(heightmap, ranked)
         if not ranked:  # nothing passes the batch check: answer with the best grasp anyway
             q = maps[Primitive.GRASP]["q"][0].numpy()
             r, c = np.unravel_index(int(np.argmax(q)), q.shape)
@@ -98,11 +117,11 @@ class HybridSACPolicy:
                             source="policy")
             first = first or action
             if self.validator.check(action, heightmap).feasible:
-                return action
+                return self._remember(action)
         # None of the actor's own poses is reachable there: search orientations at the best pixels (paper,
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
-        return self._orientation_search(heightmap, t, ranked, grasp_only) or first
+        return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only) or first)
 
     @torch.no_grad()
     def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool) -> Action | None:
