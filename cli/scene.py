@@ -7,7 +7,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

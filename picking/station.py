@@ -36,7 +36,6 @@ import numpy as np
 from pydrake.all import (
     AbstractValue,
     AddMultibodyPlant,
-    ApplyMultibodyPlantConfig,
     CameraConfig,
     ColorRenderCamera,
     DepthRenderCamera,
@@ -163,7 +162,6 @@ class PickingStation:
             discrete_contact_approximation=physics.discrete_contact_approximation,
             penetration_allowance=0.001)
         plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-        ApplyMultibodyPlantConfig(plant_config, plant)
         self.plant, self.scene_graph = plant, scene_graph
         scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
         self.models = add_cell(plant, scenario)

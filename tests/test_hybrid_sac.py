@@ -12,7 +12,6 @@ import torch.nn.functional as F
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive, denormalize, normalize, pixel_to_xy
 from picking.policies.hybrid_sac import (
-    FCN,
     HybridSAC,
     HybridSACConfig,
     PixelEncoder,

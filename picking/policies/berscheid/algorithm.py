@@ -27,7 +27,6 @@ Files: :meth:`export_policy` writes ``{"format": "picking.berscheid", "version":
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 from pathlib import Path
 from typing import Any
