@@ -34,9 +34,9 @@ PAPER = {
 METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
 
 
-def cells(policies: list[str]):
+def cells(policies: list[str], variants: tuple[str, ...] = ("full", "G", "U")):
     for setting, (scene, unseen) in SETTINGS.items():
-        for variant in ("full", "G", "U"):
+        for variant in variants:
             for name in policies:
                 yield setting, variant, name, (unseen if variant == "U" else scene), variant == "G"
 
@@ -48,16 +48,21 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (training used other seeds)")
     p.add_argument("--out", default="runs/tables")
     p.add_argument("--policies", default="Ours,Berscheid et al.", help="comma-separated names from POLICIES")
+    p.add_argument("--variants", default="full,G,U", help="comma-separated: full, G (grasp only), U (unseen)")
+    p.add_argument("--no-run", action="store_true", help="only assemble tables.md from the finished cells")
     args = p.parse_args()
     out = Path(args.out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     names = [n.strip() for n in args.policies.split(",")]
+    variants = tuple(v.strip() for v in args.variants.split(","))
     results = {}
-    for setting, variant, name, scene, grasp_only in cells(names):
+    for setting, variant, name, scene, grasp_only in cells(names, variants):
         key = f"{setting}-{variant}-{name.split()[0].lower()}"
         path = out / "cells" / f"{key}.json"
         if path.exists():
             results[(setting, variant, name)] = json.loads(path.read_text())
+            continue
+        if args.no_run:
             continue
         print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
         result = evaluate(scene, POLICIES[name], episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
