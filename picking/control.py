@@ -24,7 +24,6 @@ from pydrake.all import (
     JacobianWrtVariable,
     LeafSystem,
     MultibodyPlant,
-    RotationMatrix,
 )
 
 
@@ -127,8 +126,3 @@ class HandDriver(LeafSystem):
     def _calc_width(self, context: Context, output: BasicVector) -> None:
         q = self.state_port.Eval(context)
         output.SetFromVector([q[0] + q[1]])
-
-
-def rotation_error(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
-    """Angle between two rotations, radians."""
-    return float((R_a.inverse() @ R_b).ToAngleAxis().angle())

@@ -1,6 +1,9 @@
-"""Small numerical helpers shared by the policies."""
+"""Small helpers shared by the policies."""
 
 from __future__ import annotations
+
+import dataclasses
+from typing import Any
 
 
 def bf16_supported() -> bool:
@@ -20,3 +23,11 @@ def linear_schedule(step: int, start: float, end: float, steps: int) -> float:
     if steps <= 0:
         return end
     return start + min(max(step, 0) / steps, 1.0) * (end - start)
+
+
+def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
+    """A policy config dataclass from a saved dict; unknown fields (a file from other code) are an error."""
+    unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields: {sorted(unknown)}")
+    return cls(**dict(data))

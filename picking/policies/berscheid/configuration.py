@@ -27,7 +27,7 @@ import numpy as np
 
 from picking import action_space as A
 from picking.action_space import Primitive
-from picking.policies.numerics import bf16_supported, linear_schedule
+from picking.policies.numerics import bf16_supported, config_from_dict, linear_schedule
 
 
 @dataclasses.dataclass
@@ -109,11 +109,7 @@ class BerscheidConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "BerscheidConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise ValueError(f"unknown BerscheidConfig fields: {sorted(unknown)}")
-        return cls(**dict(data))
+        return config_from_dict(cls, data)
 
 
 class DiscreteActions:

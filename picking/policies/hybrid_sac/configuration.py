@@ -10,7 +10,7 @@ import dataclasses
 from typing import Any
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
-from picking.policies.numerics import bf16_supported, linear_schedule
+from picking.policies.numerics import bf16_supported, config_from_dict, linear_schedule
 
 
 @dataclasses.dataclass
@@ -81,9 +81,5 @@ class HybridSACConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "HybridSACConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
-        if unknown:
-            raise ValueError(f"unknown HybridSACConfig fields: {sorted(unknown)}")
-        return cls(**dict(data))
+        return config_from_dict(cls, data)
 
