@@ -71,11 +71,12 @@ def main() -> int:
         tmp.write_text(json.dumps(result, indent=1))
         os.replace(tmp, path)
         results[(setting, variant, name)] = result
-    lines = [f"Episodes per cell: {args.episodes} (seeds {args.seed}..{args.seed + args.episodes - 1}); "
+    lines = [f"Seeds from {args.seed}, episodes per cell in the last column; "
              "paper's numbers (100 episodes, MuJoCo) in parentheses.", ""]
     for setting in SETTINGS:
-        lines += [f"**{setting}**", "", "| method | clearance | completion | grasp success | action efficiency |",
-                  "|---|---|---|---|---|"]
+        lines += [f"**{setting}**", "",
+                  "| method | clearance | completion | grasp success | action efficiency | episodes |",
+                  "|---|---|---|---|---|---|"]
         for variant in ("full", "G", "U"):
             for name in names:
                 r = results.get((setting, variant, name))
@@ -84,7 +85,7 @@ def main() -> int:
                 paper = PAPER.get((setting, variant, name))
                 cols = [f"{r[m]:.0f}" + (f" ({paper[i]:g})" if paper else "") for i, m in enumerate(METRICS)]
                 label = name + ("" if variant == "full" else f" ({variant})")
-                lines.append(f"| {label} | " + " | ".join(cols) + " |")
+                lines.append(f"| {label} | " + " | ".join(cols) + f" | {r['episodes']} |")
         lines.append("")
     tmp = out / "tables.md.tmp"
     tmp.write_text("\n".join(lines))

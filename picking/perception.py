@@ -112,6 +112,17 @@ def object_mask(heightmap: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return mask.astype(bool)
 
 
+def object_pixels(mask: np.ndarray | None, margin_cells: int = 1) -> np.ndarray | None:
+    """Where a policy looks first: the change-detection mask grown by ``margin_cells`` (a grasp or push
+    next to an object's edge still touches it); None when the mask shows no object."""
+    if mask is None or not mask.any():
+        return None
+    if margin_cells <= 0:
+        return mask.astype(bool)
+    kernel = np.ones((2 * margin_cells + 1, 2 * margin_cells + 1), np.uint8)
+    return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
+
+
 def make_observation(capture: dict, intrinsics: Intrinsics, X_W_bin: RigidTransform,
                      reference: np.ndarray | None) -> Observation:
     points, colors = depth_to_points(capture["depth"], capture["rgb"], intrinsics, capture["X_WC"])

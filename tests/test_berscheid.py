@@ -197,7 +197,7 @@ def test_add_computes_shift_reward(monkeypatch):
 
 
 def test_decision_rule_and_masking(monkeypatch):
-    cfg = small_config(grasp_threshold=0.5)
+    cfg = small_config(grasp_threshold=0.5, act_on_objects=False)
     learner = BerscheidLearner(cfg, RejectRows(30), seed=0)
     obs = random_obs(np.random.default_rng(2))
     obs.mask[:] = False
@@ -225,6 +225,27 @@ def test_decision_rule_and_masking(monkeypatch):
     obs.mask[40:46, 40:46] = True  # only in the infeasible half: random feasible actions elsewhere
     a = learner.act(obs, env_step=0, episode_step=0, explore=True)
     assert a.row < 30
+
+
+def test_object_pixels_are_ranked_first(monkeypatch):
+    learner = BerscheidLearner(small_config(grasp_threshold=0.5), RejectRows(30), seed=0)
+    obs = random_obs(np.random.default_rng(2))
+    obs.mask[:] = False
+    obs.mask[20:26, 40:46] = True
+    g = np.full((48, H, W), 0.1, np.float32)
+    g[9, 10, 12] = 0.95  # the best feasible grasp, but on bare floor
+    g[4, 22, 41] = 0.7  # the best one on the object
+    g[5, 19, 39] = 0.9  # one cell outside the mask: inside the grown mask
+    s = np.zeros((8, H, W), np.float32)
+    monkeypatch.setattr(learner, "score_maps", lambda hm: {Primitive.GRASP: g, Primitive.SHIFT: s})
+    a = learner.act(obs, 0, 0, explore=False)
+    assert (a.primitive, a.row, a.col) == (Primitive.GRASP, 19, 39)
+    g[5, 19, 39] = 0.1
+    a = learner.act(obs, 0, 0, explore=False)
+    assert (a.primitive, a.row, a.col) == (Primitive.GRASP, 22, 41)
+    obs.mask[:] = False  # nothing seen: plain score order
+    a = learner.act(obs, 0, 0, explore=False)
+    assert (a.primitive, a.row, a.col) == (Primitive.GRASP, 10, 12)
 
 
 # ---------------------------------------------------------------------- updates and state

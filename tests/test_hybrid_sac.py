@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import types
 
 import numpy as np
 import pytest
@@ -11,6 +12,9 @@ import torch
 import torch.nn.functional as F
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive, denormalize, normalize, pixel_to_xy
+from picking.perception import object_pixels
+from picking.policies.hybrid_sac.model import PRIMITIVES
+from picking.policies.hybrid_sac.policy import HybridSACPolicy
 from picking.policies.hybrid_sac import (
     HybridSAC,
     HybridSACConfig,
@@ -443,3 +447,54 @@ def test_config_schedule_and_defaults():
     agent = HybridSAC(HybridSACConfig(alpha_init=0.01))
     torch.testing.assert_close(agent.alpha(), torch.full((2, 2), 0.01))
     assert agent.networks.network_index(0) == 0 and agent.networks.network_index(5) == 1
+
+
+# ------------------------------------------------------------------------------- greedy policy
+class RejectRows:
+    """A stand-in validator: candidates in rows >= ``row`` are infeasible."""
+
+    def __init__(self, row: int):
+        self.row = row
+
+    def batch_feasible(self, primitive, params, heightmap, pixels):
+        return np.asarray(pixels)[:, 0] < self.row
+
+    def check(self, action, heightmap):
+        return types.SimpleNamespace(feasible=action.row < self.row, reason="")
+
+
+def test_critic_values_match_the_q_map_at_the_actors_parameters():
+    agent = HybridSAC(small_config(use_bf16=False))
+    hm = random_heightmap(np.random.default_rng(4), SMALL)
+    maps = agent.predict_maps(hm, t=0, keep_embedding=True)
+    pixels = np.array([[3, 4], [10, 15]])
+    for p in PRIMITIVES:
+        params = maps[p]["action"][0].numpy()[:, pixels[:, 0], pixels[:, 1]].T
+        q = agent.critic_values(maps[p]["embedding"], p, 0, pixels, params)
+        np.testing.assert_allclose(q, maps[p]["q"][0].numpy()[pixels[:, 0], pixels[:, 1]], rtol=1e-4, atol=1e-5)
+
+
+def test_policy_ranks_object_pixels_first_and_searches_parameters(monkeypatch):
+    agent = HybridSAC(small_config(use_bf16=False))
+    policy = HybridSACPolicy(agent, RejectRows(12))
+    hm = random_heightmap(np.random.default_rng(5), SMALL)
+    mask = np.zeros(SMALL, bool)
+    mask[4:8, 10:14] = True
+    obs = types.SimpleNamespace(heightmap=hm, mask=mask)
+
+    def critic_values(embedding, primitive, t, pixels, params):  # grasps with yaw pi/8 are best
+        if primitive != Primitive.GRASP:
+            return np.full(len(params), -10.0)
+        yaw = np.array([denormalize(primitive, a)[1] for a in params])
+        return -(yaw - math.pi / 8) ** 2
+
+    monkeypatch.setattr(agent, "critic_values", critic_values)
+    a = policy.act(obs)
+    assert a.primitive == Primitive.GRASP and object_pixels(mask)[a.row, a.col]
+    assert denormalize(Primitive.GRASP, a.params)[1] == pytest.approx(math.pi / 8, abs=1e-6)
+    # Nothing on the objects is feasible: the best feasible pixel elsewhere.
+    policy.reset(0)
+    obs.mask = np.zeros(SMALL, bool)
+    obs.mask[13:16, 2:5] = True
+    a = policy.act(obs)
+    assert a.row < 12 and a.primitive == Primitive.GRASP

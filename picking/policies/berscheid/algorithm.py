@@ -5,8 +5,8 @@ Read top to bottom:
 1. **Scores.** The grasp network gives a success probability per pixel and (yaw, width) class, the shift
    network a predicted grasp improvement per pixel and push direction (:mod:`.model`).
 2. **Decision** (:meth:`BerscheidLearner.act`, :meth:`BerscheidPolicy.act`): the best *feasible* grasp
-   (candidates in score order through :meth:`Validator.batch_feasible`, then the exact check of the first
-   few); if its probability is below ``grasp_threshold`` (and shifting is allowed) the best feasible
+   (candidates in score order, pixels of the object mask first with ``act_on_objects``, through
+   :meth:`Validator.batch_feasible`, then the exact check of the first few); if its probability is below ``grasp_threshold`` (and shifting is allowed) the best feasible
    shift instead. While exploring, with probability epsilon (linear schedule) a uniformly random feasible
    action (at object-mask pixels when there are any), otherwise one of the ``explore_top_k`` best.
 3. **Rewards** (:meth:`BerscheidLearner.add`): a grasp's reward is its success (0/1); a shift's is
@@ -37,6 +37,7 @@ import torch.nn.functional as F
 
 from picking import atomic
 from picking.action_space import HEIGHTMAP_SHAPE, Primitive
+from picking.perception import object_pixels
 from picking.primitives import Action
 
 from .configuration import BerscheidConfig, DiscreteActions
@@ -286,10 +287,14 @@ class _Scorer:
                        and float(torch.rand((), generator=self.generator)) < cfg.explore_shift_probability)
 
         orders: dict[Primitive, np.ndarray] = {}
+        preferred = object_pixels(getattr(obs, "mask", None), cfg.object_margin_cells) if cfg.act_on_objects else None
 
         def order(p: Primitive) -> np.ndarray:  # best first, only as far as the search may go
             if p not in orders:
-                orders[p] = _top_order(scores[p].ravel(), cfg.max_candidates)
+                key = scores[p]
+                if preferred is not None:  # scores lie in [-1, 1]: -3 puts every other pixel after them
+                    key = np.where(preferred[None], key, key - 3.0)
+                orders[p] = _top_order(key.ravel(), cfg.max_candidates)
             return orders[p]
 
         # The threshold rule reads the best batch-feasible grasp; the exact check is for the chosen action.

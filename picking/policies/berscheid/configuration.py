@@ -41,6 +41,8 @@ class BerscheidConfig:
     grasp_threshold: float = 0.5  # shift when the best feasible grasp probability is below this
     shift_window: int = 6  # cells: shift reward = change of max grasp prob. within +-window of the shift pixel
     shift_reward_feasible_only: bool = True  # ours: that max only over batch-feasible grasps (walls matter here)
+    act_on_objects: bool = True  # ours: rank pixels of the change-detection mask (+margin) before the rest
+    object_margin_cells: int = 1  # cells the mask is grown by for that ranking
     exact_checks: int = 8  # batch-feasible candidates per decision given to the exact (IK + collision) check
     candidate_chunk: int = 512  # candidates per batch feasibility call while searching in score order
     max_candidates: int = 8192  # stop searching for a feasible candidate after this many

@@ -142,14 +142,29 @@ class HybridSAC:
 
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
-    def predict_maps(self, heightmaps: Any, t: int = 0, bf16: bool | None = None) -> dict[Primitive, dict[str, torch.Tensor]]:
+    def predict_maps(self, heightmaps: Any, t: int = 0, bf16: bool | None = None,
+                     keep_embedding: bool = False) -> dict[Primitive, dict[str, torch.Tensor]]:
         """Greedy maps for a batch (B, 4, H, W): per primitive ``action`` (B, |a|, H, W) in [-1, 1] and
-        ``q`` (B, H, W) (success probability for the last step network, real value otherwise), float32."""
+        ``q`` (B, H, W) (success probability for the last step network, real value otherwise), float32;
+        with ``keep_embedding`` also the pixel ``embedding`` (B, 64, H, W) in the network's precision."""
         x = self._heightmaps(heightmaps)
         k = self.networks.network_index(t)
         with self._autocast(bf16):
             maps = self.networks.q_maps(x, k)
-        return {p: {name: v.float() for name, v in m.items() if name != "embedding"} for p, m in maps.items()}
+        return {p: {name: v if name == "embedding" else v.float() for name, v in m.items()
+                    if keep_embedding or name != "embedding"} for p, m in maps.items()}
+
+    @torch.no_grad()
+    def critic_values(self, embedding: torch.Tensor, primitive: Primitive, t: int, pixels: np.ndarray,
+                      params: np.ndarray, bf16: bool | None = None) -> np.ndarray:
+        """Q (N,) of step network ``t`` for normalized ``params`` (N, |a|) at ``pixels`` (N, 2) of one
+        heightmap's ``embedding`` (1, 64, H, W): the critic head alone, no encoder pass."""
+        k = self.networks.network_index(t)
+        fcn = self.networks.fcn(k, primitive)
+        with self._autocast(bf16):
+            points = FCN.gather(embedding, torch.as_tensor(np.asarray(pixels)[None], device=self.device))
+            raw = fcn.critic_points(points, torch.as_tensor(np.asarray(params, np.float32), device=self.device))
+        return self.networks.q_value(k, raw).cpu().numpy()
 
     @torch.no_grad()
     def act(

@@ -38,6 +38,10 @@ class HybridSACConfig:
     target_tau: float = 0.005  # Polyak rate of the target copy when use_target_network
     log_std_min: float = -5.0  # clamp of the actor's log standard deviation (pre-tanh)
     log_std_max: float = 2.0  # clamp of the actor's log standard deviation (pre-tanh)
+    # --- decisions (ours) ---
+    act_on_objects: bool = True  # rank pixels of the change-detection mask first (the paper: exploration only)
+    object_margin_cells: int = 1  # cells the mask is grown by for that ranking (a grasp at an edge still holds)
+    critic_search: bool = True  # greedy decisions also score a fixed grid of parameters with the critic
     # --- replay memory and mini-batches ---
     replay_capacity: int = 10000  # transitions kept (ring buffer); ~48 KB each at 60x80
     balanced_sampling: bool = True  # paper: half successes (reward 1), half failures when both exist

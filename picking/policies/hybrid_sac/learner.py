@@ -13,7 +13,7 @@ from picking.primitives import Action
 
 from .algorithm import HybridSAC, save_policy
 from .configuration import HybridSACConfig
-from .policy import feasibility_masks
+from .policy import feasibility_masks, preferred_pixels
 from .replay import ReplayMemory
 
 
@@ -31,7 +31,8 @@ class HybridSACLearner:
     # -- acting (also in env workers, with weights from the learner) -------------------------------
     def act(self, obs, env_step: int, episode_step: int, explore: bool) -> Action:
         t = 0  # receding horizon: act with Phi_0, which looks one step ahead
-        _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t)
+        _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t,
+                                     preferred=preferred_pixels(self.agent, obs))
         decision = self.agent.act(obs.heightmap, masks, t=t, greedy=not explore)
         self.last_q_maps = decision.q_maps
         return Action(decision.primitive, decision.row, decision.col, decision.params,

@@ -2,7 +2,9 @@
 pixels masked by the validator's batch check, then the best primitive and pixel (paper, Inference).
 
 Only the highest-Q pixels are checked (``candidates`` per primitive): the argmax over feasible pixels is
-the same as masking the whole map, at a fraction of the cost.
+the same as masking the whole map, at a fraction of the cost. With ``act_on_objects`` (ours) pixels of
+the change-detection mask are ranked before the rest: the critic is trained only at executed pixels,
+nearly all of them on objects, so its values over bare floor are extrapolation.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import torch
 
 from picking import action_space as A
 from picking.action_space import Primitive
+from picking.perception import object_pixels
 from picking.primitives import Action
 
 from .algorithm import HybridSAC, load_policy
@@ -22,22 +25,40 @@ from .configuration import HybridSACConfig
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
-SEARCH_PIXELS = 8  # distinct high-Q pixels per primitive for the orientation search
+SEARCH_PIXELS = 8  # distinct best-ranked pixels per primitive for the critic and orientation searches
+SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
+SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
 UNCHANGED_M = 0.002  # m: a heightmap that moved less than this everywhere is the same scene
 REPEAT_CELLS = 2  # cells (L1) around an action already tried in the same scene that are skipped
 
 
+def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
+    """Pixels ranked before all others (the grown object mask), or None to rank by Q alone."""
+    if not agent.config.act_on_objects:
+        return None
+    return object_pixels(getattr(observation, "mask", None), agent.config.object_margin_cells)
+
+
+def _ranking(q: np.ndarray, preferred: np.ndarray | None) -> np.ndarray:
+    """Flat pixel indices, preferred pixels first, each group by descending Q."""
+    if preferred is None:
+        return np.argsort(-q.ravel(), kind="stable")
+    return np.lexsort((-q.ravel(), ~preferred.ravel()))
+
+
 def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int,
-                      grasp_only: bool = False, candidates: int = CANDIDATES) -> tuple[dict, dict]:
-    """Greedy maps of step network ``t`` and {Primitive: (H, W) bool} masks: True where a top-Q pixel's
-    own parameters pass the batch check (everything else False)."""
+                      grasp_only: bool = False, candidates: int = CANDIDATES,
+                      preferred: np.ndarray | None = None) -> tuple[dict, dict]:
+    """Greedy maps of step network ``t`` and {Primitive: (H, W) bool} masks: True where one of the
+    ``candidates`` best-ranked pixels (``preferred`` ones first, then by Q) passes the batch check with
+    its own parameters (everything else False)."""
     maps = agent.predict_maps(heightmap, t=t)
     masks = {}
     for p in (Primitive.GRASP, Primitive.SHIFT):
         q = maps[p]["q"][0].numpy()
         mask = np.zeros(q.shape, bool)
         if not (grasp_only and p == Primitive.SHIFT):
-            flat = np.argsort(-q.ravel())[:candidates]
+            flat = _ranking(q, preferred)[:candidates]
             pixels = np.stack(np.unravel_index(flat, q.shape), 1)
             params = maps[p]["action"][0].numpy()[:, pixels[:, 0], pixels[:, 1]].T
             ok = validator.batch_feasible(p, params, heightmap, pixels)
@@ -75,14 +96,19 @@ class HybridSACPolicy:
         self._tried: list[tuple[Primitive, int, int]] = []
         self._last_height: np.ndarray | None = None
 
-    def _untried(self, heightmap: np.ndarray, ranked: list) -> list:
-        """Drops candidates next to actions already tried in this very scene. An unchanged heightmap means
-        the last action achieved nothing; a greedy policy would repeat it until the episode ends."""
+    def _note_scene(self, heightmap: np.ndarray) -> None:
+        """Forgets the tried actions once the scene changed. An unchanged heightmap means the last action
+        achieved nothing; a greedy policy would repeat it until the episode ends."""
         if self._last_height is None or np.abs(heightmap[3] - self._last_height).max() > UNCHANGED_M:
             self._tried = []
         self._last_height = heightmap[3].copy()
-        fresh = [c for c in ranked if all(c[1] != p or abs(c[2] - r) + abs(c[3] - col) > REPEAT_CELLS
-                                          for p, r, col in self._tried)]
+
+    def _was_tried(self, primitive: Primitive, row: int, col: int) -> bool:
+        return any(primitive == p and abs(row - r) + abs(col - c) <= REPEAT_CELLS for p, r, c in self._tried)
+
+    def _untried(self, ranked: list) -> list:
+        """Drops candidates next to actions already tried in this very scene."""
+        fresh = [c for c in ranked if not self._was_tried(c[1], c[2], c[3])]
         return fresh or ranked
 
     def _remember(self, action: Action) -> Action:
@@ -93,18 +119,26 @@ class HybridSACPolicy:
         # Grasp-only (paper, appendix): the last step network, which values the grasp of this step alone.
         t = self.agent.horizon - 1 if grasp_only else self.step_network
         heightmap = observation.heightmap
-        maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only)
-        if not any(m.any() for m in masks.values()):  # no high-Q pixel is feasible: check the whole map
+        preferred = preferred_pixels(self.agent, observation)
+        self._note_scene(heightmap)
+        if self.agent.config.critic_search:
+            action = self._critic_search(heightmap, t, preferred, grasp_only)
+            if action is not None:
+                return self._remember(action)
+        maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred)
+        if not any(m.any() for m in masks.values()):  # no candidate is feasible: check the whole map
             maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only,
-                                            candidates=heightmap.shape[-2] * heightmap.shape[-1])
+                                            candidates=heightmap.shape[-2] * heightmap.shape[-1],
+                                            preferred=preferred)
         ranked = []  # (q, primitive, row, col) of every pixel that passed the batch check
         self.last_q_maps = {}
         for p, mask in masks.items():
             q = maps[p]["q"][0].numpy()
             self.last_q_maps[p] = np.where(mask, q, -np.inf)
             ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
-        ranked.sort(key=lambda item: -item[0])
-        ranked = self._untried(heightmap, ranked)
+        # Preferred (object) pixels of either primitive first, then by Q.
+        ranked.sort(key=lambda item: (preferred is not None and not preferred[item[2], item[3]], -item[0]))
+        ranked = self._untried(ranked)
         if not ranked:  # nothing passes the batch check: answer with the best grasp anyway
             q = maps[Primitive.GRASP]["q"][0].numpy()
             r, c = np.unravel_index(int(np.argmax(q)), q.shape)
@@ -123,12 +157,65 @@ class HybridSACPolicy:
         # feasible one the critic values most.
         return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only) or first)
 
+    def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None,
+                       grasp_only: bool) -> Action | None:
+        """Maximizes Q over parameters more thoroughly than the actor alone: at the best-ranked untried
+        pixels of each primitive, the actor's parameters and a fixed grid (:func:`search_grid`) are batch
+        checked and scored by the critic; the best in turn through the exact check. None when none
+        passes."""
+        maps = self.agent.predict_maps(heightmap, t=t, keep_embedding=True)
+        shape = heightmap.shape[-2:]
+        found = []  # (sort key, q, primitive, row, col, params)
+        for p in (Primitive.GRASP, Primitive.SHIFT):
+            if grasp_only and p == Primitive.SHIFT:
+                continue
+            q, actor = maps[p]["q"][0].numpy(), maps[p]["action"][0].numpy()
+            pixels: list[tuple[int, int]] = []
+            for flat in _ranking(q, preferred):
+                r, c = divmod(int(flat), shape[1])
+                if self._was_tried(p, r, c) or any(abs(r - r2) + abs(c - c2) <= SEARCH_SPACING for r2, c2 in pixels):
+                    continue
+                pixels.append((r, c))
+                if len(pixels) == SEARCH_PIXELS:
+                    break
+            grid = search_grid(p)
+            params = np.concatenate([np.vstack([actor[:, r, c][None], grid]) for r, c in pixels])
+            where = np.repeat(np.array(pixels), len(grid) + 1, axis=0)
+            ok = np.asarray(self.validator.batch_feasible(p, params, heightmap, where), bool)
+            if not ok.any():
+                continue
+            params, where = params[ok], where[ok]
+            values = self.agent.critic_values(maps[p]["embedding"], p, t, where, params)
+            for v, (r, c), a in zip(values, where, params):
+                first = preferred is None or bool(preferred[r, c])
+                found.append(((not first, -float(v)), float(v), p, int(r), int(c), a))
+        found.sort(key=lambda item: item[0])
+        self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
+        # Through the exact check primitive by primitive (the one with the best candidate first), each
+        # with its own budget, so a shift is found when no grasp is reachable. The check fails mostly for
+        # reasons of the place (the arm, the wall), so at most two variants per pixel go to it.
+        by_primitive: dict[Primitive, list] = {}
+        for item in found:
+            by_primitive.setdefault(item[2], []).append(item)
+        for p in sorted(by_primitive, key=lambda p: by_primitive[p][0][0]):
+            per_pixel: dict[tuple[int, int], int] = {}
+            for _, q_value, _, r, c, a in by_primitive[p]:
+                if per_pixel.get((r, c), 0) >= 2:
+                    continue
+                per_pixel[(r, c)] = per_pixel.get((r, c), 0) + 1
+                action = Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
+                if self.validator.check(action, heightmap).feasible:
+                    return action
+                if sum(per_pixel.values()) == SEARCH_EXACT_CHECKS:
+                    break
+        return None
+
     @torch.no_grad()
     def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool) -> Action | None:
         pixels_by_primitive: dict[Primitive, list[tuple[int, int]]] = {}
         for _, p, r, c in ranked:
             chosen = pixels_by_primitive.setdefault(p, [])
-            if len(chosen) < SEARCH_PIXELS and all(abs(r - r2) + abs(c - c2) > 3 for r2, c2 in chosen):
+            if len(chosen) < SEARCH_PIXELS and all(abs(r - r2) + abs(c - c2) > SEARCH_SPACING for r2, c2 in chosen):
                 chosen.append((r, c))
         x = self.agent._heightmaps(heightmap)
         candidates = []  # (q, primitive, row, col, params)
@@ -160,6 +247,31 @@ class HybridSACPolicy:
             if self.validator.check(action, heightmap).feasible:
                 return action
         return None
+
+
+_GRIDS: dict[Primitive, np.ndarray] = {}
+
+
+def search_grid(primitive: Primitive) -> np.ndarray:
+    """Normalized parameter grid of the critic search. Grasp: 8 yaws x 5 pitches x 2 widths. Shift: 8 push
+    directions x hand yaw along / across the push x 5 pitches x 2 distances, no roll."""
+    primitive = Primitive(primitive)
+    if primitive not in _GRIDS:
+        rows = []
+        if primitive == Primitive.GRASP:
+            for yaw in np.linspace(-np.pi / 2, np.pi / 2, 8, endpoint=False):
+                for pitch in np.radians([0, 15, -15, 30, -30]):
+                    for width in (0.05, 0.08):
+                        rows.append([pitch, yaw, width])
+        else:
+            for direction in np.linspace(-np.pi, np.pi, 8, endpoint=False):
+                for turn in (0.0, np.pi / 2):
+                    for pitch_deg in (0, 20, -20, 30, -30):
+                        yaw, roll, pitch = A.wrap_yaw(direction + turn, 0.0, np.radians(pitch_deg))
+                        for distance in (0.05, 0.08):
+                            rows.append([roll, pitch, yaw, distance, direction])
+        _GRIDS[primitive] = np.array([A.normalize(primitive, np.array(r)) for r in rows])
+    return _GRIDS[primitive]
 
 
 def _orientation_variants(primitive: Primitive, normalized: np.ndarray) -> list[np.ndarray]:
