@@ -17,6 +17,7 @@ from pathlib import Path
 from picking.evaluation import evaluate
 
 SETTINGS = {"random": ("random", "unseen"), "close_to_wall": ("close_to_wall", "unseen_close_to_wall")}
+TITLES = {"random": "Table I: randomized bin", "close_to_wall": "Table II: close-to-wall bin"}
 POLICIES = {"Ours": "models/policies/default.pt", "Berscheid et al.": "models/policies/berscheid.pt",
             "Heuristic": "heuristic"}
 # Paper, Tables I-II and appendix (clearance, completion, grasp success, action efficiency).
@@ -74,7 +75,7 @@ def main() -> int:
     lines = [f"Seeds from {args.seed}, episodes per cell in the last column; "
              "paper's numbers (100 episodes, MuJoCo) in parentheses.", ""]
     for setting in SETTINGS:
-        lines += [f"**{setting}**", "",
+        lines += [f"**{TITLES[setting]}**", "",
                   "| method | clearance | completion | grasp success | action efficiency | episodes |",
                   "|---|---|---|---|---|---|"]
         for variant in ("full", "G", "U"):
@@ -87,6 +88,9 @@ def main() -> int:
                 label = name + ("" if variant == "full" else f" ({variant})")
                 lines.append(f"| {label} | " + " | ".join(cols) + f" | {r['episodes']} |")
         lines.append("")
+    lines.append("G = grasp only (the last step network, paper appendix), U = unseen objects (cans, elongated "
+                 "boxes, balls, tubes). Heuristic = the change-detection exploration policy (`--policy "
+                 f"heuristic`). Per-cell JSON with every episode: `{out}/cells/`.")
     tmp = out / "tables.md.tmp"
     tmp.write_text("\n".join(lines))
     os.replace(tmp, out / "tables.md")
