@@ -48,11 +48,11 @@ def _ranking(q: np.ndarray, preferred: np.ndarray | None) -> np.ndarray:
 
 def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int,
                       grasp_only: bool = False, candidates: int = CANDIDATES,
-                      preferred: np.ndarray | None = None) -> tuple[dict, dict]:
+                      preferred: np.ndarray | None = None, maps: dict | None = None) -> tuple[dict, dict]:
     """Greedy maps of step network ``t`` and {Primitive: (H, W) bool} masks: True where one of the
     ``candidates`` best-ranked pixels (``preferred`` ones first, then by Q) passes the batch check with
     its own parameters (everything else False)."""
-    maps = agent.predict_maps(heightmap, t=t)
+    maps = agent.predict_maps(heightmap, t=t) if maps is None else maps
     masks = {}
     for p in (Primitive.GRASP, Primitive.SHIFT):
         q = maps[p]["q"][0].numpy()
@@ -121,15 +121,17 @@ class HybridSACPolicy:
         heightmap = observation.heightmap
         preferred = preferred_pixels(self.agent, observation)
         self._note_scene(heightmap)
+        maps = self.agent.predict_maps(heightmap, t=t, keep_embedding=True)  # one network pass per decision
         if self.agent.config.critic_search:
-            action = self._critic_search(heightmap, t, preferred, grasp_only)
+            action = self._critic_search(heightmap, t, preferred, grasp_only, maps)
             if action is not None:
                 return self._remember(action)
-        maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred)
+        maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
+                                        maps=maps)
         if not any(m.any() for m in masks.values()):  # no candidate is feasible: check the whole map
             maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only,
                                             candidates=heightmap.shape[-2] * heightmap.shape[-1],
-                                            preferred=preferred)
+                                            preferred=preferred, maps=maps)
         ranked = []  # (q, primitive, row, col) of every pixel that passed the batch check
         self.last_q_maps = {}
         for p, mask in masks.items():
@@ -158,12 +160,11 @@ class HybridSACPolicy:
         return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only) or first)
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None,
-                       grasp_only: bool) -> Action | None:
+                       grasp_only: bool, maps: dict) -> Action | None:
         """Maximizes Q over parameters more thoroughly than the actor alone: at the best-ranked untried
         pixels of each primitive, the actor's parameters and a fixed grid (:func:`search_grid`) are batch
         checked and scored by the critic; the best in turn through the exact check. None when none
         passes."""
-        maps = self.agent.predict_maps(heightmap, t=t, keep_embedding=True)
         shape = heightmap.shape[-2:]
         found = []  # (sort key, q, primitive, row, col, params)
         for p in (Primitive.GRASP, Primitive.SHIFT):
