@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
+from picking import atomic
 from picking.evaluation import evaluate
 
 SETTINGS = {"random": ("random", "unseen"), "close_to_wall": ("close_to_wall", "unseen_close_to_wall")}
@@ -68,9 +68,7 @@ def main() -> int:
         print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
         result = evaluate(scene, POLICIES[name], episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
                           workers=args.workers)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(result, indent=1))
-        os.replace(tmp, path)
+        atomic.write_text(path, json.dumps(result, indent=1))
         results[(setting, variant, name)] = result
     lines = [f"Seeds from {args.seed}, episodes per cell in the last column; "
              "paper's numbers (100 episodes, MuJoCo) in parentheses.", ""]
@@ -91,9 +89,7 @@ def main() -> int:
     lines.append("G = grasp only (the last step network, paper appendix), U = unseen objects (cans, elongated "
                  "boxes, balls, tubes). Heuristic = the change-detection exploration policy (`--policy "
                  f"heuristic`). Per-cell JSON with every episode: `{out}/cells/`.")
-    tmp = out / "tables.md.tmp"
-    tmp.write_text("\n".join(lines))
-    os.replace(tmp, out / "tables.md")
+    atomic.write_text(out / "tables.md", "\n".join(lines))
     print("\n".join(lines))
     return 0
 
