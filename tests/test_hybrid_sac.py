@@ -435,6 +435,40 @@ def test_bf16_and_fp32_choose_the_same_action():
     assert compared >= 3
 
 
+def test_bf16_inference_copy_equals_autocast_and_follows_weight_changes():
+    """The bf16 weight copy (and its fused linear + ReLU) gives autocast's maps bit for bit, and is rebuilt
+    after an update or a load, so acting never uses stale weights."""
+    agent = HybridSAC(small_config(use_bf16=True))
+    hm = random_heightmap(np.random.default_rng(1), SMALL)
+
+    def autocast_maps():
+        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+            return agent.networks.q_maps(agent._heightmaps(hm), 0)
+
+    def assert_same(expected, got):
+        for p in PRIMITIVES:
+            for name in ("embedding", "action", "q"):
+                assert torch.equal(expected[p][name].float(), got[p][name].float()), (p, name)
+
+    got = agent.predict_maps(hm, t=0, keep_embedding=True)
+    assert got[Primitive.GRASP]["embedding"].dtype == torch.bfloat16
+    assert_same(autocast_maps(), got)
+    copy = agent.inference_networks()
+    assert agent.inference_networks() is copy  # cached while the weights stay the same
+    agent.update(filled_replay(16, seed=2).sample(4))  # one Adam step: too small to show in bf16 maps
+    assert agent.inference_networks() is not copy
+    before = agent.predict_maps(hm, t=0)[Primitive.GRASP]["q"].clone()
+    with torch.no_grad():
+        agent.networks.fcn(0, Primitive.GRASP).critic.layers[-1].bias.add_(1.0)  # in place, like an optimizer
+    after = agent.predict_maps(hm, t=0, keep_embedding=True)
+    assert torch.allclose(after[Primitive.GRASP]["q"], before + 1.0, atol=0.02)
+    assert_same(autocast_maps(), after)
+    other = HybridSAC(small_config(use_bf16=True, seed=9))
+    agent.networks.load_state_dict(other.networks.state_dict())
+    assert_same(autocast_maps(), agent.predict_maps(hm, t=0, keep_embedding=True))
+    assert agent.inference_networks(bf16=False) is agent.networks
+
+
 def test_config_schedule_and_defaults():
     cfg = HybridSACConfig()
     assert (cfg.lr, cfg.alpha_lr, cfg.batch_size, cfg.gamma, cfg.horizon, cfg.alpha_init) == (1e-4, 1e-4, 16, 0.99, 2, 0.01)

@@ -96,6 +96,7 @@ class HybridSAC:
         self.generator = torch.Generator().manual_seed(cfg.seed)  # update: rotations, pixels, actor noise
         self.act_generator = torch.Generator().manual_seed(cfg.seed + 1)  # act: parameter sampling
         self.num_updates = 0
+        self._inference_copy: tuple[tuple, HybridPolicyNetworks] | None = None
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -115,6 +116,25 @@ class HybridSAC:
         if not enabled:
             return contextlib.nullcontext()
         return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
+
+    def inference_networks(self, bf16: bool | None = None) -> HybridPolicyNetworks:
+        """The networks to run without gradients: ``self.networks`` in fp32, or a copy with bf16 weights.
+
+        The copy gives the same numbers as bf16 autocast, which casts every weight again on every call
+        (about a fifth of a decision's time). It is rebuilt after every update and whenever a weight was
+        written in place otherwise (a load), which the tensors' version counters tell.
+        """
+        enabled = self.use_bf16 if bf16 is None else bool(bf16)
+        if not enabled:
+            return self.networks
+        params = list(self.networks.parameters())
+        key = (id(self.networks), tuple(p._version for p in params), tuple(p.data_ptr() for p in params))
+        if self._inference_copy is None or self._inference_copy[0] != key:
+            networks = copy.deepcopy(self.networks).requires_grad_(False).eval()
+            for p in networks.parameters():  # weights only: the input normalization buffers stay fp32
+                p.data = p.data.to(torch.bfloat16)
+            self._inference_copy = (key, networks)
+        return self._inference_copy[1]
 
     def _heightmaps(self, x: Any) -> torch.Tensor:
         x = torch.as_tensor(np.asarray(x, dtype=np.float32) if not torch.is_tensor(x) else x).float()
@@ -149,8 +169,7 @@ class HybridSAC:
         with ``keep_embedding`` also the pixel ``embedding`` (B, 64, H, W) in the network's precision."""
         x = self._heightmaps(heightmaps)
         k = self.networks.network_index(t)
-        with self._autocast(bf16):
-            maps = self.networks.q_maps(x, k)
+        maps = self.inference_networks(bf16).q_maps(x, k)
         return {p: {name: v if name == "embedding" else v.float() for name, v in m.items()
                     if keep_embedding or name != "embedding"} for p, m in maps.items()}
 
@@ -160,10 +179,9 @@ class HybridSAC:
         """Q (N,) of step network ``t`` for normalized ``params`` (N, |a|) at ``pixels`` (N, 2) of one
         heightmap's ``embedding`` (1, 64, H, W): the critic head alone, no encoder pass."""
         k = self.networks.network_index(t)
-        fcn = self.networks.fcn(k, primitive)
-        with self._autocast(bf16):
-            points = FCN.gather(embedding, torch.as_tensor(np.asarray(pixels)[None], device=self.device))
-            raw = fcn.critic_points(points, torch.as_tensor(np.asarray(params, np.float32), device=self.device))
+        fcn = self.inference_networks(bf16).fcn(k, primitive)
+        points = FCN.gather(embedding, torch.as_tensor(np.asarray(pixels)[None], device=self.device))
+        raw = fcn.critic_points(points, torch.as_tensor(np.asarray(params, np.float32), device=self.device))
         return self.networks.q_value(k, raw).cpu().numpy()
 
     @torch.no_grad()
@@ -188,8 +206,8 @@ class HybridSAC:
         if masks is not None and not bool(masks.any()):
             masks = None
         k = self.networks.network_index(t)
-        with self._autocast(bf16):
-            maps = self.networks.q_maps(x, k)
+        networks = self.inference_networks(bf16)
+        maps = networks.q_maps(x, k)
         q_maps = {}
         best = (-math.inf, None, 0, 0)
         for p in PRIMITIVES:
@@ -209,8 +227,7 @@ class HybridSAC:
             log_std = maps[primitive]["log_std"][0, :, row, col]
             params, _ = squashed_gaussian(mean, log_std, False, self.act_generator)
             point = maps[primitive]["embedding"][:, :, row, col]  # (1, 64): the critic needs only this pixel
-            with self._autocast(bf16):
-                raw = self.networks.fcn(k, primitive).critic_points(point, params[None].to(self.device))
+            raw = networks.fcn(k, primitive).critic_points(point, params[None].to(self.device))
             q_value = float(self.networks.q_value(k, raw)[0])
         return Decision(primitive, int(row), int(col), params.cpu().numpy().astype(np.float64), q_value, q_maps)
 
@@ -358,6 +375,7 @@ class HybridSAC:
                     metrics[f"{key}/t{t}/{name}"] = value
                 metrics[f"alpha/t{t}/{name}"] = float(self.alpha()[t, int(p)])
         self.optimizer.step()
+        self._inference_copy = None  # fused Adam writes the weights without bumping their version counters
         if cfg.autotune_alpha and alpha_loss.requires_grad:
             self.alpha_optimizer.zero_grad(set_to_none=True)
             alpha_loss.backward()

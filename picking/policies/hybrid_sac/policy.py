@@ -223,10 +223,9 @@ class HybridSACPolicy:
         for p, pixels in pixels_by_primitive.items():
             if grasp_only and p == Primitive.SHIFT:
                 continue
-            fcn = self.agent.networks.fcn(t, p)
-            with self.agent._autocast():
-                emb = fcn.embed(x)
-                mean, _ = fcn.actor_points(FCN.gather(emb, torch.tensor([pixels])))
+            fcn = self.agent.inference_networks().fcn(t, p)
+            emb = fcn.embed(x)
+            mean, _ = fcn.actor_points(FCN.gather(emb, torch.tensor([pixels])))
             base = torch.tanh(mean.float()).numpy()
             params, where = [], []
             for (r, c), a in zip(pixels, base):
@@ -238,9 +237,8 @@ class HybridSACPolicy:
             if not ok.any():
                 continue
             params, where = params[ok], where[ok]
-            with self.agent._autocast():
-                points = FCN.gather(emb, torch.tensor(where[None]))
-                q = self.agent.networks.q_value(t, fcn.critic_points(points, torch.tensor(params, dtype=torch.float32)))
+            points = FCN.gather(emb, torch.tensor(where[None]))
+            q = self.agent.networks.q_value(t, fcn.critic_points(points, torch.tensor(params, dtype=torch.float32)))
             candidates += [(float(v), p, int(rc[0]), int(rc[1]), a) for v, rc, a in zip(q.numpy(), where, params)]
         candidates.sort(key=lambda item: -item[0])
         for q_value, p, r, c, a in candidates[:EXACT_CHECKS]:
