@@ -55,7 +55,7 @@ class HybridSACConfig:
     height_offset: float = 0.0  # m, subtracted from the height channel
     height_scale: float = 0.05  # m, height channel is divided by this after the offset is removed
     # --- numerics and reproducibility ---
-    use_bf16: bool | None = None  # bf16 autocast for inference and updates; None: only if the CPU supports it
+    use_bf16: bool | None = None  # bf16 inference (a bf16 weight copy) and updates (autocast); None: if the CPU has it
     channels_last: bool = True  # keep conv weights and activations in channels_last memory format
     device: str = "cpu"  # torch device of the networks
     seed: int = 0  # seeds network init and the learner's generator (action sampling, pixels, rotations)

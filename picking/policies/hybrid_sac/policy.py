@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 
 from picking import action_space as A
 from picking.action_space import Primitive
@@ -20,7 +19,6 @@ from picking.perception import object_pixels
 from picking.primitives import Action
 
 from .algorithm import HybridSAC, load_policy
-from .model import FCN
 from .configuration import HybridSACConfig
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
@@ -157,7 +155,7 @@ class HybridSACPolicy:
         # None of the actor's own poses is reachable there: search orientations at the best pixels (paper,
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
-        return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only) or first)
+        return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None,
                        grasp_only: bool, maps: dict) -> Action | None:
@@ -211,22 +209,19 @@ class HybridSACPolicy:
                     break
         return None
 
-    @torch.no_grad()
-    def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool) -> Action | None:
+    def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool,
+                            maps: dict) -> Action | None:
         pixels_by_primitive: dict[Primitive, list[tuple[int, int]]] = {}
         for _, p, r, c in ranked:
             chosen = pixels_by_primitive.setdefault(p, [])
             if len(chosen) < SEARCH_PIXELS and all(abs(r - r2) + abs(c - c2) > SEARCH_SPACING for r2, c2 in chosen):
                 chosen.append((r, c))
-        x = self.agent._heightmaps(heightmap)
         candidates = []  # (q, primitive, row, col, params)
         for p, pixels in pixels_by_primitive.items():
             if grasp_only and p == Primitive.SHIFT:
                 continue
-            fcn = self.agent.inference_networks().fcn(t, p)
-            emb = fcn.embed(x)
-            mean, _ = fcn.actor_points(FCN.gather(emb, torch.tensor([pixels])))
-            base = torch.tanh(mean.float()).numpy()
+            actor = maps[p]["action"][0].numpy()
+            base = [actor[:, r, c] for r, c in pixels]
             params, where = [], []
             for (r, c), a in zip(pixels, base):
                 for variant in _orientation_variants(p, a):
@@ -237,9 +232,8 @@ class HybridSACPolicy:
             if not ok.any():
                 continue
             params, where = params[ok], where[ok]
-            points = FCN.gather(emb, torch.tensor(where[None]))
-            q = self.agent.networks.q_value(t, fcn.critic_points(points, torch.tensor(params, dtype=torch.float32)))
-            candidates += [(float(v), p, int(rc[0]), int(rc[1]), a) for v, rc, a in zip(q.numpy(), where, params)]
+            q = self.agent.critic_values(maps[p]["embedding"], p, t, where, params)
+            candidates += [(float(v), p, int(rc[0]), int(rc[1]), a) for v, rc, a in zip(q, where, params)]
         candidates.sort(key=lambda item: -item[0])
         for q_value, p, r, c, a in candidates[:EXACT_CHECKS]:
             action = Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
