@@ -7,8 +7,9 @@ Read top to bottom:
 2. **Decision** (:meth:`BerscheidLearner.act`, :meth:`BerscheidPolicy.act`): the best *feasible* grasp
    (candidates in score order, pixels of the object mask first with ``act_on_objects``, through
    :meth:`Validator.batch_feasible`, then the exact check of the first few); if its probability is below
-   ``grasp_threshold`` (and shifting is allowed) the best feasible shift instead. While exploring, with probability epsilon (linear schedule) a uniformly random feasible
-   action (at object-mask pixels when there are any), otherwise one of the ``explore_top_k`` best.
+   ``grasp_threshold`` (and shifting is allowed) the best feasible shift instead. While exploring, with
+   probability epsilon (linear schedule) a uniformly random feasible action (at object-mask pixels when
+   there are any), otherwise one of the ``explore_top_k`` best.
 3. **Rewards** (:meth:`BerscheidLearner.add`): a grasp's reward is its success (0/1); a shift's is
    ``max_window P_grasp(s') - max_window P_grasp(s)`` in [-1, 1], the change of the highest grasp
    probability within +-``shift_window`` cells of the shift pixel, computed with the current grasp

@@ -111,9 +111,9 @@ class HybridSAC:
         """Exploration probability of the heuristic policy at ``env_step`` (linear 0.9 -> 0.2 over 2000)."""
         return self.config.epsilon(env_step)
 
-    def _autocast(self, bf16: bool | None = None):
-        enabled = self.use_bf16 if bf16 is None else bool(bf16)
-        if not enabled:
+    def _autocast(self):
+        """bf16 autocast for the training passes (inference uses :meth:`inference_networks`)."""
+        if not self.use_bf16:
             return contextlib.nullcontext()
         return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
 
