@@ -248,7 +248,10 @@ class Trainer:
                 pending = [call(w, "run", weights, n, self.env_steps, last_round) for w in workers]
                 losses: dict[str, float] = {}
                 if is_ray:  # the learner trains while the workers play
-                    losses = self._updates(self._updates_due(self.env_steps + n * len(workers)))
+                    # Capped at one checkpoint interval: after --updates-per-step is raised on a resume, the
+                    # catch-up spreads over rounds and checkpoints keep coming.
+                    losses = self._updates(self._updates_due(self.env_steps + n * len(workers)),
+                                           budget_s=cfg.checkpoint_every_s)
                 results = get(pending)
                 for w, result in enumerate(results):
                     self.worker_states[w] = result["state"]
@@ -281,9 +284,13 @@ class Trainer:
         target = int(self.config.updates_per_step * max(0, env_steps - self.config.warmup_steps + 1))
         return max(0, target - self.updates)
 
-    def _updates(self, n: int) -> dict[str, float]:
+    def _updates(self, n: int, budget_s: float | None = None) -> dict[str, float]:
+        """Runs n learner updates, or fewer if budget_s wall seconds run out first (the rest stay due)."""
         out: dict[str, float] = {}
+        deadline = None if budget_s is None else time.monotonic() + budget_s
         for _ in range(n):
+            if deadline is not None and time.monotonic() > deadline:
+                break
             m = self.learner.update()
             if m:
                 self.updates += 1
