@@ -2,7 +2,9 @@
 
 Runs ``picking.evaluation.evaluate`` for every (setting, variant, policy) cell with the same seeds and
 writes ``DIR/cells/<cell>.json`` (one per cell, so an interrupted run keeps what it finished and a rerun
-skips it) and ``DIR/tables.md`` with the paper's numbers beside ours.
+skips it) and ``DIR/tables.md`` with the paper's numbers beside ours. A cell is reused only while its
+policy file is the one it was run with (SHA-256); a retrained policy's cells run again, and with
+``--no-run`` they are shown marked as from an earlier policy file.
 
     .venv/bin/python benchmarks/paper_tables.py --episodes 100 --workers 2 --out runs/tables
 """
@@ -14,7 +16,7 @@ import json
 from pathlib import Path
 
 from picking import atomic
-from picking.evaluation import evaluate
+from picking.evaluation import evaluate, policy_digest
 
 SETTINGS = {"random": ("random", "unseen"), "close_to_wall": ("close_to_wall", "unseen_close_to_wall")}
 TITLES = {"random": "Table I: randomized bin", "close_to_wall": "Table II: close-to-wall bin"}
@@ -56,13 +58,19 @@ def main() -> int:
     (out / "cells").mkdir(parents=True, exist_ok=True)
     names = [n.strip() for n in args.policies.split(",")]
     variants = tuple(v.strip() for v in args.variants.split(","))
-    results = {}
+    digests = {name: policy_digest(POLICIES[name]) for name in names}
+    results, stale = {}, set()
     for setting, variant, name, scene, grasp_only in cells(names, variants):
         key = f"{setting}-{variant}-{name.split()[0].lower()}"
         path = out / "cells" / f"{key}.json"
         if path.exists():
-            results[(setting, variant, name)] = json.loads(path.read_text())
-            continue
+            result = json.loads(path.read_text())
+            current = result.get("policy_sha256") == digests[name]
+            if current or args.no_run:
+                results[(setting, variant, name)] = result
+                if not current:
+                    stale.add((setting, variant, name))
+                continue
         if args.no_run:
             continue
         print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
@@ -84,11 +92,14 @@ def main() -> int:
                 paper = PAPER.get((setting, variant, name))
                 cols = [f"{r[m]:.0f}" + (f" ({paper[i]:g})" if paper else "") for i, m in enumerate(METRICS)]
                 label = name + ("" if variant == "full" else f" ({variant})")
+                label += " †" if (setting, variant, name) in stale else ""
                 lines.append(f"| {label} | " + " | ".join(cols) + f" | {r['episodes']} |")
         lines.append("")
     lines.append("G = grasp only (the last step network, paper appendix), U = unseen objects (cans, elongated "
                  "boxes, balls, tubes). Heuristic = the change-detection exploration policy (`--policy "
                  f"heuristic`). Per-cell JSON with every episode: `{out}/cells/`.")
+    if stale:
+        lines += ["", "† run with an earlier version of the policy file, not yet rerun with the current one."]
     atomic.write_text(out / "tables.md", "\n".join(lines))
     print("\n".join(lines))
     return 0

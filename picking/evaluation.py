@@ -23,10 +23,12 @@ episode's seed, so results do not depend on how episodes are spread over workers
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import multiprocessing
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -224,9 +226,10 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     """Runs ``episodes`` episodes (seeds ``seed .. seed+episodes-1``) and returns the metrics.
 
     Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
-    ``seed``, ``grasp_only``, ``workers``, ``wall_s``, ``summary`` (counts, see :func:`metrics`) and
-    ``records`` (per-episode dicts, ordered by seed). ``workers > 1`` runs that many "spawn" processes,
-    each building its own env and policy once; ``workers=1`` runs in this process.
+    ``policy_sha256`` (of the policy file; None for a built-in policy), ``seed``, ``grasp_only``,
+    ``workers``, ``wall_s``, ``summary`` (counts, see :func:`metrics`) and ``records`` (per-episode dicts,
+    ordered by seed). ``workers > 1`` runs that many "spawn" processes, each building its own env and
+    policy once; ``workers=1`` runs in this process.
     """
     from tqdm import tqdm
 
@@ -270,6 +273,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "scene": scene,
         "scene_name": _scene_name(scene),
         "policy": policy_spec,
+        "policy_sha256": policy_digest(policy_spec),
         "seed": int(seed),
         "grasp_only": bool(grasp_only),
         "workers": workers,
@@ -277,6 +281,14 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "summary": summary,
         "records": [r.to_dict() for r in records],
     }
+
+
+def policy_digest(policy_spec: str) -> str | None:
+    """SHA-256 of a policy file (None for a built-in policy), so a result names the exact weights."""
+    path = Path(policy_spec)
+    if not path.is_file():
+        return None
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 # ---------------------------------------------------------------------- output

@@ -15,6 +15,7 @@ from picking.evaluation import (
     completion,
     grasp_success,
     metrics,
+    policy_digest,
     record_from_steps,
 )
 
@@ -70,6 +71,15 @@ def test_metrics_known_answers():
     assert m["episodes"] == 4 and m["completed_episodes"] == 2 and m["objects"] == 14 and m["cleared"] == 9
 
 
+def test_policy_digest_names_the_exact_file(tmp_path):
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    a.write_bytes(b"weights v1")
+    b.write_bytes(b"weights v2")
+    assert policy_digest(str(a)) == policy_digest(str(a)) != policy_digest(str(b))
+    assert len(policy_digest(str(a))) == 64
+    assert policy_digest("heuristic") is None
+
+
 def test_metrics_edge_cases():
     assert action_efficiency([record_from_steps(0, 1, [G_FAIL] * 10)]) == 0.0  # nothing completed
     assert grasp_success([record_from_steps(0, 1, [S_NOTHING] * 10)]) == 0.0
@@ -109,6 +119,7 @@ def test_cli_eval_heuristic_cube(heuristic_cube):
     assert result["episodes"] == 2 and len(result["records"]) == 2
     assert [r["seed"] for r in result["records"]] == [3, 4]
     assert result["scene"] == "cube_center" and result["policy"] == "heuristic" and result["seed"] == 3
+    assert result["policy_sha256"] is None  # a built-in policy has no file
     for key in ("clearance", "completion", "grasp_success", "action_efficiency"):
         assert 0.0 <= result[key] <= 100.0
     for r in result["records"]:

@@ -399,6 +399,21 @@ def test_act_respects_masks_and_samples_reproducibly():
     assert not np.array_equal(g.params, s1.params)
 
 
+def test_act_with_precomputed_maps_equals_act_alone():
+    # Training computes the maps once for the feasibility masks and hands them to act.
+    agent = HybridSAC(small_config())
+    hm = random_heightmap(np.random.default_rng(3), SMALL)
+    maps = agent.predict_maps(hm, t=0, keep_embedding=True)
+    for greedy in (True, False):
+        agent.act_generator.manual_seed(5)
+        alone = agent.act(hm, t=0, greedy=greedy)
+        agent.act_generator.manual_seed(5)
+        reused = agent.act(hm, t=0, greedy=greedy, maps=maps)
+        assert (alone.primitive, alone.row, alone.col) == (reused.primitive, reused.row, reused.col)
+        np.testing.assert_array_equal(alone.params, reused.params)
+        assert alone.q_value == reused.q_value
+
+
 def test_bf16_and_fp32_choose_the_same_action():
     """Both precisions pick the same primitive and pixel where the fp32 decision has a clear margin.
 

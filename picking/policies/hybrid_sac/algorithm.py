@@ -192,11 +192,14 @@ class HybridSAC:
         t: int = 0,
         greedy: bool = True,
         bf16: bool | None = None,
+        maps: dict | None = None,
     ) -> Decision:
         """Decision for one heightmap (4, H, W) (or (1, 4, H, W) / (H, W, 4)).
 
         ``feasible_masks``: (2, H, W) bool indexed by primitive, or {Primitive: (H, W)}; if they exclude
         every pixel of both primitives they are ignored. ``bf16`` overrides the configured precision.
+        ``maps``: this heightmap's ``predict_maps(..., t=t, keep_embedding=True)``, already computed (for
+        the feasibility masks), so the networks do not run a second time.
         """
         x = self._heightmaps(heightmap)
         if x.shape[0] != 1:
@@ -207,7 +210,8 @@ class HybridSAC:
             masks = None
         k = self.networks.network_index(t)
         networks = self.inference_networks(bf16)
-        maps = networks.q_maps(x, k)
+        if maps is None:
+            maps = networks.q_maps(x, k)
         q_maps = {}
         best = (-math.inf, None, 0, 0)
         for p in PRIMITIVES:

@@ -31,9 +31,10 @@ class HybridSACLearner:
     # -- acting (also in env workers, with weights from the learner) -------------------------------
     def act(self, obs, env_step: int, episode_step: int, explore: bool) -> Action:
         t = 0  # receding horizon: act with Phi_0, which looks one step ahead
+        maps = self.agent.predict_maps(obs.heightmap, t=t, keep_embedding=True)  # one network pass per step
         _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t,
-                                     preferred=preferred_pixels(self.agent, obs))
-        decision = self.agent.act(obs.heightmap, masks, t=t, greedy=not explore)
+                                     preferred=preferred_pixels(self.agent, obs), maps=maps)
+        decision = self.agent.act(obs.heightmap, masks, t=t, greedy=not explore, maps=maps)
         self.last_q_maps = decision.q_maps
         return Action(decision.primitive, decision.row, decision.col, decision.params,
                       q_value=decision.q_value, source="policy")
