@@ -18,6 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--updates-per-step", type=float, default=1.0, help="learner updates per env step (default: 1)")
     p.add_argument("--checkpoint-every", type=float, default=300.0, help="seconds between checkpoints (default: 300)")
+    p.add_argument("--learner-threads", type=int, default=1,
+                   help="torch threads of the learner (default: 1, it shares the machine with the env workers; "
+                        "2 made an update 1.4x faster here while the one worker waits for the learner)")
     p.add_argument("--warmup", type=int, default=32, help="env steps before the first update (default: 32)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
@@ -28,7 +31,9 @@ def main(args: argparse.Namespace) -> int:
 
     from picking.training import TrainConfig, Trainer
 
-    torch.set_num_threads(1)  # the learner shares the machine with the env workers
+    if args.learner_threads < 1:
+        raise SystemExit(f"--learner-threads must be >= 1, got {args.learner_threads}")
+    torch.set_num_threads(args.learner_threads)
     config = TrainConfig(scene=args.scene, algo=args.algo, steps=args.steps, workers=args.workers,
                          updates_per_step=args.updates_per_step, warmup_steps=args.warmup,
                          checkpoint_every_s=args.checkpoint_every, seed=args.seed, ray_address=args.ray_address)
