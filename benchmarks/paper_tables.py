@@ -52,26 +52,35 @@ def main() -> int:
     p.add_argument("--out", default="runs/tables")
     p.add_argument("--policies", default="Ours,Berscheid et al.", help="comma-separated names from POLICIES")
     p.add_argument("--variants", default="full,G,U", help="comma-separated: full, G (grasp only), U (unseen)")
+    p.add_argument("--settings", default="random,close_to_wall",
+                   help="comma-separated settings to run; tables.md shows the finished cells of all")
     p.add_argument("--no-run", action="store_true", help="only assemble tables.md from the finished cells")
     args = p.parse_args()
     out = Path(args.out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     names = [n.strip() for n in args.policies.split(",")]
     variants = tuple(v.strip() for v in args.variants.split(","))
+    settings = tuple(v.strip() for v in args.settings.split(","))
+    unknown = [v for v in variants if v not in ("full", "G", "U")] + [v for v in settings if v not in SETTINGS]
+    unknown += [n for n in names if n not in POLICIES]
+    if unknown:
+        p.error(f"unknown {', '.join(map(repr, unknown))}; variants: full, G, U; settings: "
+                f"{', '.join(SETTINGS)}; policies: {', '.join(POLICIES)}")
     digests = {name: policy_digest(POLICIES[name]) for name in names}
     results, stale = {}, set()
     for setting, variant, name, scene, grasp_only in cells(names, variants):
         key = f"{setting}-{variant}-{name.split()[0].lower()}"
         path = out / "cells" / f"{key}.json"
+        run_here = not args.no_run and setting in settings
         if path.exists():
             result = json.loads(path.read_text())
             current = result.get("policy_sha256") == digests[name]
-            if current or args.no_run:
+            if current or not run_here:
                 results[(setting, variant, name)] = result
                 if not current:
                     stale.add((setting, variant, name))
                 continue
-        if args.no_run:
+        if not run_here:
             continue
         print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
         result = evaluate(scene, POLICIES[name], episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
