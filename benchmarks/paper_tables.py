@@ -3,8 +3,9 @@
 Runs ``picking.evaluation.evaluate`` for every (setting, variant, policy) cell with the same seeds and
 writes ``DIR/cells/<cell>.json`` (one per cell, so an interrupted run keeps what it finished and a rerun
 skips it) and ``DIR/tables.md`` with the paper's numbers beside ours. A cell is reused only while its
-policy file is the one it was run with (SHA-256); a retrained policy's cells run again, and with
-``--no-run`` they are shown marked as from an earlier policy file.
+policy file is the one it was run with (SHA-256) and its episodes and seed are the ones asked for; a
+retrained policy's cells run again, and with ``--no-run`` they are shown marked as from an earlier
+policy file.
 
     .venv/bin/python benchmarks/paper_tables.py --episodes 100 --workers 2 --out runs/tables
 """
@@ -75,7 +76,8 @@ def main() -> int:
         if path.exists():
             result = json.loads(path.read_text())
             current = result.get("policy_sha256") == digests[name]
-            if current or not run_here:
+            same_run = (result["episodes"], result["seed"]) == (args.episodes, args.seed)
+            if (current and same_run) or not run_here:
                 results[(setting, variant, name)] = result
                 if not current:
                     stale.add((setting, variant, name))
