@@ -285,11 +285,12 @@ class Trainer:
         return max(0, target - self.updates)
 
     def _updates(self, n: int, budget_s: float | None = None) -> dict[str, float]:
-        """Runs n learner updates, or fewer if budget_s wall seconds run out first (the rest stay due)."""
+        """Runs n learner updates, or fewer (at least one) once budget_s wall seconds are spent; the rest
+        stay due."""
         out: dict[str, float] = {}
         deadline = None if budget_s is None else time.monotonic() + budget_s
-        for _ in range(n):
-            if deadline is not None and time.monotonic() > deadline:
+        for i in range(n):
+            if i and deadline is not None and time.monotonic() > deadline:
                 break
             m = self.learner.update()
             if m:

@@ -4,6 +4,7 @@ and a stopped run resumed from its checkpoint ends in exactly the state of an un
 from __future__ import annotations
 
 import json
+import time
 
 import pytest
 import torch
@@ -81,3 +82,22 @@ def test_training_with_a_ray_worker(tmp_path, algo):
     finally:
         ray.shutdown()
     assert summary["env_steps"] >= 3 and (tmp_path / "run" / "policy.pt").is_file()
+
+
+def test_learner_catch_up_is_capped_per_round():
+    # After --updates-per-step is raised on a resume, the updates due spread over rounds (checkpoints keep
+    # coming) instead of one round running them all; every round still runs at least one.
+    class SlowLearner:
+        def update(self):
+            time.sleep(0.02)
+            return {"critic_loss": 1.0}
+
+    trainer = Trainer.__new__(Trainer)  # only the update loop: no scene, no workers
+    trainer.learner, trainer.updates = SlowLearner(), 0
+    trainer._updates(1000, budget_s=0.1)
+    assert 1 <= trainer.updates < 20
+    before = trainer.updates
+    trainer._updates(5, budget_s=0.0)
+    assert trainer.updates == before + 1
+    trainer._updates(3)
+    assert trainer.updates == before + 4
