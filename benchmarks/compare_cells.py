@@ -1,0 +1,47 @@
+"""Two evaluation results on the same seeds, side by side: the four metrics of each and a paired bootstrap
+95 % interval of the clearance difference (B - A, resampling seeds).
+
+    .venv/bin/python benchmarks/compare_cells.py OLD.json NEW.json   # cells of paper_tables or eval --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("a", type=Path)
+    p.add_argument("b", type=Path)
+    p.add_argument("--resamples", type=int, default=5000)
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    a, b = (json.loads(path.read_text()) for path in (args.a, args.b))
+    ra = {r["seed"]: r for r in a["records"]}
+    rb = {r["seed"]: r for r in b["records"]}
+    seeds = sorted(ra.keys() & rb.keys())
+    if not seeds:
+        raise SystemExit(f"{args.a} and {args.b} share no episode seeds")
+    cleared = np.array([[min(r[s]["cleared"], r[s]["objects"]) for r in (ra, rb)] for s in seeds], float)
+    objects = np.array([[r[s]["objects"] for r in (ra, rb)] for s in seeds], float)
+    rng = np.random.default_rng(args.seed)
+    draws = rng.integers(0, len(seeds), (args.resamples, len(seeds)))
+    diff = 100.0 * (cleared[draws, 1].sum(1) / objects[draws, 1].sum(1) - cleared[draws, 0].sum(1) / objects[draws, 0].sum(1))
+    print(json.dumps({
+        "seeds": len(seeds),
+        "a": {m: round(a[m], 1) for m in METRICS} if len(seeds) == len(ra) else "metrics over other seeds too",
+        "b": {m: round(b[m], 1) for m in METRICS} if len(seeds) == len(rb) else "metrics over other seeds too",
+        "clearance_diff": round(100.0 * (cleared[:, 1].sum() / objects[:, 1].sum() - cleared[:, 0].sum() / objects[:, 0].sum()), 2),
+        "clearance_diff_95": [round(float(v), 2) for v in np.percentile(diff, [2.5, 97.5])],
+    }, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
