@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
+from picking.evaluation import METRICS, EpisodeRecord, clearance
 
 
 def main() -> int:
@@ -28,17 +28,19 @@ def main() -> int:
     seeds = sorted(ra.keys() & rb.keys())
     if not seeds:
         raise SystemExit(f"{args.a} and {args.b} share no episode seeds")
-    cleared = np.array([[min(r[s]["cleared"], r[s]["objects"]) for r in (ra, rb)] for s in seeds], float)
-    objects = np.array([[r[s]["objects"] for r in (ra, rb)] for s in seeds], float)
+    pairs = [(EpisodeRecord.from_dict(ra[s]), EpisodeRecord.from_dict(rb[s])) for s in seeds]
+
+    def diff(idx) -> float:
+        return clearance([pairs[i][1] for i in idx]) - clearance([pairs[i][0] for i in idx])
+
     rng = np.random.default_rng(args.seed)
-    draws = rng.integers(0, len(seeds), (args.resamples, len(seeds)))
-    diff = 100.0 * (cleared[draws, 1].sum(1) / objects[draws, 1].sum(1) - cleared[draws, 0].sum(1) / objects[draws, 0].sum(1))
+    draws = [diff(rng.integers(0, len(seeds), len(seeds))) for _ in range(args.resamples)]
     print(json.dumps({
         "seeds": len(seeds),
         "a": {m: round(a[m], 1) for m in METRICS} if len(seeds) == len(ra) else "metrics over other seeds too",
         "b": {m: round(b[m], 1) for m in METRICS} if len(seeds) == len(rb) else "metrics over other seeds too",
-        "clearance_diff": round(100.0 * (cleared[:, 1].sum() / objects[:, 1].sum() - cleared[:, 0].sum() / objects[:, 0].sum()), 2),
-        "clearance_diff_95": [round(float(v), 2) for v in np.percentile(diff, [2.5, 97.5])],
+        "clearance_diff": round(diff(range(len(seeds))), 2),
+        "clearance_diff_95": [round(float(v), 2) for v in np.percentile(draws, [2.5, 97.5])],
     }, indent=1))
     return 0
 

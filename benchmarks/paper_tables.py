@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from picking import atomic
-from picking.evaluation import evaluate, policy_digest
+from picking.evaluation import METRICS, evaluate, policy_digest
 
 SETTINGS = {"random": ("random", "unseen"), "close_to_wall": ("close_to_wall", "unseen_close_to_wall")}
 TITLES = {"random": "Table I: randomized bin", "close_to_wall": "Table II: close-to-wall bin"}
@@ -35,7 +35,6 @@ PAPER = {
     ("close_to_wall", "U", "Berscheid et al."): (33.7, 0.9, 11.6, 80),
     ("close_to_wall", "U", "Ours"): (77, 49, 39, 62),
 }
-METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
 
 
 def cells(policies: list[str], variants: tuple[str, ...] = ("full", "G", "U")):
