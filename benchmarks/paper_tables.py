@@ -20,6 +20,7 @@ from picking import atomic
 from picking.evaluation import METRICS, evaluate, policy_digest
 
 SETTINGS = {"random": ("random", "unseen"), "close_to_wall": ("close_to_wall", "unseen_close_to_wall")}
+VARIANTS = ("full", "G", "U")  # full policy, grasp only, unseen objects
 TITLES = {"random": "Table I: randomized bin", "close_to_wall": "Table II: close-to-wall bin"}
 POLICIES = {"Ours": "models/policies/default.pt", "Berscheid et al.": "models/policies/berscheid.pt",
             "Heuristic": "heuristic"}
@@ -37,7 +38,7 @@ PAPER = {
 }
 
 
-def cells(policies: list[str], variants: tuple[str, ...] = ("full", "G", "U")):
+def cells(policies: list[str], variants: tuple[str, ...] = VARIANTS):
     for setting, (scene, unseen) in SETTINGS.items():
         for variant in variants:
             for name in policies:
@@ -61,10 +62,10 @@ def main() -> int:
     names = [n.strip() for n in args.policies.split(",")]
     variants = tuple(v.strip() for v in args.variants.split(","))
     settings = tuple(v.strip() for v in args.settings.split(","))
-    unknown = [v for v in variants if v not in ("full", "G", "U")] + [v for v in settings if v not in SETTINGS]
+    unknown = [v for v in variants if v not in VARIANTS] + [v for v in settings if v not in SETTINGS]
     unknown += [n for n in names if n not in POLICIES]
     if unknown:
-        p.error(f"unknown {', '.join(map(repr, unknown))}; variants: full, G, U; settings: "
+        p.error(f"unknown {', '.join(map(repr, unknown))}; variants: {', '.join(VARIANTS)}; settings: "
                 f"{', '.join(SETTINGS)}; policies: {', '.join(POLICIES)}")
     digests = {name: policy_digest(POLICIES[name]) for name in names}
     results, stale = {}, set()
@@ -94,7 +95,7 @@ def main() -> int:
         lines += [f"**{TITLES[setting]}**", "",
                   "| method | clearance | completion | grasp success | action efficiency | episodes |",
                   "|---|---|---|---|---|---|"]
-        for variant in ("full", "G", "U"):
+        for variant in VARIANTS:
             for name in names:
                 r = results.get((setting, variant, name))
                 if r is None:
