@@ -21,14 +21,14 @@ PITCH_SEARCH_DEG = (0, 15, -15, 30, -30, 40, -40)
 MAX_EXACT_CHECKS = 6  # candidates per region given to the exact (IK + collision) check
 
 
-def _regions(mask: np.ndarray) -> list[np.ndarray]:
+def object_regions(mask: np.ndarray) -> list[np.ndarray]:
     """Pixel coordinates (N, 2) of each connected object region, largest first."""
     n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
     regions = [np.argwhere(labels == k) for k in range(1, n)]
     return sorted([r for r in regions if len(r) >= MIN_REGION_CELLS], key=len, reverse=True)
 
 
-def _principal_axis(pixels: np.ndarray) -> tuple[float, float, float]:
+def principal_axis(pixels: np.ndarray) -> tuple[float, float, float]:
     """Angle of the long axis (about world z, in index space), and extents along long and short axes, m."""
     centred = pixels - pixels.mean(0)
     cov = centred.T @ centred / max(len(pixels) - 1, 1)
@@ -62,7 +62,7 @@ class HeuristicPolicy:
         self._stuck = self._stuck + 1 if same else 0
         self._last = obs.heightmap[3].copy()
         self._noise = max(self.noise, min(1.0, 0.25 * self._stuck))
-        regions = _regions(obs.mask)
+        regions = object_regions(obs.mask)
         if not regions:
             return self._random(Primitive.GRASP)
         order = self.rng.permutation(len(regions)) if self._noise > 0 else np.arange(len(regions))
@@ -92,7 +92,7 @@ class HeuristicPolicy:
 
     def _grasp_region(self, region: np.ndarray, heightmap: np.ndarray,
                       require_feasible: bool = True) -> Action | None:
-        angle, _, minor = _principal_axis(region)
+        angle, _, minor = principal_axis(region)
         pixels = self._pick_pixels(region)
         # Fingers close along tool y, which is perpendicular to the yaw direction: yaw = long axis.
         yaw = angle + self.rng.normal(0, 0.3 * self._noise)

@@ -1,0 +1,174 @@
+"""Can the grasp critic learn yaw from a replay memory, and how fast? An offline, supervised diagnostic.
+
+Fits a fresh grasp FCN's critic (the paper's architecture, BCE as Phi_1, Adam 1e-4, batch 16 balanced
+grasps, rotation augmentation, bf16 autocast where the CPU has it) to the grasps of a replay memory, the
+episodes split into train / held out, and reports on the held-out grasps every ``--eval-every`` updates:
+ROC AUC of Q against success, and the share of elongated-object states whose best yaw (as in
+``critic_auc.py``) closes the fingers across the object (chance 0.22).
+
+Two encodings of the grasp parameters at the critic's Action Bridge input:
+
+* ``normalized``: the paper's (pitch, yaw, width) scaled to [-1, 1]. Yaw wraps at +-90 degrees (the hand
+  is symmetric), where the pitch changes sign: grasps just either side of the wrap are physically close
+  and far apart in code.
+* ``periodic``: (cos 2 yaw, sin 2 yaw, sin pitch cos yaw, sin pitch sin yaw, width): the closing axis as a
+  doubled angle and the tilt as a vector, continuous across the wrap.
+
+Not the training command: it trains nothing that is shipped. Example (what the README reports):
+
+    .venv/bin/python benchmarks/critic_fit.py --updates 1500 --eval-every 250 --encodings normalized,periodic
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from picking import action_space as A
+from picking import atomic
+from picking.action_space import Primitive
+from picking.policies.hybrid_sac.configuration import HybridSACConfig
+from picking.policies.hybrid_sac.model import FCN
+from picking.policies.hybrid_sac.processing import augment_batch
+from picking.policies.hybrid_sac.replay import ReplayMemory
+from picking.policies.numerics import bf16_supported
+
+from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg
+
+ENCODED_DIMS = {"normalized": 3, "periodic": 5}
+
+
+def encode(params: torch.Tensor, encoding: str) -> torch.Tensor:
+    """Normalized grasp parameters (N, >=3) -> the critic's action input (N, ENCODED_DIMS[encoding])."""
+    params = params[:, :3].float()
+    if encoding == "normalized":
+        return params
+    low, high = (torch.tensor([r.low for r in A.GRASP_PARAMETERS]), torch.tensor([r.high for r in A.GRASP_PARAMETERS]))
+    pitch, yaw, _ = (low + (params + 1.0) * 0.5 * (high - low)).unbind(-1)
+    return torch.stack([torch.cos(2 * yaw), torch.sin(2 * yaw), torch.sin(pitch) * torch.cos(yaw),
+                        torch.sin(pitch) * torch.sin(yaw), params[:, 2]], dim=-1)
+
+
+def heightmaps(memory: ReplayMemory, idx: np.ndarray) -> torch.Tensor:
+    return torch.as_tensor(np.concatenate([memory.rgb[idx].astype(np.float32) / 255.0,
+                                           memory.height[idx].astype(np.float32)[:, None]], axis=1))
+
+
+def split_episodes(memory: ReplayMemory, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Grasp indices of the train and held-out episodes (an episode ends at a ``done`` transition)."""
+    n = len(memory)
+    episode = np.concatenate([[0], np.cumsum(memory.done[: n - 1])])
+    episodes = np.unique(episode)
+    rng = np.random.default_rng(seed)
+    test_episodes = rng.choice(episodes, int(round(held_out * len(episodes))), replace=False)
+    grasps = np.flatnonzero(memory.primitive[:n] == int(Primitive.GRASP))
+    test = np.isin(episode[grasps], test_episodes)
+    return grasps[~test], grasps[test]
+
+
+@torch.no_grad()
+def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, encoding: str, autocast,
+             yaws: np.ndarray) -> dict[str, float]:
+    fcn.eval()
+    scores, errors = [], []
+    for start in range(0, len(idx), 32):
+        chunk = idx[start:start + 32]
+        with autocast():
+            embedding = fcn.embed(heightmaps(memory, chunk).contiguous(memory_format=torch.channels_last))
+            points = FCN.gather(embedding, torch.as_tensor(memory.pixel[chunk]))
+            params = torch.as_tensor(memory.params[chunk])
+            scores += fcn.critic_points(points, encode(params, encoding)).float().tolist()
+            for j, i in enumerate(chunk):
+                axis = axes.get(int(i))
+                if axis is None:
+                    continue
+                width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
+                sweep = torch.as_tensor(np.array([A.normalize(Primitive.GRASP, [0.0, y, width]) for y in yaws]),
+                                        dtype=torch.float32)
+                q = fcn.critic_points(points[j:j + 1].expand(len(yaws), -1), encode(sweep, encoding)).float()
+                errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
+    fcn.train()
+    labels = memory.reward[idx] > 0.5
+    errors = np.array(errors)
+    return {"auc": roc_auc(np.array(scores), labels), "best_yaw_aligned": float((errors < ALIGNED_DEG).mean()),
+            "best_yaw_median_error_deg": float(np.median(errors))}
+
+
+def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, encoding: str, args) -> list[dict]:
+    config = HybridSACConfig(seed=args.seed)
+    torch.manual_seed(args.seed)
+    fcn = FCN(ENCODED_DIMS[encoding], config).to(memory_format=torch.channels_last)
+    params = list(fcn.encoder.parameters()) + list(fcn.state_bridge.parameters()) + \
+        list(fcn.action_bridge.parameters()) + list(fcn.critic.parameters())
+    optimizer = torch.optim.Adam(params, lr=config.lr)
+    use_bf16 = bf16_supported()
+    autocast = (lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if use_bf16 else contextlib.nullcontext
+    rng = np.random.default_rng(args.seed)
+    generator = torch.Generator().manual_seed(args.seed)
+    success, failure = train[memory.reward[train] > 0.5], train[memory.reward[train] <= 0.5]
+    yaws = np.linspace(-np.pi / 2, np.pi / 2, args.yaws, endpoint=False)
+    history, start = [], time.perf_counter()
+    for update in range(args.updates + 1):
+        if update % args.eval_every == 0:
+            row = {"encoding": encoding, "updates": update, "wall_s": round(time.perf_counter() - start, 1),
+                   **evaluate(fcn, memory, test, axes, encoding, autocast, yaws)}
+            history.append(row)
+            print(json.dumps(row), flush=True)
+        if update == args.updates:
+            break
+        idx = np.concatenate([rng.choice(success, 8), rng.choice(failure, 8)])
+        batch = {"heightmap": heightmaps(memory, idx), "next_heightmap": heightmaps(memory, idx),
+                 "pixel": torch.as_tensor(memory.pixel[idx]), "params": torch.as_tensor(memory.params[idx]),
+                 "primitive": torch.as_tensor(memory.primitive[idx])}
+        batch = augment_batch(batch, generator, config.rotation_tries, config.rotation_interpolation)
+        target = torch.as_tensor(memory.reward[idx], dtype=torch.float32)
+        with autocast():
+            embedding = fcn.embed(batch["heightmap"].contiguous(memory_format=torch.channels_last))
+            points = FCN.gather(embedding, batch["pixel"])
+            raw = fcn.critic_points(points, encode(batch["params"], encoding)).float()
+        loss = F.binary_cross_entropy_with_logits(raw, target)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+    return history
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--replay", default="runs/hybrid/replay.npz")
+    p.add_argument("--updates", type=int, default=1500)
+    p.add_argument("--eval-every", type=int, default=250)
+    p.add_argument("--encodings", default="normalized,periodic", help=f"comma-separated from {sorted(ENCODED_DIMS)}")
+    p.add_argument("--held-out", type=float, default=0.25, help="share of episodes held out")
+    p.add_argument("--yaws", type=int, default=16)
+    p.add_argument("--elongation", type=float, default=1.6)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="JSON file for the history")
+    args = p.parse_args()
+    encodings = [e.strip() for e in args.encodings.split(",") if e.strip()]
+    for e in encodings:
+        if e not in ENCODED_DIMS:
+            p.error(f"--encodings: {e!r} is not one of {sorted(ENCODED_DIMS)}")
+    torch.set_num_threads(args.threads)
+    memory = ReplayMemory.load(args.replay)
+    train, test = split_episodes(memory, args.held_out, args.seed)
+    axes = {int(i): a for i in test
+            if (a := long_axis(memory.height[i].astype(np.float32), memory.pixel[i], args.elongation)) is not None}
+    print(json.dumps({"train_grasps": int(len(train)), "held_out_grasps": int(len(test)),
+                      "held_out_elongated": len(axes),
+                      "held_out_success": float((memory.reward[test] > 0.5).mean())}), flush=True)
+    history = [row for e in encodings for row in fit(memory, train, test, axes, e, args)]
+    if args.out:
+        atomic.write_text(args.out, json.dumps(history, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
