@@ -55,6 +55,12 @@ def yaw_error_deg(yaw: np.ndarray | float, axis: float) -> np.ndarray:
     return np.degrees(np.abs((np.asarray(yaw) - axis + np.pi / 2) % np.pi - np.pi / 2))
 
 
+def yaw_sweep(width: float, yaws: np.ndarray) -> np.ndarray:
+    """Normalized grasp parameters (len(yaws), 3): each yaw at pitch 0 and the given width (m)."""
+    zeros = np.zeros(len(yaws))
+    return A.normalize(Primitive.GRASP, np.stack([zeros, yaws, np.full(len(yaws), width)], axis=1))
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--replay", default="runs/hybrid/replay.npz")
@@ -73,8 +79,8 @@ def main() -> int:
     yaw_index = A.YAW_INDEX[Primitive.GRASP]
     axes = {int(i): long_axis(memory.height[i].astype(np.float32), memory.pixel[i], args.elongation) for i in grasps}
     elongated = np.array([i for i in grasps if axes[int(i)] is not None])
-    stored_yaw = {int(i): A.denormalize(Primitive.GRASP, memory.params[i, :dims])[yaw_index] for i in elongated}
-    aligned = np.array([yaw_error_deg(stored_yaw[int(i)], axes[int(i)]) < ALIGNED_DEG for i in elongated], bool)
+    stored = {int(i): A.denormalize(Primitive.GRASP, memory.params[i, :dims]) for i in elongated}  # physical
+    aligned = np.array([yaw_error_deg(stored[int(i)][yaw_index], axes[int(i)]) < ALIGNED_DEG for i in elongated], bool)
     success = memory.reward[elongated] > 0.5
     out = {"transitions": n, "grasps": int(len(grasps)), "grasp_success": float(labels.mean()),
            "elongated_grasps": int(len(elongated)),
@@ -86,9 +92,7 @@ def main() -> int:
         values, critic_err, actor_err = [], [], []
         for start in range(0, len(grasps), args.batch):
             idx = grasps[start:start + args.batch]
-            heightmaps = np.concatenate([memory.rgb[idx].astype(np.float32) / 255.0,
-                                         memory.height[idx].astype(np.float32)[:, None]], axis=1)
-            maps = agent.predict_maps(heightmaps, t=t, keep_embedding=True)
+            maps = agent.predict_maps(memory.heightmaps(idx), t=t, keep_embedding=True)
             embedding = maps[Primitive.GRASP]["embedding"]
             for j, i in enumerate(idx):
                 q = agent.critic_values(embedding[j:j + 1], Primitive.GRASP, t, memory.pixel[i][None],
@@ -97,8 +101,7 @@ def main() -> int:
                 axis = axes[int(i)]
                 if axis is None:
                     continue
-                physical = A.denormalize(Primitive.GRASP, memory.params[i, :dims])
-                sweep = np.array([A.normalize(Primitive.GRASP, [0.0, yaw, physical[2]]) for yaw in yaws])
+                sweep = yaw_sweep(stored[int(i)][2], yaws)
                 q_yaw = agent.critic_values(embedding[j:j + 1], Primitive.GRASP, t,
                                             np.repeat(memory.pixel[i][None], len(yaws), 0), sweep)
                 critic_err.append(float(yaw_error_deg(yaws[int(np.argmax(q_yaw))], axis)))

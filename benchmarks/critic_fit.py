@@ -39,7 +39,7 @@ from picking.policies.hybrid_sac.processing import augment_batch
 from picking.policies.hybrid_sac.replay import ReplayMemory
 from picking.policies.numerics import bf16_supported
 
-from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg
+from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg, yaw_sweep
 
 ENCODED_DIMS = {"normalized": 3, "periodic": 5}
 
@@ -49,15 +49,10 @@ def encode(params: torch.Tensor, encoding: str) -> torch.Tensor:
     params = params[:, :3].float()
     if encoding == "normalized":
         return params
-    low, high = (torch.tensor([r.low for r in A.GRASP_PARAMETERS]), torch.tensor([r.high for r in A.GRASP_PARAMETERS]))
-    pitch, yaw, _ = (low + (params + 1.0) * 0.5 * (high - low)).unbind(-1)
+    physical = torch.as_tensor(A.denormalize(Primitive.GRASP, params.numpy()), dtype=torch.float32)
+    pitch, yaw, _ = physical.unbind(-1)
     return torch.stack([torch.cos(2 * yaw), torch.sin(2 * yaw), torch.sin(pitch) * torch.cos(yaw),
                         torch.sin(pitch) * torch.sin(yaw), params[:, 2]], dim=-1)
-
-
-def heightmaps(memory: ReplayMemory, idx: np.ndarray) -> torch.Tensor:
-    return torch.as_tensor(np.concatenate([memory.rgb[idx].astype(np.float32) / 255.0,
-                                           memory.height[idx].astype(np.float32)[:, None]], axis=1))
 
 
 def split_episodes(memory: ReplayMemory, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -80,7 +75,7 @@ def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, encodi
     for start in range(0, len(idx), 32):
         chunk = idx[start:start + 32]
         with autocast():
-            embedding = fcn.embed(heightmaps(memory, chunk).contiguous(memory_format=torch.channels_last))
+            embedding = fcn.embed(torch.as_tensor(memory.heightmaps(chunk)).contiguous(memory_format=torch.channels_last))
             points = FCN.gather(embedding, torch.as_tensor(memory.pixel[chunk]))
             params = torch.as_tensor(memory.params[chunk])
             scores += fcn.critic_points(points, encode(params, encoding)).float().tolist()
@@ -89,8 +84,7 @@ def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, encodi
                 if axis is None:
                     continue
                 width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
-                sweep = torch.as_tensor(np.array([A.normalize(Primitive.GRASP, [0.0, y, width]) for y in yaws]),
-                                        dtype=torch.float32)
+                sweep = torch.as_tensor(yaw_sweep(width, yaws), dtype=torch.float32)
                 q = fcn.critic_points(points[j:j + 1].expand(len(yaws), -1), encode(sweep, encoding)).float()
                 errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
     fcn.train()
@@ -123,7 +117,8 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, e
         if update == args.updates:
             break
         idx = np.concatenate([rng.choice(success, 8), rng.choice(failure, 8)])
-        batch = {"heightmap": heightmaps(memory, idx), "next_heightmap": heightmaps(memory, idx),
+        heightmap = torch.as_tensor(memory.heightmaps(idx))
+        batch = {"heightmap": heightmap, "next_heightmap": heightmap,  # s_{t+1} is not used by a BCE critic
                  "pixel": torch.as_tensor(memory.pixel[idx]), "params": torch.as_tensor(memory.params[idx]),
                  "primitive": torch.as_tensor(memory.primitive[idx])}
         batch = augment_batch(batch, generator, config.rotation_tries, config.rotation_interpolation)

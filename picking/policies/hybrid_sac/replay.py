@@ -127,16 +127,18 @@ class ReplayMemory:
                 return rng.permutation(idx)
         return rng.choice(self.size, batch_size, replace=self.size < batch_size)
 
+    def heightmaps(self, indices: np.ndarray, next_state: bool = False) -> np.ndarray:
+        """float32 heightmaps (B, 4, H, W) (RGB in [0, 1], height in m) of s_t, or of s_{t+1}, at ``indices``."""
+        idx = np.asarray(indices)
+        rgb, height = (self.next_rgb, self.next_height) if next_state else (self.rgb, self.height)
+        return np.concatenate([rgb[idx].astype(np.float32) / 255.0, height[idx, None].astype(np.float32)], axis=1)
+
     def batch(self, indices: np.ndarray) -> dict[str, np.ndarray]:
         """The transitions at ``indices`` as float32 heightmaps (B, 4, H, W) and friends."""
         idx = np.asarray(indices)
-
-        def heightmaps(rgb, height):
-            return np.concatenate([rgb[idx].astype(np.float32) / 255.0, height[idx, None].astype(np.float32)], axis=1)
-
         return {
-            "heightmap": heightmaps(self.rgb, self.height),
-            "next_heightmap": heightmaps(self.next_rgb, self.next_height),
+            "heightmap": self.heightmaps(idx),
+            "next_heightmap": self.heightmaps(idx, next_state=True),
             "next_mask": self.next_mask[idx].copy(),
             "primitive": self.primitive[idx].copy(),
             "pixel": self.pixel[idx].copy(),
