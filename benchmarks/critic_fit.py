@@ -16,7 +16,7 @@ Two encodings of the grasp parameters at the critic's Action Bridge input:
 
 Not the training command: it trains nothing that is shipped. Example (what the README reports):
 
-    .venv/bin/python benchmarks/critic_fit.py --updates 1500 --eval-every 250 --encodings normalized,periodic
+    .venv/bin/python benchmarks/critic_fit.py --updates 4000 --eval-every 500 --encodings normalized,periodic
 """
 
 from __future__ import annotations
