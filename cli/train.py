@@ -15,6 +15,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local Ray")
     p.add_argument("--algo", default="hybrid_sac", choices=("hybrid_sac", "berscheid"),
                    help="hybrid_sac (the paper's method) or berscheid (the baseline)")
+    p.add_argument("--max-minutes", type=float, default=None,
+                   help="wall-time budget of the whole run, resumes counted: past it, the workers finish their "
+                        "episodes and training stops (default: none, --steps alone decides)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--updates-per-step", type=float, default=1.0, help="learner updates per env step (default: 1)")
     p.add_argument("--checkpoint-every", type=float, default=300.0, help="seconds between checkpoints (default: 300)")
@@ -33,10 +36,13 @@ def main(args: argparse.Namespace) -> int:
 
     if args.learner_threads < 1:
         raise SystemExit(f"--learner-threads must be >= 1, got {args.learner_threads}")
+    if args.max_minutes is not None and args.max_minutes <= 0:
+        raise SystemExit(f"--max-minutes must be > 0, got {args.max_minutes}")
     torch.set_num_threads(args.learner_threads)
     config = TrainConfig(scene=args.scene, algo=args.algo, steps=args.steps, workers=args.workers,
                          updates_per_step=args.updates_per_step, warmup_steps=args.warmup,
-                         checkpoint_every_s=args.checkpoint_every, seed=args.seed, ray_address=args.ray_address)
+                         checkpoint_every_s=args.checkpoint_every, seed=args.seed, ray_address=args.ray_address,
+                         max_minutes=args.max_minutes)
     trainer = Trainer(config, args.out, progress=not args.no_progress)
     if trainer.env_steps:
         print(f"resuming {args.out} at env step {trainer.env_steps} ({trainer.updates} updates)")

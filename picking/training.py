@@ -46,6 +46,7 @@ class TrainConfig:
     seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
     ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
     batch_size: int | None = None  # learner mini-batch; None keeps the algorithm's default (16, paper)
+    max_minutes: float | None = None  # wall-time budget of the whole run (resumes count): stop at an episode end past it
 
 
 class Learner(Protocol):
@@ -239,10 +240,17 @@ class Trainer:
         last_checkpoint = time.monotonic()
         t_start = time.monotonic() - self.wall_s
         try:
+            rounds = 0
             while self.env_steps < cfg.steps:
+                # Past the wall-time budget, one more round finishes the workers' episodes; a resume past it
+                # plays nothing (fresh workers start at an episode's beginning).
+                time_up = self.out_of_time()
+                if time_up and rounds == 0:
+                    break
+                rounds += 1
                 n = 1 if not is_ray else cfg.steps_per_round
                 n = max(1, min(n, (cfg.steps - self.env_steps) // len(workers)))
-                last_round = self.env_steps + n * len(workers) >= cfg.steps
+                last_round = time_up or self.env_steps + n * len(workers) >= cfg.steps
                 weights = self.learner.actor_weights() if is_ray and self.env_steps >= cfg.warmup_steps else None
                 # A run ends at an episode boundary, so stopping and resuming replays nothing differently.
                 pending = [call(w, "run", weights, n, self.env_steps, last_round) for w in workers]
@@ -269,6 +277,8 @@ class Trainer:
                     bar.update(max(0, min(self.env_steps, cfg.steps) - bar.n))
                     bar.set_postfix(grasp=f"{line['grasp_success_100']:.0f}%", eps=f"{line['epsilon']:.2f}",
                                     episodes=len(self.episodes), updates=self.updates)
+                if last_round:
+                    break
                 if time.monotonic() - last_checkpoint > cfg.checkpoint_every_s:
                     self.checkpoint()
                     last_checkpoint = time.monotonic()
@@ -278,6 +288,10 @@ class Trainer:
                 bar.close()
         self.checkpoint()
         return self.summary()
+
+    def out_of_time(self) -> bool:
+        """Whether the run's wall-time budget (``max_minutes``, all resumes together) is spent."""
+        return self.config.max_minutes is not None and self.wall_s >= 60.0 * self.config.max_minutes
 
     def _updates_due(self, env_steps: int) -> int:
         """Updates to run now so that the total is updates_per_step x the steps past warm-up."""

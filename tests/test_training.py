@@ -66,6 +66,17 @@ def test_resume_equals_uninterrupted(tmp_path):
     _assert_same(_weights(resumed), _weights(straight))
 
 
+def test_wall_time_budget_stops_at_an_episode_end(tmp_path):
+    config = _config(50)
+    config.max_minutes = 1e-6  # spent after the first step: that round finishes the episode, then it stops
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    summary = trainer.train()
+    assert 1 <= summary["env_steps"] < 50 and summary["episodes"] == 1
+    assert trainer.episodes[0]["actions"] == summary["env_steps"], "stopped inside an episode"
+    resumed = Trainer(config, tmp_path / "run", progress=False)  # past the budget: plays nothing more
+    assert resumed.train()["env_steps"] == summary["env_steps"]
+
+
 def test_resume_refuses_another_algo(tmp_path):
     Trainer(_config(1), tmp_path / "run", progress=False).train()
     with pytest.raises(ValueError, match="hybrid_sac"):
