@@ -1,5 +1,5 @@
-"""Learning curves from training runs' metrics.jsonl: grasp success (last 100 executed grasps) and
-clearance (last 20 episodes) against env steps.
+"""Learning curves from training runs' metrics.jsonl: grasp success (last 100 executed grasps; dashed,
+those the learner chose, where logged) and clearance (last 20 episodes) against env steps.
 
     .venv/bin/python benchmarks/learning_curve.py runs/hybrid runs/berscheid --out docs/learning_curve.png
 """
@@ -34,7 +34,11 @@ def main() -> int:
     for run in args.runs:
         rows = read(run)
         steps = [r["env_step"] for r in rows]
-        axes[0].plot(steps, [r["grasp_success_100"] for r in rows], label=run.name)
+        line, = axes[0].plot(steps, [r["grasp_success_100"] for r in rows], label=run.name)
+        own = [(r["env_step"], r["policy_grasp_success_100"]) for r in rows
+               if r.get("policy_grasp_success_100") is not None]  # logged since the --max-minutes change
+        if own:
+            axes[0].plot(*zip(*own), ls="--", color=line.get_color(), label=f"{run.name}, policy's own grasps")
         axes[1].plot(steps, [r["clearance_20"] for r in rows], label=run.name)
     for ax, title in zip(axes, ("grasp success, last 100 grasps (%)", "clearance, last 20 episodes (%)")):
         ax.set_xlabel("env steps")

@@ -167,7 +167,8 @@ class Trainer:
         self.updates = 0
         self.episodes: list[dict] = []
         self.worker_states: list[dict | None] = [None] * max(config.workers, 1)
-        self.grasp_window: deque = deque(maxlen=100)
+        self.grasp_window: deque = deque(maxlen=100)  # outcomes of the last 100 executed grasps
+        self.policy_grasp_window: deque = deque(maxlen=100)  # ... that the learner chose (not the heuristic)
         self.wall_s = 0.0
         self._resume()
 
@@ -191,6 +192,7 @@ class Trainer:
         self.episodes = list(data["episodes"])
         self.wall_s = float(data["wall_s"])
         self.grasp_window.extend(data["grasp_window"])
+        self.policy_grasp_window.extend(data.get("policy_grasp_window", []))  # absent in older checkpoints
         saved = list(data["worker_states"])
         n = max(self.config.workers, 1)
         self.worker_states = (saved + [None] * n)[:n]
@@ -201,7 +203,8 @@ class Trainer:
         atomic.torch_save({
             "format": CHECKPOINT_FORMAT, "algo": self.config.algo, "learner": self.learner.state_dict(),
             "env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
-            "wall_s": self.wall_s, "grasp_window": list(self.grasp_window), "worker_states": self.worker_states,
+            "wall_s": self.wall_s, "grasp_window": list(self.grasp_window),
+            "policy_grasp_window": list(self.policy_grasp_window), "worker_states": self.worker_states,
         }, self.checkpoint_path)
         self.learner.export_policy(self.out / "policy.pt", {
             "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
@@ -268,6 +271,8 @@ class Trainer:
                         self.env_steps += 1
                         if tr["primitive"] == 0 and tr["feasible"]:
                             self.grasp_window.append(float(tr["reward"]))
+                            if tr["source"] != "heuristic":
+                                self.policy_grasp_window.append(float(tr["reward"]))
                         if not is_ray:  # in-process: updates interleave with steps, a pure function of the step
                             losses = self._updates(self._updates_due(self.env_steps)) or losses
                     self.episodes.extend(result["episodes"])
@@ -275,7 +280,9 @@ class Trainer:
                 line = self._log(losses, metrics_file, recording)
                 if bar is not None:
                     bar.update(max(0, min(self.env_steps, cfg.steps) - bar.n))
-                    bar.set_postfix(grasp=f"{line['grasp_success_100']:.0f}%", eps=f"{line['epsilon']:.2f}",
+                    own = line["policy_grasp_success_100"]
+                    bar.set_postfix(grasp=f"{line['grasp_success_100']:.0f}%",
+                                    policy=f"{own:.0f}%" if own is not None else "-", eps=f"{line['epsilon']:.2f}",
                                     episodes=len(self.episodes), updates=self.updates)
                 if last_round:
                     break
@@ -318,6 +325,9 @@ class Trainer:
             "env_step": self.env_steps, "updates": self.updates, "episodes": len(self.episodes),
             "wall_s": round(self.wall_s, 1), "epsilon": self.learner.config.epsilon(self.env_steps),
             "grasp_success_100": 100.0 * float(np.mean(self.grasp_window)) if self.grasp_window else 0.0,
+            # Epsilon-greedy mixes in the heuristic's grasps; this is the learned policy's own record.
+            "policy_grasp_success_100": (100.0 * float(np.mean(self.policy_grasp_window))
+                                         if self.policy_grasp_window else None),
             "clearance_20": 100.0 * sum(e["objects"] - e["objects_left"] for e in recent)
             / max(sum(e["objects"] for e in recent), 1),
             **{k: v for k, v in losses.items() if "/" not in k or k.startswith(("critic_loss", "actor_loss", "alpha/"))},

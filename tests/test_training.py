@@ -49,6 +49,7 @@ def test_training_smoke_writes_checkpoint_and_policy(tmp_path, algo):
     assert not list(run.glob("*.tmp*")), "a temporary file was left behind"
     lines = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert lines[-1]["env_step"] == summary["env_steps"]
+    assert "policy_grasp_success_100" in lines[-1]  # the learner's own grasps, apart from the heuristic's
     data = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)
     assert data["format"] == f"picking.{algo}"
 
