@@ -58,6 +58,8 @@ def encode(params: torch.Tensor, encoding: str) -> torch.Tensor:
 def split_episodes(memory: ReplayMemory, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Grasp indices of the train and held-out episodes (an episode ends at a ``done`` transition)."""
     n = len(memory)
+    if n == memory.capacity and memory.ptr != 0:
+        raise SystemExit("the replay memory has wrapped around: its slots are no longer in episode order")
     episode = np.concatenate([[0], np.cumsum(memory.done[: n - 1])])
     episodes = np.unique(episode)
     rng = np.random.default_rng(seed)
