@@ -16,7 +16,9 @@ Two encodings of the grasp parameters at the critic's Action Bridge input:
 
 Not the training command: it trains nothing that is shipped. Example (what the README reports):
 
-    .venv/bin/python benchmarks/critic_fit.py --updates 4000 --eval-every 500 --encodings normalized,periodic
+    .venv/bin/python benchmarks/critic_fit.py --first 3001 --updates 4000 --eval-every 500 --encodings normalized,periodic
+
+(``--first 3001``: the memory as it was when those figures were measured, before training went on.)
 """
 
 from __future__ import annotations
@@ -147,6 +149,8 @@ def main() -> int:
     p.add_argument("--elongation", type=float, default=1.6)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--first", type=int, default=None,
+                   help="use only the memory's first N transitions: the memory as it was at env step N (until it wraps)")
     p.add_argument("--out", default=None, help="JSON file for the history")
     args = p.parse_args()
     encodings = [e.strip() for e in args.encodings.split(",") if e.strip()]
@@ -155,6 +159,10 @@ def main() -> int:
             p.error(f"--encodings: {e!r} is not one of {sorted(ENCODED_DIMS)}")
     torch.set_num_threads(args.threads)
     memory = ReplayMemory.load(args.replay)
+    if args.first is not None:
+        if not 1 <= args.first <= len(memory):
+            p.error(f"--first: {args.first} is outside 1..{len(memory)}, the transitions in {args.replay}")
+        memory.size = args.first  # slots fill in order, so the first N are the memory at step N
     train, test = split_episodes(memory, args.held_out, args.seed)
     axes = {int(i): a for i in test
             if (a := long_axis(memory.height[i].astype(np.float32), memory.pixel[i], args.elongation)) is not None}
