@@ -36,7 +36,7 @@ def main() -> int:
         steps = [r["env_step"] for r in rows]
         line, = axes[0].plot(steps, [r["grasp_success_100"] for r in rows], label=run.name)
         own = [(r["env_step"], r["policy_grasp_success_100"]) for r in rows
-               if r.get("policy_grasp_success_100") is not None]  # logged since the --max-minutes change
+               if r.get("policy_grasp_success_100") is not None]  # absent in lines logged before it existed
         if own:
             axes[0].plot(*zip(*own), ls="--", color=line.get_color(), label=f"{run.name}, policy's own grasps")
         axes[1].plot(steps, [r["clearance_20"] for r in rows], label=run.name)
