@@ -243,14 +243,10 @@ class Trainer:
         last_checkpoint = time.monotonic()
         t_start = time.monotonic() - self.wall_s
         try:
-            rounds = 0
-            while self.env_steps < cfg.steps:
-                # Past the wall-time budget, one more round finishes the workers' episodes; a resume past it
-                # plays nothing (fresh workers start at an episode's beginning).
-                time_up = self.out_of_time()
-                if time_up and rounds == 0:
-                    break
-                rounds += 1
+            # A resume past the wall-time budget plays nothing: fresh workers start at an episode's beginning.
+            resumed_past_budget = self.out_of_time()
+            while self.env_steps < cfg.steps and not resumed_past_budget:
+                time_up = self.out_of_time()  # then this round finishes the workers' episodes and is the last
                 n = 1 if not is_ray else cfg.steps_per_round
                 n = max(1, min(n, (cfg.steps - self.env_steps) // len(workers)))
                 last_round = time_up or self.env_steps + n * len(workers) >= cfg.steps
