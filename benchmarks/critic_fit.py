@@ -6,20 +6,20 @@ episodes split into train / held out, and reports on the held-out grasps every `
 ROC AUC of Q against success, and the share of elongated-object states whose best yaw (as in
 ``critic_auc.py``) closes the fingers across the object (chance 0.22).
 
-Two encodings of the grasp parameters at the critic's Action Bridge input:
+Variants of the critic's action input (``--variants``, each a HybridSACConfig setting):
 
-* ``normalized``: the paper's (pitch, yaw, width) scaled to [-1, 1]. Yaw wraps at +-90 degrees (the hand
-  is symmetric), where the pitch changes sign: grasps just either side of the wrap are physically close
-  and far apart in code.
-* ``periodic``: (cos 2 yaw, sin 2 yaw, sin pitch cos yaw, sin pitch sin yaw, width): the closing axis as a
-  doubled angle and the tilt as a vector, continuous across the wrap.
+* ``paper``: the paper's normalized (pitch, yaw, width), concatenated with the pixel's features.
+  Yaw wraps at +-90 degrees (the hand is symmetric), where the pitch changes sign.
+* ``periodic``: ``action_encoding="periodic"``: (cos 2 yaw, sin 2 yaw, sin pitch cos yaw, sin pitch sin
+  yaw, width), continuous across the wrap; concatenated.
+* ``ours``: periodic and ``critic_fusion="product"``: the action's features multiply the pixel's.
 
-Not the training command: it trains nothing that is shipped. Example (what the README reports):
+Held-out figures are computed in fp32 (training in bf16 autocast where the CPU has it). Not the training
+command: it trains nothing that is shipped. On the fixed dataset of ``picking-cli collect`` (what the
+README reports):
 
-    .venv/bin/python benchmarks/critic_fit.py --first 3001 --updates 4000 --eval-every 500 --encodings normalized,periodic
-
-(``--first 3001``: the memory as it was when those figures were measured, before training went on.)
-"""
+    picking-cli collect --out runs/dataset --steps 4000 --workers 2
+    python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --updates 2000 --eval-every 250 --variants paper,periodic,ours
 
 from __future__ import annotations
 
@@ -43,26 +43,22 @@ from picking.policies.numerics import bf16_supported
 
 from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg, yaw_sweep
 
-ENCODED_DIMS = {"normalized": 3, "periodic": 5}
-
-
-def encode(params: torch.Tensor, encoding: str) -> torch.Tensor:
-    """Normalized grasp parameters (N, >=3) -> the critic's action input (N, ENCODED_DIMS[encoding])."""
-    params = params[:, :3].float()
-    if encoding == "normalized":
-        return params
-    physical = torch.as_tensor(A.denormalize(Primitive.GRASP, params.numpy()), dtype=torch.float32)
-    pitch, yaw, _ = physical.unbind(-1)
-    return torch.stack([torch.cos(2 * yaw), torch.sin(2 * yaw), torch.sin(pitch) * torch.cos(yaw),
-                        torch.sin(pitch) * torch.sin(yaw), params[:, 2]], dim=-1)
+VARIANTS = {
+    "paper": {"action_encoding": "normalized", "critic_fusion": "concat"},
+    "periodic": {"action_encoding": "periodic", "critic_fusion": "concat"},
+    "ours": {"action_encoding": "periodic", "critic_fusion": "product"},
+}
 
 
 def split_episodes(memory: ReplayMemory, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Grasp indices of the train and held-out episodes (an episode ends at a ``done`` transition)."""
     n = len(memory)
-    if n == memory.capacity and memory.ptr != 0:
-        raise SystemExit("the replay memory has wrapped around: its slots are no longer in episode order")
-    episode = np.concatenate([[0], np.cumsum(memory.done[: n - 1])])
+    if (memory.episode[:n] >= 0).all():  # collected datasets store their episodes
+        episode = memory.episode[:n]
+    else:  # a training memory: episodes end at a ``done`` transition (truncated ones merge with the next)
+        if n == memory.capacity and memory.ptr != 0:
+            raise SystemExit("the replay memory has wrapped around: its slots are no longer in episode order")
+        episode = np.concatenate([[0], np.cumsum(memory.done[: n - 1])])
     episodes = np.unique(episode)
     rng = np.random.default_rng(seed)
     test_episodes = rng.choice(episodes, int(round(held_out * len(episodes))), replace=False)
@@ -72,24 +68,24 @@ def split_episodes(memory: ReplayMemory, held_out: float, seed: int) -> tuple[np
 
 
 @torch.no_grad()
-def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, encoding: str, autocast,
-             yaws: np.ndarray) -> dict[str, float]:
+def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, yaws: np.ndarray) -> dict[str, float]:
+    """Held-out AUC and yaw alignment, in fp32."""
     fcn.eval()
     scores, errors = [], []
     for start in range(0, len(idx), 32):
         chunk = idx[start:start + 32]
-        with autocast():
+        with torch.no_grad():
             embedding = fcn.embed(torch.as_tensor(memory.heightmaps(chunk)).contiguous(memory_format=torch.channels_last))
             points = FCN.gather(embedding, torch.as_tensor(memory.pixel[chunk]))
-            params = torch.as_tensor(memory.params[chunk])
-            scores += fcn.critic_points(points, encode(params, encoding)).float().tolist()
+            params = torch.as_tensor(memory.params[chunk, :3])
+            scores += fcn.critic_points(points, params).float().tolist()
             for j, i in enumerate(chunk):
                 axis = axes.get(int(i))
                 if axis is None:
                     continue
                 width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
                 sweep = torch.as_tensor(yaw_sweep(width, yaws), dtype=torch.float32)
-                q = fcn.critic_points(points[j:j + 1].expand(len(yaws), -1), encode(sweep, encoding)).float()
+                q = fcn.critic_points(points[j:j + 1].expand(len(yaws), -1), sweep).float()
                 errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
     fcn.train()
     labels = memory.reward[idx] > 0.5
@@ -98,10 +94,10 @@ def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, encodi
             "best_yaw_median_error_deg": float(np.median(errors))}
 
 
-def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, encoding: str, args) -> list[dict]:
-    config = HybridSACConfig(seed=args.seed)
+def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, variant: str, args) -> list[dict]:
+    config = HybridSACConfig(seed=args.seed, **VARIANTS[variant])
     torch.manual_seed(args.seed)
-    fcn = FCN(ENCODED_DIMS[encoding], config).to(memory_format=torch.channels_last)
+    fcn = FCN(3, config, Primitive.GRASP).to(memory_format=torch.channels_last)
     params = list(fcn.encoder.parameters()) + list(fcn.state_bridge.parameters()) + \
         list(fcn.action_bridge.parameters()) + list(fcn.critic.parameters())
     optimizer = torch.optim.Adam(params, lr=config.lr)
@@ -114,8 +110,8 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, e
     history, start = [], time.perf_counter()
     for update in range(args.updates + 1):
         if update % args.eval_every == 0:
-            row = {"encoding": encoding, "updates": update, "wall_s": round(time.perf_counter() - start, 1),
-                   **evaluate(fcn, memory, test, axes, encoding, autocast, yaws)}
+            row = {"variant": variant, "updates": update, "wall_s": round(time.perf_counter() - start, 1),
+                   **evaluate(fcn, memory, test, axes, yaws)}
             history.append(row)
             print(json.dumps(row), flush=True)
         if update == args.updates:
@@ -130,7 +126,7 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, e
         with autocast():
             embedding = fcn.embed(batch["heightmap"].contiguous(memory_format=torch.channels_last))
             points = FCN.gather(embedding, batch["pixel"])
-            raw = fcn.critic_points(points, encode(batch["params"], encoding)).float()
+            raw = fcn.critic_points(points, batch["params"][:, :3]).float()
         loss = F.binary_cross_entropy_with_logits(raw, target)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -143,7 +139,7 @@ def main() -> int:
     p.add_argument("--replay", default="runs/hybrid/replay.npz")
     p.add_argument("--updates", type=int, default=1500)
     p.add_argument("--eval-every", type=int, default=250)
-    p.add_argument("--encodings", default="normalized,periodic", help=f"comma-separated from {sorted(ENCODED_DIMS)}")
+    p.add_argument("--variants", default="paper,ours", help=f"comma-separated from {sorted(VARIANTS)}")
     p.add_argument("--held-out", type=float, default=0.25, help="share of episodes held out")
     p.add_argument("--yaws", type=int, default=16)
     p.add_argument("--elongation", type=float, default=1.6)
@@ -153,10 +149,10 @@ def main() -> int:
                    help="use only the memory's first N transitions: the memory as it was at env step N (until it wraps)")
     p.add_argument("--out", default=None, help="JSON file for the history")
     args = p.parse_args()
-    encodings = [e.strip() for e in args.encodings.split(",") if e.strip()]
-    for e in encodings:
-        if e not in ENCODED_DIMS:
-            p.error(f"--encodings: {e!r} is not one of {sorted(ENCODED_DIMS)}")
+    variants = [e.strip() for e in args.variants.split(",") if e.strip()]
+    for e in variants:
+        if e not in VARIANTS:
+            p.error(f"--variants: {e!r} is not one of {sorted(VARIANTS)}")
     torch.set_num_threads(args.threads)
     memory = ReplayMemory.load(args.replay)
     if args.first is not None:
@@ -169,7 +165,7 @@ def main() -> int:
     print(json.dumps({"train_grasps": int(len(train)), "held_out_grasps": int(len(test)),
                       "held_out_elongated": len(axes),
                       "held_out_success": float((memory.reward[test] > 0.5).mean())}), flush=True)
-    history = [row for e in encodings for row in fit(memory, train, test, axes, e, args)]
+    history = [row for e in variants for row in fit(memory, train, test, axes, e, args)]
     if args.out:
         atomic.write_text(args.out, json.dumps(history, indent=1))
     return 0

@@ -12,6 +12,7 @@ COMMANDS = {
     "bench": ("cli.bench", "time primitives, perception and validation on this machine"),
     "run": ("cli.run", "run one bin session, streamed and recorded with rerun"),
     "train": ("cli.train", "train a policy (hybrid SAC or the Berscheid baseline)"),
+    "collect": ("cli.collect", "collect a fixed dataset of heuristic transitions for offline benchmarks"),
     "eval": ("cli.eval", "evaluate a policy over seeded episodes"),
     "view": ("cli.view", "open a rerun recording (native or web viewer)"),
 }

@@ -25,6 +25,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="torch threads of the learner (default: 1, it shares the machine with the env workers; "
                         "2 made an update 1.4x faster here while the one worker waits for the learner)")
     p.add_argument("--warmup", type=int, default=32, help="env steps before the first update (default: 32)")
+    p.add_argument("--heuristic-random-yaw", type=float, default=0.3,
+                   help="share of the heuristic's exploration grasps with a uniformly random yaw, 0-1 (default: 0.3; "
+                        "0: always its principal-axis yaw)")
+    p.add_argument("--store-rejected", action="store_true",
+                   help="store actions that validation rejected as r = 0, s' = s transitions (the code before; "
+                        "default: they are not stored)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
 
@@ -36,13 +42,16 @@ def main(args: argparse.Namespace) -> int:
 
     if args.learner_threads < 1:
         raise SystemExit(f"--learner-threads must be >= 1, got {args.learner_threads}")
+    if not 0.0 <= args.heuristic_random_yaw <= 1.0:
+        raise SystemExit(f"--heuristic-random-yaw must lie in [0, 1], got {args.heuristic_random_yaw}")
     if args.max_minutes is not None and args.max_minutes <= 0:
         raise SystemExit(f"--max-minutes must be > 0, got {args.max_minutes}")
     torch.set_num_threads(args.learner_threads)
     config = TrainConfig(scene=args.scene, algo=args.algo, steps=args.steps, workers=args.workers,
                          updates_per_step=args.updates_per_step, warmup_steps=args.warmup,
                          checkpoint_every_s=args.checkpoint_every, seed=args.seed, ray_address=args.ray_address,
-                         max_minutes=args.max_minutes)
+                         max_minutes=args.max_minutes, heuristic_random_yaw=args.heuristic_random_yaw,
+                         store_rejected=args.store_rejected)
     trainer = Trainer(config, args.out, progress=not args.no_progress)
     if trainer.env_steps:
         print(f"resuming {args.out} at env step {trainer.env_steps} ({trainer.updates} updates)")

@@ -44,11 +44,16 @@ def principal_axis(pixels: np.ndarray) -> tuple[float, float, float]:
 class HeuristicPolicy:
     name = "heuristic"
 
-    def __init__(self, validator, seed: int = 0, noise: float = 0.0):
-        """``noise`` (0-1) randomizes pixel choice and angles, for exploration."""
+    def __init__(self, validator, seed: int = 0, noise: float = 0.0, random_yaw_share: float = 0.0):
+        """``noise`` (0-1) randomizes pixel choice and angles, for exploration. ``random_yaw_share`` (0-1,
+        ours, training only): that share of grasps gets a uniformly random yaw, the other parameters kept,
+        so a learner sees aligned and misaligned grasps of the same objects (yaw contrast)."""
+        if not 0.0 <= random_yaw_share <= 1.0:
+            raise ValueError(f"random_yaw_share must lie in [0, 1], got {random_yaw_share}")
         self.validator = validator
         self.rng = np.random.default_rng(seed)
         self.noise = noise
+        self.random_yaw_share = float(random_yaw_share)
         self._noise, self._stuck, self._last = noise, 0, None
 
     def reset(self, seed: int) -> None:
@@ -96,6 +101,8 @@ class HeuristicPolicy:
         pixels = self._pick_pixels(region)
         # Fingers close along tool y, which is perpendicular to the yaw direction: yaw = long axis.
         yaw = angle + self.rng.normal(0, 0.3 * self._noise)
+        if self.random_yaw_share and self.rng.uniform() < self.random_yaw_share:
+            yaw = self.rng.uniform(-np.pi / 2, np.pi / 2)
         width = float(np.clip(minor + 0.03, A.GRASP_PARAMETERS[2].low, A.GRASP_PARAMETERS[2].high))
         candidates, cand_pixels = [], []
         for pitch_deg in PITCH_SEARCH_DEG:

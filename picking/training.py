@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from picking import atomic
+from picking.perception import object_pixels
 from picking.primitives import Action
 
 CHECKPOINT_FORMAT = "picking.training"
@@ -43,6 +44,10 @@ class TrainConfig:
     warmup_steps: int = 32  # env steps collected before the first update
     checkpoint_every_s: float = 300.0  # wall seconds between checkpoints
     heuristic_noise: float = 0.3  # randomness of the heuristic's exploration actions (0-1)
+    heuristic_random_yaw: float = 0.3  # ours: share of the heuristic's grasps with a uniformly random yaw (yaw
+    #                                    contrast in the data; 0: the heuristic's principal-axis yaw always)
+    store_rejected: bool = False  # True: actions validation rejected are stored as r = 0, s' = s (the code before
+    #                               this option); False: they never reach a replay memory (paper: discarded)
     seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
     ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
     batch_size: int | None = None  # learner mini-batch; None keeps the algorithm's default (16, paper)
@@ -85,7 +90,7 @@ class EnvWorker:
     """Plays episodes in its own environment; run as a Ray actor (or in-process for tests)."""
 
     def __init__(self, scene: str, algo: str, worker_id: int, seed: int, heuristic_noise: float,
-                 learner: Learner | None = None):
+                 learner: Learner | None = None, heuristic_random_yaw: float = 0.0):
         """``learner``: act with this learner itself (in-process training) instead of a copy."""
         torch.set_num_threads(1)
         try:  # Ray starts its workers niced; the simulation is this run's main work, so undo that
@@ -97,7 +102,8 @@ class EnvWorker:
 
         self.env = PickingEnv(scene, mode="train")
         self.learner = learner if learner is not None else make_learner(algo, self.env.validator, seed)
-        self.heuristic = HeuristicPolicy(self.env.validator, seed=seed + 7919 * worker_id, noise=heuristic_noise)
+        self.heuristic = HeuristicPolicy(self.env.validator, seed=seed + 7919 * worker_id, noise=heuristic_noise,
+                                         random_yaw_share=heuristic_random_yaw)
         self.worker_id = worker_id
         self.seed = seed
         self.rng = np.random.default_rng(seed + 104729 * (worker_id + 1))
@@ -127,6 +133,8 @@ class EnvWorker:
             if self.obs is None:
                 self.obs, _ = self.env.reset(self._episode_seed())
                 self.heuristic.reset(self._episode_seed())
+                if hasattr(self.learner, "reset_episode"):
+                    self.learner.reset_episode(self._episode_seed())
                 self.episode_step = 0
             use_heuristic = self.rng.uniform() < self.learner.config.epsilon(env_step + k)
             if use_heuristic:
@@ -134,11 +142,14 @@ class EnvWorker:
             else:
                 action = self.learner.act(self.obs, env_step + k, self.episode_step, explore=True)
             next_obs, reward, terminated, truncated, info = self.env.step(action)
+            grown = object_pixels(next_obs.mask, 1)  # the bootstrap max looks where the decision would
             transitions.append({
                 "heightmap": self.obs.heightmap, "primitive": int(action.primitive), "pixel": (action.row, action.col),
                 "params": np.asarray(action.params, np.float32), "reward": reward,
                 "next_heightmap": next_obs.heightmap, "done": bool(terminated), "step": self.episode_step,
-                "source": action.source, "feasible": info["feasible"],
+                "source": action.source, "feasible": info["feasible"], "effective": bool(info["effective"]),
+                "next_mask": np.zeros((2, *next_obs.mask.shape), bool) if grown is None else np.stack([grown, grown]),
+                "episode": self.worker_id * 1_000_000 + self.episode,
             })
             self.obs = next_obs
             self.episode_step += 1
@@ -169,6 +180,8 @@ class Trainer:
         self.worker_states: list[dict | None] = [None] * max(config.workers, 1)
         self.grasp_window: deque = deque(maxlen=100)  # outcomes of the last 100 executed grasps
         self.policy_grasp_window: deque = deque(maxlen=100)  # ... that the learner chose (not the heuristic)
+        self.policy_rejected_window: deque = deque(maxlen=100)  # the learner's last 100 actions: rejected?
+        self.rejected = 0  # actions validation rejected (never stored unless store_rejected)
         self.wall_s = 0.0
         self._resume()
 
@@ -193,6 +206,8 @@ class Trainer:
         self.wall_s = float(data["wall_s"])
         self.grasp_window.extend(data["grasp_window"])
         self.policy_grasp_window.extend(data.get("policy_grasp_window", []))  # absent in older checkpoints
+        self.policy_rejected_window.extend(data.get("policy_rejected_window", []))
+        self.rejected = int(data.get("rejected", 0))
         saved = list(data["worker_states"])
         n = max(self.config.workers, 1)
         self.worker_states = (saved + [None] * n)[:n]
@@ -205,6 +220,7 @@ class Trainer:
             "env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
             "wall_s": self.wall_s, "grasp_window": list(self.grasp_window),
             "policy_grasp_window": list(self.policy_grasp_window), "worker_states": self.worker_states,
+            "policy_rejected_window": list(self.policy_rejected_window), "rejected": self.rejected,
         }, self.checkpoint_path)
         self.learner.export_policy(self.out / "policy.pt", {
             "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
@@ -214,7 +230,8 @@ class Trainer:
     def _workers(self):
         cfg = self.config
         if cfg.workers == 0:  # in-process and deterministic: the worker acts with the learner itself
-            return [EnvWorker(cfg.scene, cfg.algo, 0, cfg.seed, cfg.heuristic_noise, self.learner)], False
+            return [EnvWorker(cfg.scene, cfg.algo, 0, cfg.seed, cfg.heuristic_noise, self.learner,
+                          cfg.heuristic_random_yaw)], False
         import ray
 
         if not ray.is_initialized():
@@ -223,7 +240,8 @@ class Trainer:
             else:
                 ray.init(num_cpus=max(cfg.workers, 1) + 1, include_dashboard=False, log_to_driver=False)
         remote = ray.remote(num_cpus=1)(EnvWorker)
-        return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise) for w in range(cfg.workers)], True
+        return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw)
+                for w in range(cfg.workers)], True
 
     def train(self) -> dict:
         cfg = self.config
@@ -263,7 +281,11 @@ class Trainer:
                 for w, result in enumerate(results):
                     self.worker_states[w] = result["state"]
                     for tr in result["transitions"]:
-                        self.learner.add_transition(tr)
+                        if tr["feasible"] or cfg.store_rejected:
+                            self.learner.add_transition(tr)
+                        self.rejected += not tr["feasible"]
+                        if tr["source"] != "heuristic":
+                            self.policy_rejected_window.append(float(not tr["feasible"]))
                         self.env_steps += 1
                         if tr["primitive"] == 0 and tr["feasible"]:
                             self.grasp_window.append(float(tr["reward"]))
@@ -277,8 +299,11 @@ class Trainer:
                 if bar is not None:
                     bar.update(max(0, min(self.env_steps, cfg.steps) - bar.n))
                     own = line["policy_grasp_success_100"]
+                    rejected = line["policy_rejected_100"]
                     bar.set_postfix(grasp=f"{line['grasp_success_100']:.0f}%",
-                                    policy=f"{own:.0f}%" if own is not None else "-", eps=f"{line['epsilon']:.2f}",
+                                    policy=f"{own:.0f}%" if own is not None else "-",
+                                    rejected=f"{rejected:.0f}%" if rejected is not None else "-",
+                                    eps=f"{line['epsilon']:.2f}",
                                     episodes=len(self.episodes), updates=self.updates)
                 if last_round:
                     break
@@ -324,6 +349,10 @@ class Trainer:
             # Epsilon-greedy mixes in the heuristic's grasps; this is the learned policy's own record.
             "policy_grasp_success_100": (100.0 * float(np.mean(self.policy_grasp_window))
                                          if self.policy_grasp_window else None),
+            # Share of the learner's last 100 actions that validation rejected (they never moved the robot).
+            "policy_rejected_100": (100.0 * float(np.mean(self.policy_rejected_window))
+                                    if self.policy_rejected_window else None),
+            "rejected": self.rejected,
             "clearance_20": 100.0 * sum(e["objects"] - e["objects_left"] for e in recent)
             / max(sum(e["objects"] for e in recent), 1),
             **{k: v for k, v in losses.items() if "/" not in k or k.startswith(("critic_loss", "actor_loss", "alpha/"))},

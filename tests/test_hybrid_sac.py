@@ -14,6 +14,7 @@ import torch.nn.functional as F
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive, denormalize, normalize, pixel_to_xy
 from picking.perception import object_pixels
 from picking.policies.hybrid_sac.model import PRIMITIVES
+from picking.policies.hybrid_sac.configuration import PAPER
 from picking.policies.hybrid_sac.policy import HybridSACPolicy
 from picking.policies.hybrid_sac import (
     HybridSAC,
@@ -30,6 +31,11 @@ from picking.policies.hybrid_sac import (
 torch.set_num_threads(1)  # the machine is shared: 2 threads collapse under contention
 
 SMALL = (16, 20)  # heightmap grid of the learning-run tests (the FCN is size-agnostic)
+
+
+def paper_config(**overrides) -> HybridSACConfig:
+    """small_config with the paper's choice wherever ours departs (configuration.PAPER)."""
+    return small_config(**{**PAPER, **overrides})
 
 
 def small_config(**overrides) -> HybridSACConfig:
@@ -132,7 +138,7 @@ def _constant_last_critic(agent: HybridSAC, q_grasp: float, q_shift: float) -> N
 
 
 def test_bellman_targets_use_next_networks_max_q():
-    agent = HybridSAC(small_config(use_bf16=False, rotation_augmentation=False))
+    agent = HybridSAC(paper_config(use_bf16=False, rotation_augmentation=False))
     _constant_last_critic(agent, 0.7, 0.4)
     batch = agent._to_torch(fixed_batches(1)[0])
     batch["reward"] = torch.tensor([1.0, 0.0, 1.0, 0.0])
@@ -148,7 +154,7 @@ def test_bellman_targets_use_next_networks_max_q():
 
 
 def test_max_next_q_equals_max_of_predicted_maps():
-    agent = HybridSAC(small_config(use_bf16=False))
+    agent = HybridSAC(paper_config(use_bf16=False))
     batch = agent._to_torch(fixed_batches(1)[0])
     maps = agent.predict_maps(batch["next_heightmap"], t=1)
     qs = torch.stack([maps[p]["q"] for p in (Primitive.GRASP, Primitive.SHIFT)], dim=1)
@@ -157,7 +163,7 @@ def test_max_next_q_equals_max_of_predicted_maps():
 
 
 def test_critic_losses_are_bce_at_last_step_and_mse_before():
-    agent = HybridSAC(small_config(use_bf16=False, rotation_augmentation=False))
+    agent = HybridSAC(paper_config(use_bf16=False, rotation_augmentation=False))
     _constant_last_critic(agent, 0.7, 0.4)
     batch = agent._to_torch(fixed_batches(1, seed=5)[0])
     batch["primitive"] = torch.tensor([0, 0, 1, 1])
@@ -315,8 +321,9 @@ def test_load_policy_rejects_other_files(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------- learning
-def test_smoke_twenty_updates_change_every_network():
-    agent = HybridSAC(small_config())
+@pytest.mark.parametrize("choices", ["paper", "ours"])
+def test_smoke_twenty_updates_change_every_network(choices):
+    agent = HybridSAC(paper_config() if choices == "paper" else small_config())
     before = {k: v.clone() for k, v in agent.networks.state_dict().items()}
     alpha_before = agent.alpha().clone()
     memory = filled_replay(30)
@@ -329,7 +336,9 @@ def test_smoke_twenty_updates_change_every_network():
             for module in ("encoder", "actor", "critic", "state_bridge", "action_bridge"):
                 prefix = f"steps.{t}.{p}.{module}."
                 changed = [not torch.equal(before[k], v) for k, v in agent.networks.state_dict().items() if k.startswith(prefix)]
-                assert changed and any(changed), prefix
+                # ours: the last step network's shift critic has the fixed value 0 and is not trained
+                frozen = choices == "ours" and t == agent.horizon - 1 and p == "shift"
+                assert changed and any(changed) != frozen, prefix
     assert not torch.equal(alpha_before, agent.alpha())
 
 
@@ -485,8 +494,12 @@ def test_bf16_inference_copy_equals_autocast_and_follows_weight_changes():
 
 
 def test_config_schedule_and_defaults():
-    cfg = HybridSACConfig()
+    cfg = HybridSACConfig(**PAPER)
     assert (cfg.lr, cfg.alpha_lr, cfg.batch_size, cfg.gamma, cfg.horizon, cfg.alpha_init) == (1e-4, 1e-4, 16, 0.99, 2, 0.01)
+    assert HybridSACConfig().alpha_lr == 1e-3  # ours
+    # a file from before a field existed loads with the value the code had then
+    old = {k: v for k, v in cfg.to_dict().items() if k not in ("action_encoding", "tabu")}
+    assert HybridSACConfig.from_dict(old).action_encoding == "normalized" and not HybridSACConfig.from_dict(old).tabu
     assert cfg.target_entropy(Primitive.GRASP) == -3.0 and cfg.target_entropy(Primitive.SHIFT) == -5.0
     assert cfg.epsilon(0) == pytest.approx(0.9) and cfg.epsilon(1000) == pytest.approx(0.55)
     assert cfg.epsilon(2000) == pytest.approx(0.2) and cfg.epsilon(10**6) == pytest.approx(0.2)
@@ -531,7 +544,7 @@ def test_policy_ranks_object_pixels_first_and_searches_parameters(monkeypatch):
     mask[4:8, 10:14] = True
     obs = types.SimpleNamespace(heightmap=hm, mask=mask)
 
-    def critic_values(embedding, primitive, t, pixels, params):  # grasps with yaw pi/8 are best
+    def critic_values(embedding, primitive, t, pixels, params, bf16=None):  # grasps with yaw pi/8 are best
         if primitive != Primitive.GRASP:
             return np.full(len(params), -10.0)
         yaw = np.array([denormalize(primitive, a)[1] for a in params])

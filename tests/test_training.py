@@ -72,8 +72,9 @@ def test_wall_time_budget_stops_at_an_episode_end(tmp_path):
     config.max_minutes = 1e-6  # spent after the first step: that round finishes the episode, then it stops
     trainer = Trainer(config, tmp_path / "run", progress=False)
     summary = trainer.train()
-    assert 1 <= summary["env_steps"] < 50 and summary["episodes"] == 1
-    assert trainer.episodes[0]["actions"] == summary["env_steps"], "stopped inside an episode"
+    # the first round may end an episode before the budget is looked at; the round after is the last
+    assert 1 <= summary["env_steps"] < 50 and 1 <= summary["episodes"] <= 2
+    assert sum(e["actions"] for e in trainer.episodes) == summary["env_steps"], "stopped inside an episode"
     resumed = Trainer(config, tmp_path / "run", progress=False)  # past the budget: plays nothing more
     assert resumed.train()["env_steps"] == summary["env_steps"]
 

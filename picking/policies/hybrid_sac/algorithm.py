@@ -42,6 +42,7 @@ import torch.nn.functional as F
 
 from picking import atomic
 from picking.action_space import ACTION_DIMS, Primitive
+from picking.perception import MASK_HEIGHT_THRESHOLD
 
 from .configuration import HybridSACConfig
 from .model import PRIMITIVES, FCN, HybridPolicyNetworks, primitive_name, squashed_gaussian
@@ -181,6 +182,7 @@ class HybridSAC:
         k = self.networks.network_index(t)
         fcn = self.inference_networks(bf16).fcn(k, primitive)
         points = FCN.gather(embedding, torch.as_tensor(np.asarray(pixels)[None], device=self.device))
+        points = points.to(fcn.critic.layers[0].weight.dtype)  # a bf16 embedding into fp32 heads
         raw = fcn.critic_points(points, torch.as_tensor(np.asarray(params, np.float32), device=self.device))
         return self.networks.q_value(k, raw).cpu().numpy()
 
@@ -249,26 +251,63 @@ class HybridSAC:
         out["step"] = torch.as_tensor(np.asarray(batch.get("step", np.zeros(b)))).long()
         mask = batch.get("next_mask")
         out["next_mask"] = None if mask is None else torch.as_tensor(np.asarray(mask, dtype=bool))
+        prior = float(batch.get("grasp_prior", np.nan))
+        out["grasp_prior"] = prior
         return out
 
+    def _prior_logit(self, prior: float) -> float:
+        """log(p / (1 - p)): what a critic trained on 50/50 batches must add to its logit to predict the
+        memory's odds (Elkan 2001); 0 without a usable prior or with ``prior_correction`` off."""
+        if not self.config.prior_correction or not 0.0 < prior < 1.0:
+            return 0.0
+        return math.log(prior / (1.0 - prior))
+
+    def _draw_pixels(self, weights: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """k pixels (B, k, 2) per row of ``weights`` (B, H, W) >= 0, drawn with replacement in proportion to
+        them (uniformly where a row is all zero), and whether the row had any weight (B,)."""
+        b, h, w = weights.shape
+        flat = weights.reshape(b, h * w).float().cpu()
+        some = flat.sum(1) > 0
+        flat = torch.where(some[:, None], flat, torch.ones_like(flat))
+        index = torch.multinomial(flat, k, replacement=True, generator=self.generator)
+        return torch.stack([index // w, index % w], dim=-1), some
+
     @torch.no_grad()
-    def max_next_q(self, next_heightmap: torch.Tensor, t: int, next_mask: torch.Tensor | None = None) -> torch.Tensor:
+    def max_next_q(self, next_heightmap: torch.Tensor, t: int, next_mask: torch.Tensor | None = None,
+                   prior: float = math.nan) -> torch.Tensor:
         """max over primitives and feasible pixels of step network t's greedy Q on s' (B,); 0 if none feasible.
 
-        The heads run at every pixel and infeasible ones are masked afterwards: compacting to the feasible
-        pixels gave a new tensor shape each update, and oneDNN's bf16 kernel cache grew without bound.
+        With ``bootstrap_pixels`` = K (ours) the heads run only at K pixels drawn from each state's mask (the
+        object pixels the decision would rank first), a fixed shape per update; otherwise at every pixel,
+        infeasible ones masked afterwards (compacting to the feasible pixels gave a new tensor shape each
+        update, and oneDNN's bf16 kernel cache grew without bound). The last step network's logits get the
+        balanced-sampling prior correction; its shift critic counts as 0 unless ``train_last_shift``.
         """
+        cfg = self.config
         nets = self.target_networks if self.target_networks is not None else self.networks
         x = self._heightmaps(next_heightmap)
         b, _, h, w = x.shape
         best = torch.full((b,), -math.inf)
+        k = cfg.bootstrap_pixels
+        offset = self._prior_logit(prior) if nets.is_last(t) else 0.0
         with self._autocast():
             for p in PRIMITIVES:
+                if nets.is_last(t) and p == Primitive.SHIFT and not cfg.train_last_shift:
+                    continue  # Q = 0, never above a grasp's probability
                 fcn = nets.fcn(t, p)
-                points = FCN.to_points(fcn.embed(x))  # (B*H*W, C)
+                embedding = fcn.embed(x)
+                if k is not None:
+                    weights = next_mask[:, int(p)] if next_mask is not None else torch.ones((b, h, w))
+                    pixels, some = self._draw_pixels(weights, k)
+                    points = FCN.gather(embedding, pixels.to(self.device))  # (B*K, C)
+                else:
+                    points = FCN.to_points(embedding)  # (B*H*W, C)
                 mean, _ = fcn.actor_points(points)
-                q = nets.q_value(t, fcn.critic_points(points, torch.tanh(mean))).float().cpu().view(b, h * w)
-                if next_mask is not None:
+                raw = fcn.critic_points(points, torch.tanh(mean)).float().cpu() + offset
+                q = nets.q_value(t, raw).view(b, -1)
+                if k is not None:
+                    q = q.masked_fill(~some[:, None], -math.inf)
+                elif next_mask is not None:
                     q = q.masked_fill(~next_mask[:, int(p)].reshape(b, h * w).cpu(), -math.inf)
                 best = torch.maximum(best, q.max(dim=1).values)
         return torch.where(torch.isfinite(best), best, torch.zeros_like(best))
@@ -281,15 +320,26 @@ class HybridSAC:
             if self.networks.is_last(t):
                 ys[t] = reward.clone()
             else:
-                ys[t] = reward + self.config.gamma * (1.0 - done) * self.max_next_q(batch["next_heightmap"], t + 1, batch["next_mask"])
+                ys[t] = reward + self.config.gamma * (1.0 - done) * self.max_next_q(
+                    batch["next_heightmap"], t + 1, batch["next_mask"], batch.get("grasp_prior", math.nan))
         return ys
 
-    def _actor_pixels(self, pixel: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor | None:
-        """(B, K, 2) pixels for the actor loss: the stored pixel plus K-1 uniform ones; None = all pixels."""
+    def _actor_pixels(self, pixel: torch.Tensor, shape: tuple[int, int],
+                      heightmap: torch.Tensor | None = None) -> torch.Tensor | None:
+        """(B, K, 2) pixels for the actor loss: the stored pixel plus K-1 others, drawn from the objects with
+        ``actor_on_objects`` (else, or where a state shows none, uniformly); None = all pixels."""
         k = self.config.actor_pixels
         if k is None:
             return None
         b = pixel.shape[0]
+        if self.config.actor_on_objects and heightmap is not None and k > 1:
+            height = heightmap[:, 3].float().cpu()
+            floor = height.flatten(1).median(dim=1).values.view(b, 1, 1)  # most of a bin is bare floor
+            objects = (height > floor + MASK_HEIGHT_THRESHOLD).float()[:, None]
+            grow = self.config.object_margin_cells
+            objects = F.max_pool2d(objects, 2 * grow + 1, stride=1, padding=grow)[:, 0] if grow > 0 else objects[:, 0]
+            drawn, _ = self._draw_pixels(objects, k - 1)
+            return torch.cat([pixel[:, None, :], drawn], dim=1)
         rows = torch.randint(0, shape[0], (b, max(k - 1, 0)), generator=self.generator)
         cols = torch.randint(0, shape[1], (b, max(k - 1, 0)), generator=self.generator)
         return torch.cat([pixel[:, None, :], torch.stack([rows, cols], dim=-1)], dim=1)
@@ -299,6 +349,8 @@ class HybridSAC:
     ) -> tuple[torch.Tensor, dict[str, float], torch.Tensor | None]:
         """Critic + actor loss of one FCN; also the actor's log-probs (detached) for the alpha loss."""
         cfg, last = self.config, self.networks.is_last(t)
+        if last and primitive == Primitive.SHIFT and not cfg.train_last_shift:
+            return torch.zeros((), device=self.device), {}, None  # its Q is 0 by definition (see max_next_q)
         heightmap = self._heightmaps(batch["heightmap"])
         shape = tuple(heightmap.shape[-2:])
         d = ACTION_DIMS[primitive]
@@ -325,7 +377,7 @@ class HybridSAC:
             log_prob = None
             states = train.to(self.device)
             if bool(states.any()):
-                pixels = self._actor_pixels(batch["pixel"], shape)
+                pixels = self._actor_pixels(batch["pixel"], shape, heightmap)
                 emb = embedding[states]
                 if pixels is None:
                     points = emb.permute(0, 2, 3, 1).reshape(-1, emb.shape[1])

@@ -17,7 +17,7 @@ from picking.policies.numerics import bf16_supported, config_from_dict, linear_s
 class HybridSACConfig:
     # --- optimisation (paper appendix "Training setting") ---
     lr: float = 1e-4  # Adam learning rate of every network (encoder, bridges, actor, critic)
-    alpha_lr: float = 1e-4  # Adam learning rate of log(alpha)
+    alpha_lr: float = 1e-3  # Adam learning rate of log(alpha) (ours; paper 1e-4, which barely moved alpha in 4,000 updates)
     batch_size: int = 16  # mini-batch size of one update
     gamma: float = 0.99  # discount factor of the t < H Bellman target
     horizon: int = 2  # H: number of step networks Phi_0 .. Phi_{H-1}; the last one is BCE-trained
@@ -33,18 +33,41 @@ class HybridSACConfig:
     # --- learner details (ours where the paper is silent) ---
     train_all_steps: bool = True  # paper: every transition trains every step network; False: only its own t
     actor_pixels: int | None = 64  # pixels per state where the actor loss is taken (None: all pixels)
-    actor_updates_encoder: bool = True  # paper: actor loss also trains the Pixel Encoder (through the actor head)
+    actor_on_objects: bool = True  # ours: those pixels are drawn from the objects (height > mask threshold, grown
+    #                                by object_margin_cells); False: uniform over the grid (~90 % bare floor)
+    actor_updates_encoder: bool = False  # ours: the actor head trains on detached features; paper (True): its loss
+    #                                      also trains the Pixel Encoder (a third of an update's time)
+    bootstrap_pixels: int | None = 256  # ours: max Q_{t+1}(s') over this many pixels drawn from s''s stored mask
+    #                                     (object pixels), heads run there only; None: all pixels, masked
+    prior_correction: bool = True  # ours: the BCE critic trained on 50/50 grasp batches predicts odds inflated by
+    #                                (1 - p) / p (p: the memory's grasp success rate); its logit gets log(p / (1 - p))
+    #                                added where its value is a bootstrap target
+    train_last_shift: bool = False  # ours: the last step network's shift critic has the fixed target r = 0 (a
+    #                                 shift grasps nothing): not trained, its Q is 0. Paper: trained like the others
     use_target_network: bool = False  # bootstrap Q_{t+1} from a Polyak-averaged copy instead of the live net
     target_tau: float = 0.005  # Polyak rate of the target copy when use_target_network
     log_std_min: float = -5.0  # clamp of the actor's log standard deviation (pre-tanh)
     log_std_max: float = 2.0  # clamp of the actor's log standard deviation (pre-tanh)
+    # --- critic input (ours; the paper: normalized + concat) ---
+    action_encoding: str = "periodic"  # "normalized" (paper) or "periodic": yaw as (cos 2 yaw, sin 2 yaw), tilts as vectors
+    critic_fusion: str = "product"  # "concat" (paper) or "product": critic input (state, state * action features)
     # --- decisions (ours) ---
     act_on_objects: bool = True  # rank pixels of the change-detection mask first (the paper: exploration only)
     object_margin_cells: int = 1  # cells the mask is grown by for that ranking (a grasp at an edge still holds)
     critic_search: bool = True  # greedy decisions also score a fixed grid of parameters with the critic
+    search_fp32: bool = True  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
+    tabu: bool = True  # ours: after an action that changed nothing near it, the episode's next decisions avoid
+    #                    that pixel neighbourhood with similar parameters until the scene there changes
+    # --- exploration of the learner (ours where the paper is silent) ---
+    exploration_pixels: int = 3  # best-ranked pixels per decision where the actor's Gaussian is sampled
+    exploration_samples: int = 4  # samples per pixel; the first that passes the batch and exact checks runs,
+    #                               else the greedy search (validated) decides
     # --- replay memory and mini-batches ---
     replay_capacity: int = 10000  # transitions kept (ring buffer); ~48 KB each at 60x80
     balanced_sampling: bool = True  # paper: half successes (reward 1), half failures when both exist
+    balance_per_primitive: bool = True  # ours: each primitive its own balanced share of the batch (grasps by
+    #                                     success, shifts by whether they moved the objects); False: the paper's
+    shift_share: float = 0.25  # ours: share of a batch given to shifts when balance_per_primitive
     rotation_augmentation: bool = True  # paper: rotate s_t, s_{t+1} and the action's angles by a random angle
     rotation_tries: int = 8  # draws of a random angle until the action pixel stays on the grid, else angle 0
     rotation_interpolation: str = "nearest"  # grid_sample mode for rotated heightmaps: "nearest" or "bilinear"
@@ -64,6 +87,12 @@ class HybridSACConfig:
         self.heightmap_shape = tuple(int(v) for v in self.heightmap_shape)
         if self.horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if not 0.0 <= self.shift_share < 1.0:
+            raise ValueError(f"shift_share must lie in [0, 1), got {self.shift_share}")
+        if self.action_encoding not in ("normalized", "periodic"):
+            raise ValueError(f"action_encoding must be 'normalized' or 'periodic', got {self.action_encoding!r}")
+        if self.critic_fusion not in ("concat", "product"):
+            raise ValueError(f"critic_fusion must be 'concat' or 'product', got {self.critic_fusion!r}")
         if self.rotation_interpolation not in ("nearest", "bilinear"):
             raise ValueError(f"rotation_interpolation must be 'nearest' or 'bilinear', got {self.rotation_interpolation!r}")
 
@@ -85,5 +114,17 @@ class HybridSACConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "HybridSACConfig":
-        return config_from_dict(cls, data)
+        """From a saved dict; fields a file predates take the value the code had then (``LEGACY``)."""
+        return config_from_dict(cls, {**LEGACY, **data})
+
+
+# The paper's choice for every field where ours departs from it (the README's ablation switches them one
+# by one): ``HybridSACConfig(**PAPER)`` is the paper's learner with our decision rule's older form.
+PAPER: dict[str, Any] = {
+    "alpha_lr": 1e-4, "actor_updates_encoder": True, "action_encoding": "normalized", "critic_fusion": "concat",
+    "actor_on_objects": False, "bootstrap_pixels": None, "prior_correction": False, "train_last_shift": True,
+    "balance_per_primitive": False, "search_fp32": False, "tabu": False,
+}
+# What a field meant before it existed: files saved by older code hold the paper's choices there.
+LEGACY: dict[str, Any] = PAPER
 

@@ -13,7 +13,8 @@ from picking.primitives import Action
 
 from .algorithm import HybridSAC, save_policy
 from .configuration import HybridSACConfig
-from .policy import feasibility_masks, preferred_pixels
+from .model import squashed_gaussian
+from .policy import HybridSACPolicy, feasibility_masks, preferred_pixels
 from .replay import ReplayMemory
 
 
@@ -26,18 +27,50 @@ class HybridSACLearner:
         self.agent = HybridSAC(config)
         self.replay = ReplayMemory(config.replay_capacity, config.heightmap_shape)
         self.rng = np.random.default_rng(seed)
+        self.policy = HybridSACPolicy(self.agent, validator, seed=seed)  # the greedy decision, shared
         self.last_q_maps: dict = {}
+        self.last_exploration: dict = {}
 
     # -- acting (also in env workers, with weights from the learner) -------------------------------
+    def reset_episode(self, seed: int) -> None:
+        """A new episode: the greedy decision's tabu list and tie-breaking start afresh."""
+        self.policy.reset(seed)
+
     def act(self, obs, env_step: int, episode_step: int, explore: bool) -> Action:
+        """Greedy: the evaluation policy's decision. Exploring: the actor's Gaussian sampled at the best
+        ranked pixels, each sample through the batch and exact checks (paper: infeasible attempts are
+        discarded before they run), the first that passes runs; when none does, the greedy decision."""
+        if not explore:
+            return self.policy.act(obs)
         t = 0  # receding horizon: act with Phi_0, which looks one step ahead
+        cfg = self.config
         maps = self.agent.predict_maps(obs.heightmap, t=t, keep_embedding=True)  # one network pass per step
-        _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t,
-                                     preferred=preferred_pixels(self.agent, obs), maps=maps)
-        decision = self.agent.act(obs.heightmap, masks, t=t, greedy=not explore, maps=maps)
-        self.last_q_maps = decision.q_maps
-        return Action(decision.primitive, decision.row, decision.col, decision.params,
-                      q_value=decision.q_value, source="policy")
+        preferred = preferred_pixels(self.agent, obs)
+        _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t, preferred=preferred, maps=maps)
+        self.policy._note_scene(obs.heightmap)
+        ranked = []  # (key, primitive, row, col): object pixels first, then by Q; tabu pixels skipped
+        for p, mask in masks.items():
+            q = maps[p]["q"][0].numpy()
+            ranked += [((preferred is not None and not preferred[r, c], -float(q[r, c])), p, int(r), int(c))
+                       for r, c in np.argwhere(mask) if not self.policy._was_tried(p, int(r), int(c))]
+        ranked.sort(key=lambda item: item[0])
+        self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
+        self.last_exploration = {"sampled": 0, "exact_checks": 0, "fallback": False}
+        for _, p, r, c in ranked[: cfg.exploration_pixels]:
+            mean = maps[p]["mean"][0, :, r, c].expand(cfg.exploration_samples, -1)
+            log_std = maps[p]["log_std"][0, :, r, c].expand(cfg.exploration_samples, -1)
+            params, _ = squashed_gaussian(mean, log_std, False, self.agent.act_generator)
+            params = params.numpy().astype(np.float64)
+            self.last_exploration["sampled"] += len(params)
+            where = np.repeat(np.array([[r, c]]), len(params), axis=0)
+            ok = np.asarray(self.validator.batch_feasible(p, params, obs.heightmap, where), bool)
+            for a in params[ok]:
+                action = Action(p, r, c, a, source="policy")
+                self.last_exploration["exact_checks"] += 1
+                if self.validator.check(action, obs.heightmap).feasible:
+                    return self.policy._remember(action)
+        self.last_exploration["fallback"] = True
+        return self.policy.act(obs)
 
     def actor_weights(self) -> dict:
         return {k: v.detach().cpu().clone() for k, v in self.agent.networks.state_dict().items()}
@@ -49,7 +82,8 @@ class HybridSACLearner:
     def add_transition(self, transition: dict) -> None:
         self.replay.add(transition["heightmap"], transition["primitive"], transition["pixel"],
                         transition["params"], transition["reward"], transition["next_heightmap"],
-                        transition["done"], transition["step"])
+                        transition["done"], transition["step"], next_masks=transition.get("next_mask"),
+                        episode=transition.get("episode", -1), effective=transition.get("effective", False))
 
     def ready(self) -> bool:
         return len(self.replay) >= self.config.batch_size
@@ -57,7 +91,9 @@ class HybridSACLearner:
     def update(self) -> dict[str, float]:
         if not self.ready():
             return {}
-        batch = self.replay.sample(self.config.batch_size, balanced=self.config.balanced_sampling, rng=self.rng)
+        cfg = self.config
+        batch = self.replay.sample(cfg.batch_size, balanced=cfg.balanced_sampling, rng=self.rng,
+                                   shift_share=cfg.shift_share if cfg.balance_per_primitive else None)
         return self.agent.update(batch)
 
     # -- state ---------------------------------------------------------------------------------------

@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from picking import action_space as A
 from picking.action_space import ACTION_DIMS, Primitive
 
 from .configuration import HybridSACConfig
@@ -38,6 +39,46 @@ _NAMES = {Primitive.GRASP: "grasp", Primitive.SHIFT: "shift"}
 
 def primitive_name(primitive: Primitive) -> str:
     return _NAMES[Primitive(primitive)]
+
+
+def encoded_dims(primitive: Primitive, encoding: str) -> int:
+    """Width of the critic's action input for ``encoding`` (see :func:`encode_actions`)."""
+    if encoding == "normalized":
+        return ACTION_DIMS[Primitive(primitive)]
+    return 5 if Primitive(primitive) == Primitive.GRASP else 9
+
+
+def encode_actions(primitive: Primitive, actions: torch.Tensor, encoding: str) -> torch.Tensor:
+    """Normalized parameters (N, |a|) in [-1, 1] -> the critic's action input (N, encoded_dims).
+
+    * ``normalized`` (paper): the parameters as they are. Yaw jumps at +-90 degrees, where the hand's
+      half-turn symmetry also flips the sign of pitch (and roll): poses either side are physically close and
+      far apart in code.
+    * ``periodic`` (ours): the closing axis as a doubled angle (cos 2 yaw, sin 2 yaw) and each tilt as a
+      vector in the world (sin pitch cos yaw, sin pitch sin yaw; the same for roll), continuous across the
+      wrap and unchanged by the half turn (pitch, yaw) -> (-pitch, yaw + pi); width and distance stay
+      normalized; the push direction as (cos, sin).
+    """
+    if encoding == "normalized":
+        return actions
+    primitive = Primitive(primitive)
+    spec = A.PARAMETERS[primitive]
+    low = torch.tensor([p.low for p in spec], dtype=torch.float32, device=actions.device)
+    high = torch.tensor([p.high for p in spec], dtype=torch.float32, device=actions.device)
+    u = actions.float().clamp(-1.0, 1.0)
+    physical = low + (u + 1.0) * 0.5 * (high - low)
+    yaw = physical[:, A.YAW_INDEX[primitive]]
+    cos_yaw, sin_yaw = torch.cos(yaw), torch.sin(yaw)
+    roll_i, pitch_i = A.ROLL_PITCH_INDEX[primitive]
+    pitch = torch.sin(physical[:, pitch_i])
+    columns = [torch.cos(2 * yaw), torch.sin(2 * yaw), pitch * cos_yaw, pitch * sin_yaw]
+    if primitive == Primitive.GRASP:
+        columns.append(u[:, 2])  # width
+    else:
+        roll = torch.sin(physical[:, roll_i])
+        direction = physical[:, A.DIRECTION_INDEX[primitive]]
+        columns += [roll * cos_yaw, roll * sin_yaw, u[:, 3], torch.cos(direction), torch.sin(direction)]
+    return torch.stack(columns, dim=-1).to(actions.dtype)
 
 
 class ResBlock(nn.Module):
@@ -159,10 +200,16 @@ def squashed_gaussian(
 class FCN(nn.Module):
     """Pixel Encoder + State/Action Bridges + Actor + Critic of one primitive and one step network."""
 
-    def __init__(self, action_dim: int, config: HybridSACConfig | None = None):
+    def __init__(self, action_dim: int, config: HybridSACConfig | None = None,
+                 primitive: Primitive | None = None):
         super().__init__()
         config = config or HybridSACConfig()
         self.action_dim = int(action_dim)
+        if primitive is None:  # only the paper's encoding needs no primitive
+            primitive = next(p for p in PRIMITIVES if ACTION_DIMS[p] == self.action_dim)
+        self.primitive = Primitive(primitive)
+        self.action_encoding = config.action_encoding
+        self.critic_fusion = config.critic_fusion
         self.log_std_min, self.log_std_max = float(config.log_std_min), float(config.log_std_max)
         mean = torch.tensor([config.rgb_mean] * 3 + [config.height_offset], dtype=torch.float32)
         std = torch.tensor([config.rgb_std] * 3 + [config.height_scale], dtype=torch.float32)
@@ -171,7 +218,7 @@ class FCN(nn.Module):
         c, h = EMBEDDING_CHANNELS, HEAD_CHANNELS
         self.encoder = PixelEncoder(HEIGHTMAP_CHANNELS, c)
         self.state_bridge = PointwiseMLP((c, 64, 64))
-        self.action_bridge = PointwiseMLP((self.action_dim, 64, 64))
+        self.action_bridge = PointwiseMLP((encoded_dims(self.primitive, self.action_encoding), 64, 64))
         self.actor = PointwiseMLP((c, h, h, h, 2 * self.action_dim))
         self.critic = PointwiseMLP((128, h, h, h, 1))
 
@@ -254,15 +301,13 @@ class FCN(nn.Module):
 
     def critic_points(self, points: torch.Tensor, actions: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
         """(N, 64) pixel embeddings and (N, |a|) normalized actions -> raw critic output (N,)."""
-        actions = actions.to(points.dtype)
-        z = torch.cat(
-            [
-                self.state_bridge.forward_points(points, detach_params),
-                self.action_bridge.forward_points(actions, detach_params),
-            ],
-            dim=-1,
-        )
-        return self.critic.forward_points(z, detach_params).squeeze(-1)
+        actions = encode_actions(self.primitive, actions, self.action_encoding).to(points.dtype)
+        state = self.state_bridge.forward_points(points, detach_params)
+        action = self.action_bridge.forward_points(actions, detach_params)
+        # concat (paper): the action is one input among 128; product (ours): the action's features gate the
+        # pixel's, so a parameter can change Q at every pixel differently (FiLM-like multiplicative fusion).
+        second = action if self.critic_fusion == "concat" else state * action
+        return self.critic.forward_points(torch.cat([state, second], dim=-1), detach_params).squeeze(-1)
 
     def critic_at(self, heightmap: torch.Tensor, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Raw critic output (B,) at one pixel (B, 2) per heightmap for actions (B, |a|); no actor needed."""
@@ -286,7 +331,7 @@ class HybridPolicyNetworks(nn.Module):
         self.config = config or HybridSACConfig()
         self.horizon = int(self.config.horizon)
         self.steps = nn.ModuleList(
-            nn.ModuleDict({primitive_name(p): FCN(ACTION_DIMS[p], self.config) for p in PRIMITIVES})
+            nn.ModuleDict({primitive_name(p): FCN(ACTION_DIMS[p], self.config, p) for p in PRIMITIVES})
             for _ in range(self.horizon)
         )
 

@@ -28,6 +28,9 @@ SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
 SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
 UNCHANGED_M = 0.002  # m: a heightmap that moved less than this everywhere is the same scene
 REPEAT_CELLS = 2  # cells (L1) around an action already tried in the same scene that are skipped
+TABU_WINDOW = 4  # cells around a tried action's pixel where a change of the scene lifts its tabu
+TABU_CHANGE_M = 0.01  # m of height change that counts as a change there (above the camera's noise)
+TABU_CHANGED_CELLS = 3  # cells of the window that must change
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -91,15 +94,33 @@ class HybridSACPolicy:
 
     def reset(self, seed: int) -> None:
         self.agent.act_generator.manual_seed(int(seed))
+        self.rng = np.random.default_rng(int(seed))  # breaks ties between equal critic values
         self._tried: list[tuple[Primitive, int, int]] = []
+        self._tried_height: list[np.ndarray] = []  # the height channel when each was tried (tabu)
         self._last_height: np.ndarray | None = None
 
     def _note_scene(self, heightmap: np.ndarray) -> None:
-        """Forgets the tried actions once the scene changed. An unchanged heightmap means the last action
-        achieved nothing; a greedy policy would repeat it until the episode ends."""
-        if self._last_height is None or np.abs(heightmap[3] - self._last_height).max() > UNCHANGED_M:
-            self._tried = []
-        self._last_height = heightmap[3].copy()
+        """Forgets tried actions once the scene changed: a greedy policy would otherwise repeat an action
+        that achieved nothing until the episode ends.
+
+        With ``tabu`` (ours) per action, where the scene changed near its pixel: the sensor's noise and a
+        change elsewhere (another object grasped) keep it tabu, as the paper's change detection would not
+        see a reason to try it again. Without, the whole heightmap decides (any change over 2 mm)."""
+        height = heightmap[3]
+        if self.agent.config.tabu:
+            keep = [k for k, ((_, r, c), before) in enumerate(zip(self._tried, self._tried_height))
+                    if not self._changed_near(before, height, r, c)]
+            self._tried = [self._tried[k] for k in keep]
+            self._tried_height = [self._tried_height[k] for k in keep]
+        elif self._last_height is None or np.abs(height - self._last_height).max() > UNCHANGED_M:
+            self._tried, self._tried_height = [], []
+        self._last_height = height.copy()
+
+    @staticmethod
+    def _changed_near(before: np.ndarray, after: np.ndarray, row: int, col: int) -> bool:
+        w = TABU_WINDOW
+        window = (slice(max(row - w, 0), row + w + 1), slice(max(col - w, 0), col + w + 1))
+        return int((np.abs(after[window] - before[window]) > TABU_CHANGE_M).sum()) >= TABU_CHANGED_CELLS
 
     def _was_tried(self, primitive: Primitive, row: int, col: int) -> bool:
         return any(primitive == p and abs(row - r) + abs(col - c) <= REPEAT_CELLS for p, r, c in self._tried)
@@ -111,6 +132,7 @@ class HybridSACPolicy:
 
     def _remember(self, action: Action) -> Action:
         self._tried.append((action.primitive, action.row, action.col))
+        self._tried_height.append(self._last_height)
         return action
 
     def act(self, observation, step: int = 0, grasp_only: bool = False) -> Action:
@@ -184,10 +206,13 @@ class HybridSACPolicy:
             if not ok.any():
                 continue
             params, where = params[ok], where[ok]
-            values = self.agent.critic_values(maps[p]["embedding"], p, t, where, params)
-            for v, (r, c), a in zip(values, where, params):
+            # fp32 (ours): in bf16 a median 12 of 16 yaws tied, and the sort then kept the grid's first.
+            values = self.agent.critic_values(maps[p]["embedding"], p, t, where, params,
+                                              bf16=False if self.agent.config.search_fp32 else None)
+            ties = self.rng.random(len(values))
+            for v, (r, c), a, tie in zip(values, where, params, ties):
                 first = preferred is None or bool(preferred[r, c])
-                found.append(((not first, -float(v)), float(v), p, int(r), int(c), a))
+                found.append(((not first, -float(v), tie), float(v), p, int(r), int(c), a))
         found.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each

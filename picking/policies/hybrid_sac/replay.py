@@ -1,6 +1,8 @@
 """Replay memory of hybrid-SAC transitions, with the paper's balanced mini-batch sampling.
 
-A transition is (s_t, primitive, pixel, normalized params, r_t, s_{t+1}, done, t, next feasibility masks).
+A transition is (s_t, primitive, pixel, normalized params, r_t, s_{t+1}, done, t, next feasibility masks),
+plus its episode number and, for a shift, whether it moved the objects (``effective``, ours: the shift
+critics' balanced batches need a success that exists; a shift's reward is always 0).
 Heightmaps are stored compactly: colour as uint8 (0..255), height as float16 (m; ~0.06 mm resolution at
 10 cm), so a 60x80 transition costs ~48 KB. Parameters are padded to the longest primitive (5 values,
 zeros after a grasp's 3). ``save``/``load`` use a plain ``.npz`` (no pickle) written atomically.
@@ -19,7 +21,9 @@ from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
 MAX_ACTION_DIM = max(ACTION_DIMS.values())
 FORMAT = "picking.hybrid_sac.replay"
 VERSION = 1
-_ARRAYS = ("rgb", "height", "next_rgb", "next_height", "next_mask", "primitive", "pixel", "params", "reward", "done", "step")
+_ARRAYS = ("rgb", "height", "next_rgb", "next_height", "next_mask", "primitive", "pixel", "params", "reward", "done", "step",
+           "episode", "effective")
+_OPTIONAL = {"episode": -1, "effective": False}  # absent in files written before they existed
 
 
 def as_chw(heightmap: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
@@ -56,6 +60,8 @@ class ReplayMemory:
         self.reward = np.zeros(n, np.float32)
         self.done = np.zeros(n, np.bool_)
         self.step = np.zeros(n, np.int64)
+        self.episode = np.full(n, -1, np.int64)
+        self.effective = np.zeros(n, np.bool_)
 
     def __len__(self) -> int:
         return self.size
@@ -75,6 +81,8 @@ class ReplayMemory:
         done: bool,
         step: int,
         next_masks: np.ndarray | None = None,
+        episode: int = -1,
+        effective: bool = False,
     ) -> int:
         """Stores one transition; returns its slot. ``params`` are normalized, length |a^primitive|.
 
@@ -102,16 +110,43 @@ class ReplayMemory:
         self.reward[i] = float(reward)
         self.done[i] = bool(done)
         self.step[i] = int(step)
+        self.episode[i] = int(episode)
+        self.effective[i] = bool(effective)
         self.ptr = (self.ptr + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         return i
 
-    def sample_indices(self, batch_size: int, balanced: bool = True, rng: np.random.Generator | None = None) -> np.ndarray:
-        """Indices of a mini-batch; balanced: batch_size//2 successes (reward > 0.5), the rest failures,
-        when both kinds exist (each group drawn without replacement when large enough), else uniform."""
+    def sample_indices(self, batch_size: int, balanced: bool = True, rng: np.random.Generator | None = None,
+                       shift_share: float | None = None) -> np.ndarray:
+        """Indices of a mini-batch.
+
+        balanced (paper): batch_size//2 successes (reward > 0.5), the rest failures, when both kinds exist
+        (each group drawn without replacement when large enough), else uniform. With ``shift_share`` (ours)
+        each primitive gets its own balanced share: round(shift_share * batch_size) shifts, half of them
+        effective (they moved the objects), and the rest grasps, half of them successful.
+        """
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay memory")
         rng = self.rng if rng is None else rng
+        if balanced and shift_share is not None:
+            grasp = self.primitive[: self.size] == int(Primitive.GRASP)
+            good = np.where(grasp, self.reward[: self.size] > 0.5, self.effective[: self.size])
+            n_shift = int(round(shift_share * batch_size)) if (~grasp).any() and grasp.any() else 0
+            if not grasp.any():
+                n_shift = batch_size
+            parts = []
+            for kind, n in ((grasp, batch_size - n_shift), (~grasp, n_shift)):
+                if n == 0:
+                    continue
+                yes, no = np.flatnonzero(kind & good), np.flatnonzero(kind & ~good)
+                if len(yes) and len(no):
+                    n_yes = n // 2
+                    parts += [rng.choice(yes, n_yes, replace=len(yes) < n_yes),
+                              rng.choice(no, n - n_yes, replace=len(no) < n - n_yes)]
+                else:
+                    pool = yes if len(yes) else no
+                    parts.append(rng.choice(pool, n, replace=len(pool) < n))
+            return rng.permutation(np.concatenate(parts))
         if balanced:
             success = np.flatnonzero(self.reward[: self.size] > 0.5)
             failure = np.flatnonzero(self.reward[: self.size] <= 0.5)
@@ -126,6 +161,11 @@ class ReplayMemory:
                 )
                 return rng.permutation(idx)
         return rng.choice(self.size, batch_size, replace=self.size < batch_size)
+
+    def grasp_success_rate(self) -> float | None:
+        """Share of the stored grasps that held something (the prior of a balanced BCE critic), or None."""
+        grasp = self.primitive[: self.size] == int(Primitive.GRASP)
+        return float((self.reward[: self.size][grasp] > 0.5).mean()) if grasp.any() else None
 
     def heightmaps(self, indices: np.ndarray, next_state: bool = False) -> np.ndarray:
         """float32 heightmaps (B, 4, H, W) (RGB in [0, 1], height in m) of s_t, or of s_{t+1}, at ``indices``."""
@@ -146,11 +186,17 @@ class ReplayMemory:
             "reward": self.reward[idx].copy(),
             "done": self.done[idx].copy(),
             "step": self.step[idx].copy(),
+            "effective": self.effective[idx].copy(),
         }
 
-    def sample(self, batch_size: int, balanced: bool = True, rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
-        """A mini-batch (see :meth:`batch`), balanced as in :meth:`sample_indices`."""
-        return self.batch(self.sample_indices(batch_size, balanced, rng))
+    def sample(self, batch_size: int, balanced: bool = True, rng: np.random.Generator | None = None,
+               shift_share: float | None = None) -> dict[str, np.ndarray]:
+        """A mini-batch (see :meth:`batch`), balanced as in :meth:`sample_indices`, with the memory's grasp
+        success rate as ``grasp_prior``."""
+        batch = self.batch(self.sample_indices(batch_size, balanced, rng, shift_share))
+        prior = self.grasp_success_rate()
+        batch["grasp_prior"] = np.float32(np.nan if prior is None else prior)
+        return batch
 
     # ----- persistence -----
     def save(self, path: str | os.PathLike) -> None:
@@ -182,7 +228,9 @@ class ReplayMemory:
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
-                arrays = {name: data[name] for name in _ARRAYS}
+                n = len(data["reward"])
+                arrays = {name: data[name] if name in data else np.full(n, _OPTIONAL[name])
+                          for name in _ARRAYS}
         except (OSError, ValueError, KeyError) as exc:
             raise ValueError(f"{path} is not a hybrid SAC replay memory: {exc}") from exc
         if meta.get("format") != FORMAT:

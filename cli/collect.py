@@ -1,0 +1,46 @@
+"""`picking-cli collect`: a fixed dataset of heuristic transitions for offline benchmarks (critic_fit.py)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def _share(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:  # also refuses NaN
+        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {text}")
+    return value
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return value
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="dataset folder (replay.npz, collect.json), e.g. runs/dataset")
+    p.add_argument("--scene", default="train", help="scene file or name (default: train)")
+    p.add_argument("--steps", type=_positive, default=2000, help="env steps in all (default: 2000)")
+    p.add_argument("--workers", type=_positive, default=2, help="processes, one env each (default: 2)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise", type=_share, default=0.3, help="heuristic exploration noise, 0-1 (default: 0.3)")
+    p.add_argument("--random-yaw-share", type=_share, default=0.5,
+                   help="share of grasps with a uniformly random yaw, 0-1 (default: 0.5)")
+    p.add_argument("--json", action="store_true", help="print the JSON summary")
+
+
+def main(args: argparse.Namespace) -> int:
+    from picking.collect import CollectConfig, collect
+    from picking.scenario import load_scenario
+
+    load_scenario(args.scene)  # a bad scene fails here, in one line, before any worker starts
+    config = CollectConfig(scene=args.scene, steps=args.steps, workers=args.workers, seed=args.seed,
+                           noise=args.noise, random_yaw_share=args.random_yaw_share)
+    summary = collect(config, args.out)
+    print(json.dumps(summary) if args.json else
+          f"collected {summary['steps']} env steps ({summary['stored']} stored, {summary['rejected']} rejected) "
+          f"in {summary['wall_s']} s: {summary['replay']}")
+    return 0
