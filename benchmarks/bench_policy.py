@@ -5,6 +5,11 @@ argmax), bf16 autocast + channels_last vs fp32. ms per update: ``HybridSAC.updat
 (both step networks x both primitives, bootstrap targets, rotation augmentation, Adam), per precision.
 
     .venv/bin/python benchmarks/bench_policy.py [--threads 2] [--repeats 20] [--update-repeats 3]
+
+``--variants`` times bf16 updates of learner variants on the same batches (A/B of the update's cost):
+``paper`` (configuration.PAPER), each of our cheaper choices alone on top of it, and ``ours`` (the defaults).
+
+    .venv/bin/python benchmarks/bench_policy.py --threads 1 --repeats 3 --update-repeats 6 --skip-fp32-update --variants paper,detached,own_states,bootstrap,last_shift,ours
 """
 
 from __future__ import annotations
@@ -20,6 +25,17 @@ import torch
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
 from picking.policies.hybrid_sac import HybridSAC, HybridSACConfig, ReplayMemory, bf16_supported
+from picking.policies.hybrid_sac.configuration import PAPER
+
+# learner variants for the update A/B: the paper's choices, with one of ours switched on, or all of ours
+VARIANTS = {
+    "paper": dict(PAPER),
+    "detached": {**PAPER, "actor_updates_encoder": False},  # actor head on detached encoder features
+    "own_states": {**PAPER, "actor_updates_encoder": False, "own_states_only": True},  # ... on its own transitions only
+    "bootstrap": {**PAPER, "bootstrap_pixels": 256},  # max Q_1(s') heads at 256 object pixels only
+    "last_shift": {**PAPER, "train_last_shift": False},  # Phi_1's shift critic (fixed target 0) not trained
+    "ours": {},
+}
 
 
 def _heightmap(rng: np.random.Generator) -> np.ndarray:
@@ -50,6 +66,7 @@ def main() -> None:
     parser.add_argument("--update-repeats", type=int, default=3, help="timed update() calls per precision (0: none)")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--skip-fp32-update", action="store_true", help="fp32 updates take seconds each")
+    parser.add_argument("--variants", default="", help=f"comma-separated from {sorted(VARIANTS)}: bf16 update A/B")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -58,8 +75,11 @@ def main() -> None:
     memory = ReplayMemory(64, HEIGHTMAP_SHAPE, seed=0)
     for i in range(64):
         p = Primitive(i % 2)
+        nxt = _heightmap(rng)
+        objects = nxt[3] > 0.01  # the next state's object pixels, as training stores them
         memory.add(_heightmap(rng), p, (int(rng.integers(60)), int(rng.integers(80))), rng.uniform(-1, 1, ACTION_DIMS[p]),
-                   float(i % 3 == 0), _heightmap(rng), bool(i % 5 == 0), i % 2, next_masks=rng.random((2, 60, 80)) < 0.5)
+                   float(i % 3 == 0 and p == Primitive.GRASP), nxt, bool(i % 5 == 0), i % 2,
+                   next_masks=np.stack([objects, objects]), effective=bool(i % 4 == 1))
     states = [_heightmap(rng) for _ in range(8)]
 
     result: dict[str, object] = {
@@ -82,6 +102,16 @@ def main() -> None:
         batches = [memory.sample(args.batch_size) for _ in range(args.update_repeats + 1)]
         it = iter(batches)
         result[f"update_{name}"] = _timed(lambda: learner.update(next(it)), args.update_repeats, 1)
+    for variant in [v.strip() for v in args.variants.split(",") if v.strip()]:
+        if variant not in VARIANTS:
+            parser.error(f"--variants: {variant!r} is not one of {sorted(VARIANTS)}")
+        cfg = HybridSACConfig(batch_size=args.batch_size, use_bf16=True, **VARIANTS[variant])
+        learner = HybridSAC(cfg)
+        share = cfg.shift_share if cfg.balance_per_primitive else None
+        sampler = np.random.default_rng(1)  # the same batches for every variant
+        batches = [memory.sample(args.batch_size, rng=sampler, shift_share=share) for _ in range(args.update_repeats + 1)]
+        it = iter(batches)
+        result[f"update_bf16_{variant}"] = _timed(lambda: learner.update(next(it)), args.update_repeats, 1)
     print(json.dumps(result, indent=2))
 
 

@@ -13,6 +13,9 @@ Variants of the critic's action input (``--variants``, each a HybridSACConfig se
 * ``periodic``: ``action_encoding="periodic"``: (cos 2 yaw, sin 2 yaw, sin pitch cos yaw, sin pitch sin
   yaw, width), continuous across the wrap; concatenated.
 * ``ours``: periodic and ``critic_fusion="product"``: the action's features multiply the pixel's.
+* ``rotated``: rotation-aware (VPG, Berscheid): the heightmap is turned by -yaw about the grid centre
+  before the encoder, so every grasp closes along the same image axis and yaw leaves the action input
+  (it is 0 there); scoring 16 yaws costs 16 encoder passes instead of one.
 
 Held-out figures are computed in fp32 (training in bf16 autocast where the CPU has it). Not the training
 command: it trains nothing that is shipped. On the fixed dataset of ``picking-cli collect`` (what the
@@ -20,12 +23,14 @@ README reports):
 
     picking-cli collect --out runs/dataset --steps 4000 --workers 2
     python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --updates 2000 --eval-every 250 --variants paper,periodic,ours
+"""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import json
+import math
 import time
 
 import numpy as np
@@ -47,7 +52,21 @@ VARIANTS = {
     "paper": {"action_encoding": "normalized", "critic_fusion": "concat"},
     "periodic": {"action_encoding": "periodic", "critic_fusion": "concat"},
     "ours": {"action_encoding": "periodic", "critic_fusion": "product"},
+    "rotated": {"action_encoding": "normalized", "critic_fusion": "concat"},
 }
+
+
+def rotated_scores(fcn: FCN, heightmaps: torch.Tensor, pixels: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+    """Rotation-aware raw critic (N,): each heightmap turned by -yaw of its grasp, the grasp's yaw then 0.
+    A pixel that leaves the grid under the turn scores -inf."""
+    yaw = torch.as_tensor(A.denormalize(Primitive.GRASP, params[:, :3].numpy())[:, 1])
+    batch = augment_batch({"heightmap": heightmaps, "next_heightmap": heightmaps, "pixel": pixels.long(),
+                           "params": params[:, :3].float(), "primitive": torch.zeros(len(params), dtype=torch.long)},
+                          theta=-yaw)
+    kept = (batch["rotation"] != 0) | (yaw == 0)
+    embedding = fcn.embed(batch["heightmap"].contiguous(memory_format=torch.channels_last))
+    raw = fcn.critic_points(FCN.gather(embedding, batch["pixel"]), batch["params"]).float()
+    return raw.masked_fill(~kept, -math.inf)
 
 
 def split_episodes(memory: ReplayMemory, held_out: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -68,13 +87,28 @@ def split_episodes(memory: ReplayMemory, held_out: float, seed: int) -> tuple[np
 
 
 @torch.no_grad()
-def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, yaws: np.ndarray) -> dict[str, float]:
+def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, yaws: np.ndarray,
+             rotated: bool = False) -> dict[str, float]:
     """Held-out AUC and yaw alignment, in fp32."""
     fcn.eval()
     scores, errors = [], []
     for start in range(0, len(idx), 32):
         chunk = idx[start:start + 32]
-        with torch.no_grad():
+        if rotated:
+            maps = torch.as_tensor(memory.heightmaps(chunk))
+            pixels = torch.as_tensor(memory.pixel[chunk])
+            scores += rotated_scores(fcn, maps, pixels, torch.as_tensor(memory.params[chunk, :3])).tolist()
+            for j, i in enumerate(chunk):
+                axis = axes.get(int(i))
+                if axis is None:
+                    continue
+                width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
+                sweep = torch.as_tensor(yaw_sweep(width, yaws), dtype=torch.float32)
+                q = rotated_scores(fcn, maps[j:j + 1].expand(len(yaws), -1, -1, -1).contiguous(),
+                                   pixels[j:j + 1].expand(len(yaws), -1), sweep)
+                errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
+            continue
+        else:
             embedding = fcn.embed(torch.as_tensor(memory.heightmaps(chunk)).contiguous(memory_format=torch.channels_last))
             points = FCN.gather(embedding, torch.as_tensor(memory.pixel[chunk]))
             params = torch.as_tensor(memory.params[chunk, :3])
@@ -111,7 +145,7 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
     for update in range(args.updates + 1):
         if update % args.eval_every == 0:
             row = {"variant": variant, "updates": update, "wall_s": round(time.perf_counter() - start, 1),
-                   **evaluate(fcn, memory, test, axes, yaws)}
+                   **evaluate(fcn, memory, test, axes, yaws, rotated=variant == "rotated")}
             history.append(row)
             print(json.dumps(row), flush=True)
         if update == args.updates:
@@ -121,12 +155,17 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
         batch = {"heightmap": heightmap, "next_heightmap": heightmap,  # s_{t+1} is not used by a BCE critic
                  "pixel": torch.as_tensor(memory.pixel[idx]), "params": torch.as_tensor(memory.params[idx]),
                  "primitive": torch.as_tensor(memory.primitive[idx])}
-        batch = augment_batch(batch, generator, config.rotation_tries, config.rotation_interpolation)
         target = torch.as_tensor(memory.reward[idx], dtype=torch.float32)
         with autocast():
-            embedding = fcn.embed(batch["heightmap"].contiguous(memory_format=torch.channels_last))
-            points = FCN.gather(embedding, batch["pixel"])
-            raw = fcn.critic_points(points, batch["params"][:, :3]).float()
+            if variant == "rotated":  # the turn by -yaw replaces the random rotation
+                raw = rotated_scores(fcn, batch["heightmap"], batch["pixel"], batch["params"])
+                kept = torch.isfinite(raw)
+                raw, target = raw[kept], target[kept]
+            else:
+                batch = augment_batch(batch, generator, config.rotation_tries, config.rotation_interpolation)
+                embedding = fcn.embed(batch["heightmap"].contiguous(memory_format=torch.channels_last))
+                points = FCN.gather(embedding, batch["pixel"])
+                raw = fcn.critic_points(points, batch["params"][:, :3]).float()
         loss = F.binary_cross_entropy_with_logits(raw, target)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

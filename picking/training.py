@@ -238,7 +238,10 @@ class Trainer:
             if cfg.ray_address:
                 ray.init(address=cfg.ray_address, log_to_driver=False)
             else:
-                ray.init(num_cpus=max(cfg.workers, 1) + 1, include_dashboard=False, log_to_driver=False)
+                # A local Ray on the loopback interface only: with the node address 127.0.0.1 its servers and
+                # agents bind there instead of all interfaces (Ray >= 2.49).
+                ray.init(num_cpus=max(cfg.workers, 1) + 1, include_dashboard=False, log_to_driver=False,
+                         _node_ip_address="127.0.0.1", dashboard_host="127.0.0.1")
         remote = ray.remote(num_cpus=1)(EnvWorker)
         return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw)
                 for w in range(cfg.workers)], True
@@ -281,16 +284,7 @@ class Trainer:
                 for w, result in enumerate(results):
                     self.worker_states[w] = result["state"]
                     for tr in result["transitions"]:
-                        if tr["feasible"] or cfg.store_rejected:
-                            self.learner.add_transition(tr)
-                        self.rejected += not tr["feasible"]
-                        if tr["source"] != "heuristic":
-                            self.policy_rejected_window.append(float(not tr["feasible"]))
-                        self.env_steps += 1
-                        if tr["primitive"] == 0 and tr["feasible"]:
-                            self.grasp_window.append(float(tr["reward"]))
-                            if tr["source"] != "heuristic":
-                                self.policy_grasp_window.append(float(tr["reward"]))
+                        self.record(tr)
                         if not is_ray:  # in-process: updates interleave with steps, a pure function of the step
                             losses = self._updates(self._updates_due(self.env_steps)) or losses
                     self.episodes.extend(result["episodes"])
@@ -316,6 +310,21 @@ class Trainer:
                 bar.close()
         self.checkpoint()
         return self.summary()
+
+    def record(self, tr: dict) -> None:
+        """One env step's transition: into the replay memory unless validation rejected it (such an action
+        never moved the robot, and its cause, the arm or a wall, is not in the heightmap), and into the
+        counters."""
+        if tr["feasible"] or self.config.store_rejected:
+            self.learner.add_transition(tr)
+        self.rejected += not tr["feasible"]
+        if tr["source"] != "heuristic":
+            self.policy_rejected_window.append(float(not tr["feasible"]))
+        self.env_steps += 1
+        if tr["primitive"] == 0 and tr["feasible"]:
+            self.grasp_window.append(float(tr["reward"]))
+            if tr["source"] != "heuristic":
+                self.policy_grasp_window.append(float(tr["reward"]))
 
     def out_of_time(self) -> bool:
         """Whether the run's wall-time budget (``max_minutes``, all resumes together) is spent."""

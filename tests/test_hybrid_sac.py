@@ -499,7 +499,8 @@ def test_config_schedule_and_defaults():
     assert HybridSACConfig().alpha_lr == 1e-3  # ours
     # a file from before a field existed loads with the value the code had then
     old = {k: v for k, v in cfg.to_dict().items() if k not in ("action_encoding", "tabu")}
-    assert HybridSACConfig.from_dict(old).action_encoding == "normalized" and not HybridSACConfig.from_dict(old).tabu
+    assert HybridSACConfig.from_dict(old).action_encoding == "normalized"  # the architecture it was trained with
+    assert HybridSACConfig.from_dict(old).tabu  # the decision rule's fixes apply to older files too
     assert cfg.target_entropy(Primitive.GRASP) == -3.0 and cfg.target_entropy(Primitive.SHIFT) == -5.0
     assert cfg.epsilon(0) == pytest.approx(0.9) and cfg.epsilon(1000) == pytest.approx(0.55)
     assert cfg.epsilon(2000) == pytest.approx(0.2) and cfg.epsilon(10**6) == pytest.approx(0.2)
@@ -560,3 +561,102 @@ def test_policy_ranks_object_pixels_first_and_searches_parameters(monkeypatch):
     obs.mask[13:16, 2:5] = True
     a = policy.act(obs)
     assert a.row < 12 and a.primitive == Primitive.GRASP
+
+
+# ------------------------------------------------------------------------------- ours: the learner's fixes
+def test_periodic_yaw_encoding_is_continuous_across_the_wrap_and_half_turn_invariant():
+    from picking.policies.hybrid_sac.model import encode_actions
+
+    eps = 1e-3
+    for p, values in ((Primitive.GRASP, lambda pitch, yaw, roll: [pitch, yaw, 0.05]),
+                      (Primitive.SHIFT, lambda pitch, yaw, roll: [roll, pitch, yaw, 0.05, 0.3])):
+        # the same hand pose either side of the +-90 degree wrap: (pitch, yaw) and (-pitch, yaw - pi)
+        below = normalize(p, values(0.3, math.pi / 2 - eps, 0.2))
+        above = normalize(p, values(-0.3, -math.pi / 2 + eps, -0.2))
+        x = torch.tensor(np.stack([below, above]), dtype=torch.float32)
+        periodic = encode_actions(p, x, "periodic")
+        assert float((periodic[0] - periodic[1]).abs().max()) < 1e-2
+        paper = encode_actions(p, x, "normalized")
+        assert float((paper[0] - paper[1]).abs().max()) > 1.0  # the paper's code jumps there
+        # yaws 90 degrees apart are far apart (the closing axis turned across)
+        across = normalize(p, values(0.0, 0.0, 0.0)), normalize(p, values(0.0, -math.pi / 2 + eps, 0.0))
+        q = encode_actions(p, torch.tensor(np.stack(across), dtype=torch.float32), "periodic")
+        assert float((q[0] - q[1]).abs().max()) > 1.5
+
+
+def test_bootstrap_at_object_pixels_with_the_prior_correction():
+    agent = HybridSAC(small_config(use_bf16=False))
+    _constant_last_critic(agent, 0.7, 0.4)
+    batch = agent._to_torch(fixed_batches(1)[0])
+    batch["next_mask"][:] = False
+    batch["next_mask"][0, :, 3, 4] = True  # one object pixel in the first state, none in the others
+    prior = 0.25
+    q = agent.max_next_q(batch["next_heightmap"], 1, batch["next_mask"], prior)
+    # a critic trained on 50/50 batches says 0.7; at a 25 % base rate the odds are a third of that
+    odds = 0.7 / 0.3 * prior / (1 - prior)
+    assert float(q[0]) == pytest.approx(odds / (1 + odds), rel=1e-5)
+    assert torch.equal(q[1:], torch.zeros(3))  # no object pixel: 0
+    agent.config.prior_correction = False
+    assert float(agent.max_next_q(batch["next_heightmap"], 1, batch["next_mask"], prior)[0]) == pytest.approx(0.7)
+
+
+def test_per_primitive_balanced_batches():
+    memory = filled_replay(200, success_rate=0.3)
+    memory.effective[:200] = np.arange(200) % 5 == 0
+    idx = memory.sample_indices(16, rng=np.random.default_rng(0), shift_share=0.25)
+    shifts = memory.primitive[idx] == int(Primitive.SHIFT)
+    assert shifts.sum() == 4 and memory.effective[idx][shifts].sum() == 2
+    assert (memory.reward[idx][~shifts] > 0.5).sum() == 6
+    assert memory.grasp_success_rate() == pytest.approx(
+        float((memory.reward[:200][memory.primitive[:200] == 0] > 0.5).mean()))
+
+
+class CountingValidator(RejectRows):
+    """RejectRows that records which actions went through the exact check."""
+
+    def __init__(self, row: int):
+        super().__init__(row)
+        self.checked: list = []
+
+    def check(self, action, heightmap):
+        self.checked.append((action.primitive, action.row, action.col, np.asarray(action.params).copy()))
+        return super().check(action, heightmap)
+
+
+def test_exploration_samples_only_actions_that_pass_the_checks():
+    from picking.policies.hybrid_sac.learner import HybridSACLearner
+
+    rng = np.random.default_rng(6)
+    for limit in (12, 3):
+        validator = CountingValidator(limit)
+        learner = HybridSACLearner(small_config(use_bf16=False), validator, seed=1)
+        for k in range(5):
+            mask = np.zeros(SMALL, bool)
+            mask[2:14, 3:18] = True
+            obs = types.SimpleNamespace(heightmap=random_heightmap(rng, SMALL), mask=mask)
+            action = learner.act(obs, env_step=0, episode_step=0, explore=True)
+            assert action.row < limit, "a sampled action the checks reject reached the env"
+            key = (action.primitive, action.row, action.col)
+            assert any(c[:3] == key and np.array_equal(c[3], action.params) for c in validator.checked)
+
+
+def test_tabu_avoids_a_failed_action_until_the_scene_changes_there(monkeypatch):
+    agent = HybridSAC(small_config(use_bf16=False))
+    policy = HybridSACPolicy(agent, RejectRows(99))
+    hm = random_heightmap(np.random.default_rng(5), SMALL)
+    hm[3] = 0.0
+    hm[3, 4:9, 4:9] = 0.04
+    hm[3, 10:15, 12:17] = 0.04
+    mask = hm[3] > 0.01
+    obs = types.SimpleNamespace(heightmap=hm, mask=mask)
+    first = policy.act(obs)
+    for _ in range(3):  # nothing changed (a failed grasp): never the same neighbourhood again
+        again = policy.act(types.SimpleNamespace(heightmap=hm.copy(), mask=mask))
+        assert abs(again.row - first.row) + abs(again.col - first.col) > 2 or again.primitive != first.primitive
+    # the scene changed only far away (noise, another object): still tabu
+    noisy = hm.copy()
+    noisy[3] += np.random.default_rng(0).normal(0, 0.002, SMALL).astype(np.float32)
+    assert not HybridSACPolicy._changed_near(hm[3], noisy[3], first.row, first.col)
+    moved = hm.copy()
+    moved[3, max(first.row - 2, 0):first.row + 3, max(first.col - 2, 0):first.col + 3] += 0.03
+    assert HybridSACPolicy._changed_near(hm[3], moved[3], first.row, first.col)

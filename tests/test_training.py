@@ -114,3 +114,32 @@ def test_learner_catch_up_is_capped_per_round():
     assert trainer.updates == before + 1
     trainer._updates(3)
     assert trainer.updates == before + 4
+
+
+def test_rejected_actions_never_reach_the_replay_memory(tmp_path):
+    import numpy as np
+
+    trainer = Trainer(_config(4), tmp_path / "run", progress=False)
+    hm = np.zeros((4, 60, 80), np.float32)
+    base = {"heightmap": hm, "primitive": 0, "pixel": (5, 5), "params": np.zeros(3, np.float32), "reward": 0.0,
+            "next_heightmap": hm, "done": False, "step": 0, "source": "policy", "effective": False,
+            "next_mask": np.ones((2, 60, 80), bool), "episode": 0}
+    trainer.record({**base, "feasible": False})
+    assert len(trainer.learner.replay) == 0 and trainer.rejected == 1 and trainer.env_steps == 1
+    assert list(trainer.policy_rejected_window) == [1.0] and not trainer.grasp_window
+    trainer.record({**base, "feasible": True, "reward": 1.0})
+    assert len(trainer.learner.replay) == 1 and list(trainer.policy_grasp_window) == [1.0]
+    trainer.config.store_rejected = True  # the code before: stored as r = 0, s' = s
+    trainer.record({**base, "feasible": False})
+    assert len(trainer.learner.replay) == 2
+
+
+def test_update_cost_benchmark_runs():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "benchmarks/bench_policy.py", "--threads", "1", "--repeats", "1",
+                          "--update-repeats", "1", "--skip-fp32-update", "--variants", "paper,ours"],
+                         capture_output=True, text=True, timeout=600, check=True).stdout
+    result = json.loads(out)
+    assert result["update_bf16_paper"]["min_ms"] > 0 and result["update_bf16_ours"]["min_ms"] > 0

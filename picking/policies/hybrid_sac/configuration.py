@@ -37,6 +37,8 @@ class HybridSACConfig:
     #                                by object_margin_cells); False: uniform over the grid (~90 % bare floor)
     actor_updates_encoder: bool = False  # ours: the actor head trains on detached features; paper (True): its loss
     #                                      also trains the Pixel Encoder (a third of an update's time)
+    own_states_only: bool = True  # ours: each primitive's FCN runs (critic and actor) on the batch's transitions of
+    #                               that primitive only, half the encoder passes; paper: the actor on every state
     bootstrap_pixels: int | None = 256  # ours: max Q_{t+1}(s') over this many pixels drawn from s''s stored mask
     #                                     (object pixels), heads run there only; None: all pixels, masked
     prior_correction: bool = True  # ours: the BCE critic trained on 50/50 grasp batches predicts odds inflated by
@@ -59,6 +61,8 @@ class HybridSACConfig:
     tabu: bool = True  # ours: after an action that changed nothing near it, the episode's next decisions avoid
     #                    that pixel neighbourhood with similar parameters until the scene there changes
     # --- exploration of the learner (ours where the paper is silent) ---
+    validate_exploration: bool = True  # sampled parameters go through the checks before they run (paper: infeasible
+    #                                    attempts are discarded); False: the code before, masks for the mean only
     exploration_pixels: int = 3  # best-ranked pixels per decision where the actor's Gaussian is sampled
     exploration_samples: int = 4  # samples per pixel; the first that passes the batch and exact checks runs,
     #                               else the greedy search (validated) decides
@@ -123,8 +127,10 @@ class HybridSACConfig:
 PAPER: dict[str, Any] = {
     "alpha_lr": 1e-4, "actor_updates_encoder": True, "action_encoding": "normalized", "critic_fusion": "concat",
     "actor_on_objects": False, "bootstrap_pixels": None, "prior_correction": False, "train_last_shift": True,
-    "balance_per_primitive": False, "search_fp32": False, "tabu": False,
+    "balance_per_primitive": False, "search_fp32": False, "tabu": False, "validate_exploration": False,
+    "own_states_only": False,
 }
-# What a field meant before it existed: files saved by older code hold the paper's choices there.
-LEGACY: dict[str, Any] = PAPER
+# What a field meant before it existed: files saved by older code hold the paper's choices there, except
+# the decision rule's fixes (fp32 search, tabu), which need no retraining and apply to older policies too.
+LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in ("search_fp32", "tabu")}
 

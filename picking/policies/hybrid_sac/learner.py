@@ -47,6 +47,11 @@ class HybridSACLearner:
         maps = self.agent.predict_maps(obs.heightmap, t=t, keep_embedding=True)  # one network pass per step
         preferred = preferred_pixels(self.agent, obs)
         _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t, preferred=preferred, maps=maps)
+        if not cfg.validate_exploration:  # the code before: masks for the mean, the sample never checked
+            decision = self.agent.act(obs.heightmap, masks, t=t, greedy=False, maps=maps)
+            self.last_q_maps = decision.q_maps
+            return Action(decision.primitive, decision.row, decision.col, decision.params,
+                          q_value=decision.q_value, source="policy")
         self.policy._note_scene(obs.heightmap)
         ranked = []  # (key, primitive, row, col): object pixels first, then by Q; tabu pixels skipped
         for p, mask in masks.items():
