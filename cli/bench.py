@@ -9,11 +9,13 @@ import time
 
 import numpy as np
 
+from cli.eval import non_negative_int
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", default="random", help="scene to time (default: random)")
     p.add_argument("--episodes", type=int, default=4, help="episodes to run the heuristic in (default: 4)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 

@@ -12,21 +12,40 @@ import json
 import sys
 
 
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (argparse names the option in its error)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    value = non_negative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", required=True,
                    help="policy file written by `picking-cli train`, or `heuristic` / `random`")
     p.add_argument("--scene", default="random", help="scene file or name in scenes/ (default: random)")
-    p.add_argument("--episodes", type=int, default=10, help="number of episodes (default: 10)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default: 10)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode (default: 0)")
     p.add_argument("--grasp-only", action="store_true", help="the policy may only grasp (paper, Grasp Only)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--report", metavar="DIR", help="also write report.md and PNG plots into DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
 def main(args: argparse.Namespace) -> int:
-    from picking.evaluation import evaluate, format_table, write_report
+    from picking.evaluation import EvaluationError, check_output_dir, evaluate, format_table, report_paths, write_report
 
     if args.episodes < 1:
         print("picking-cli eval: --episodes must be at least 1", file=sys.stderr)
@@ -35,18 +54,26 @@ def main(args: argparse.Namespace) -> int:
         print("picking-cli eval: --workers must be at least 1", file=sys.stderr)
         return 2
     try:
+        if args.report:
+            check_output_dir(args.report)  # before the episodes, not after them
         result = evaluate(args.scene, args.policy, episodes=args.episodes, seed=args.seed,
                           grasp_only=args.grasp_only, workers=args.workers, progress=not args.no_progress)
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, EvaluationError) as e:
         print(f"picking-cli eval: {e}", file=sys.stderr)
         return 2
-    if args.report:
-        written = write_report(result, args.report)
-        result["report"] = written
+    # The results first: a report that cannot be written must not lose them.
+    shown = {**result, "report": report_paths(args.report)} if args.report else result
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(json.dumps(shown, indent=2), flush=True)
     else:
-        print(format_table(result))
-        if args.report:
-            print(f"\nreport: {', '.join(result['report'])}")
+        print(format_table(result), flush=True)
+    if args.report:
+        try:
+            written = write_report(result, args.report)
+        except OSError as e:
+            print(f"picking-cli eval: could not write the report into {args.report}: "
+                  f"{e.strerror or e}{f' ({e.filename})' if e.filename else ''}", file=sys.stderr)
+            return 1
+        if not args.json:
+            print(f"\nreport: {', '.join(written)}")
     return 0

@@ -3,15 +3,20 @@ the second bin, until the source bin is empty or the session is truncated), reco
 
 One line per action on the terminal; ``--json`` prints a summary object at the end (the per-action
 lines then go to stderr). Without ``--record`` the recording goes to ``runs/sessions/session-<seed>.rrd``.
+Ctrl-C and SIGTERM stop the session and finish the recording (exit status 130 / 143); a run that fails
+before its session starts leaves an earlier recording at the same path as it was.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from pathlib import Path
+
+from cli.eval import non_negative_int
 
 DEFAULT_RECORD_DIR = Path("runs/sessions")
 
@@ -21,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", default=None,
                    help="heuristic, random, or a policy file (default: models/policies/default.pt if it "
                         "exists, else heuristic)")
-    p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed (default: 0)")
     p.add_argument("--record", metavar="FILE.rrd", default=None,
                    help=f"recording file (default: {DEFAULT_RECORD_DIR}/session-<seed>.rrd)")
     p.add_argument("--no-record", action="store_true", help="do not write a recording file")
@@ -46,10 +51,36 @@ def _resolve_policy(spec: str | None, err) -> str:
     return "heuristic"
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: the session stops and its recording is finished."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # once: a second one must not cut the recording short
+    raise _Terminated()
+
+
 def main(args: argparse.Namespace) -> int:
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread: leave signals alone
+        pass
+    try:
+        return _main(args)
+    except KeyboardInterrupt as e:  # before the session started (building the cell, loading the policy)
+        print(f"picking-cli run: interrupted ({'SIGTERM' if isinstance(e, _Terminated) else 'SIGINT'})",
+              file=sys.stderr)
+        return 143 if isinstance(e, _Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(args: argparse.Namespace) -> int:
     from picking.env import PickingEnv
     from picking.policies import make_policy
-    from picking.recording import CandidateLog, SessionRecorder, feasibility_maps
+    from picking.recording import CandidateLog, SessionRecorder, check_record_path, feasibility_maps
     from picking.scenario import load_scenario
 
     t_start = time.perf_counter()
@@ -59,67 +90,85 @@ def main(args: argparse.Namespace) -> int:
     record = None if args.no_record else Path(args.record or DEFAULT_RECORD_DIR / f"session-{args.seed}.rrd")
     if record is None and not (args.spawn or args.connect):
         print("picking-cli run: --no-record without --spawn or --connect: nothing will be recorded", file=sys.stderr)
+    if record is not None:
+        try:
+            check_record_path(record)
+        except ValueError as e:
+            print(f"picking-cli run: {e}", file=sys.stderr)
+            return 2
 
+    # The recording is opened only once the session can start (the policy loaded): a failed run must not
+    # replace the recording of an earlier one at the same path.
     recorder = None
+    env = PickingEnv(scenario, mode="session", teleport=args.teleport,
+                     observer=lambda station: recorder.on_tick(station) if recorder is not None else None)
+    try:
+        policy = make_policy(policy_spec, env, seed=args.seed)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"picking-cli run: {e}", file=sys.stderr)
+        return 2
+    policy_name = getattr(policy, "name", str(policy_spec))
     if record is not None or args.spawn or args.connect:
         recorder = SessionRecorder(record, spawn=args.spawn, connect=args.connect,
                                    recording_name=f"{scenario.name or Path(scenario.source).stem} seed {args.seed}")
+    began = False
+    interrupted: KeyboardInterrupt | None = None
+    objects = 0
+    step_info: dict = {}
+    index = 0
     try:
-        env = PickingEnv(scenario, mode="session", teleport=args.teleport,
-                         observer=recorder.on_tick if recorder else None)
         try:
-            policy = make_policy(policy_spec, env, seed=args.seed)
-        except FileNotFoundError as e:
-            print(f"picking-cli run: {e}", file=sys.stderr)
-            return 2
-        policy_name = getattr(policy, "name", str(policy_spec))
-        obs, info = env.reset(args.seed)
-        policy.reset(args.seed)
-        if recorder:
-            recorder.attach(env.station)
-            recorder.begin_session(env, info, policy=policy_name, scene=scenario.source)
-        objects = int(info["objects"])
-        print(f"session: scene {scenario.source}, seed {args.seed}, policy {policy_name}, {objects} objects"
-              + (f", recording {record}" if record else ""), file=out, flush=True)
-        step_info: dict = {**info}
-        terminated = objects == 0
-        index = 0
-        while not terminated:
-            t0 = time.perf_counter()
-            with CandidateLog(env.validator) as candidates:
-                action = policy.act(obs, step=index)
-            q_maps = getattr(policy, "last_q_maps", None) or None
+            obs, info = env.reset(args.seed)
+            policy.reset(args.seed)
             if recorder:
-                q_kind = "Q"
-                if not q_maps:
-                    q_maps, q_kind = feasibility_maps(env, obs, action), "feasibility"
-                recorder.log_decision(index, obs, action, q_maps=q_maps, rejected=candidates.rejected,
-                                      q_kind=q_kind)
-            obs, _, terminated, truncated, step_info = env.step(action)
-            outcome = recorder.log_outcome(index, action, step_info) if recorder else _outcome(action, step_info)
-            q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
-            valid = "ok" if step_info["feasible"] else f"rejected ({step_info['reason']})"
-            print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
-                  f"({time.perf_counter() - t0:.1f} s)", file=out, flush=True)
-            index += 1
-            if truncated:
-                print(f"session truncated after {index} actions "
-                      f"({step_info['consecutive_failures']} failures in a row)", file=out)
-                break
-        left = int(step_info.get("objects_left", objects))
-        summary = {
-            "scene": scenario.source, "seed": args.seed, "policy": policy_name, "objects": objects,
-            "cleared": objects - left, "actions": int(step_info.get("actions", 0)),
-            "grasps": int(step_info.get("grasps", 0)), "successful_grasps": int(step_info.get("successful_grasps", 0)),
-            "shifts": int(step_info.get("shifts", 0)), "completed": bool(left == 0),
-            "wall_s": round(time.perf_counter() - t_start, 2), "recording": str(record) if record else None,
-        }
+                recorder.attach(env.station)
+                recorder.begin_session(env, info, policy=policy_name, scene=scenario.source)
+                began = True
+            objects = int(info["objects"])
+            print(f"session: scene {scenario.source}, seed {args.seed}, policy {policy_name}, {objects} objects"
+                  + (f", recording {record}" if record else ""), file=out, flush=True)
+            step_info = {**info}
+            terminated = objects == 0
+            while not terminated:
+                t0 = time.perf_counter()
+                with CandidateLog(env.validator) as candidates:
+                    action = policy.act(obs, step=index)
+                q_maps = getattr(policy, "last_q_maps", None) or None
+                if recorder:
+                    q_kind = "Q"
+                    if not q_maps:
+                        q_maps, q_kind = feasibility_maps(env, obs, action), "feasibility"
+                    recorder.log_decision(index, obs, action, q_maps=q_maps, rejected=candidates.rejected,
+                                          q_kind=q_kind)
+                obs, _, terminated, truncated, step_info = env.step(action)
+                outcome = recorder.log_outcome(index, action, step_info) if recorder else _outcome(action, step_info)
+                q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
+                valid = "ok" if step_info["feasible"] else f"rejected ({step_info['reason']})"
+                print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
+                      f"({time.perf_counter() - t0:.1f} s)", file=out, flush=True)
+                index += 1
+                if truncated:
+                    print(f"session truncated after {index} actions "
+                          f"({step_info['consecutive_failures']} failures in a row)", file=out)
+                    break
+        except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: stop here and finish the recording
+            if not began:
+                raise
+            interrupted = e
+        summary = _summary(args, scenario, policy_name, objects, step_info, record, t_start)
+        if interrupted is not None:
+            summary["interrupted"] = "SIGTERM" if isinstance(interrupted, _Terminated) else "SIGINT"
         if recorder:
             recorder.end_session(summary)
     finally:
         if recorder:
-            recorder.close()
+            if began:
+                recorder.close()
+            else:
+                recorder.discard()
     summary["wall_s"] = round(time.perf_counter() - t_start, 2)
+    if interrupted is not None:
+        print(f"picking-cli run: interrupted ({summary['interrupted']}) after {index} actions", file=sys.stderr)
     print(f"cleared {summary['cleared']}/{objects} objects in {summary['actions']} actions "
           f"({summary['successful_grasps']}/{summary['grasps']} grasps, {summary['shifts']} shifts), "
           f"{summary['wall_s']} s", file=out)
@@ -127,7 +176,20 @@ def main(args: argparse.Namespace) -> int:
         print(f"recording: {record}  (open with: picking-cli view {record})", file=out)
     if args.json:
         print(json.dumps(summary, indent=2))
+    if interrupted is not None:
+        return 143 if isinstance(interrupted, _Terminated) else 130
     return 0
+
+
+def _summary(args, scenario, policy_name: str, objects: int, step_info: dict, record, t_start: float) -> dict:
+    left = int(step_info.get("objects_left", objects))
+    return {
+        "scene": scenario.source, "seed": args.seed, "policy": policy_name, "objects": objects,
+        "cleared": objects - left, "actions": int(step_info.get("actions", 0)),
+        "grasps": int(step_info.get("grasps", 0)), "successful_grasps": int(step_info.get("successful_grasps", 0)),
+        "shifts": int(step_info.get("shifts", 0)), "completed": bool(left == 0),
+        "wall_s": round(time.perf_counter() - t_start, 2), "recording": str(record) if record else None,
+    }
 
 
 def _outcome(action, info: dict) -> str:

@@ -7,11 +7,12 @@ import json
 import time
 from pathlib import Path
 
+from cli.eval import non_negative_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", default="random", help="scene file or name in scenes/ (default: random)")
-    p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed (default: 0)")
     p.add_argument("--out", default="out/scene", help="output folder (default: out/scene)")
 
 

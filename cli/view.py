@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import argparse
 import signal
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 from urllib.parse import quote
+
+SERVE_TIMEOUT_S = 60.0  # how long --web waits for the viewer to answer before printing its address anyway
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -31,6 +35,31 @@ def _interrupt(*_) -> None:
     raise KeyboardInterrupt
 
 
+def port_in_use(port: int, host: str = "127.0.0.1") -> bool:
+    """Whether ``port`` on ``host`` cannot be bound now (another server listens there)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as servers bind: TIME_WAIT is no obstacle
+        try:
+            s.bind((host, port))
+        except OSError:
+            return True
+    return False
+
+
+def _wait_until_serving(process: subprocess.Popen, port: int, timeout: float, host: str = "127.0.0.1") -> bool:
+    """True once ``port`` accepts connections; False if ``process`` exits first or ``timeout`` passes."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            return False
+        try:
+            with socket.create_connection((host, port), timeout=1.0):
+                return True
+        except OSError:
+            time.sleep(0.2)
+    return False
+
+
 def main(args: argparse.Namespace) -> int:
     from picking.recording import rerun_executable, verify_recording
 
@@ -43,6 +72,19 @@ def main(args: argparse.Namespace) -> int:
         if not ok:
             print(f"picking-cli view: {path} is not a valid rerun recording:\n{message}", file=sys.stderr)
             return 2
+    if args.web:
+        for option, port in (("--web-port", args.web_port), ("--grpc-port", args.grpc_port)):
+            if not 0 < port < 65536:
+                print(f"picking-cli view: {option} {port} is not a TCP port (1-65535)", file=sys.stderr)
+                return 2
+            if port_in_use(port):
+                print(f"picking-cli view: port {port} on 127.0.0.1 ({option}) is already in use; stop what "
+                      f"serves there or pick another with {option}", file=sys.stderr)
+                return 2
+        if args.web_port == args.grpc_port:
+            print(f"picking-cli view: --web-port and --grpc-port are both {args.web_port}; they must differ",
+                  file=sys.stderr)
+            return 2
     rerun = rerun_executable()
     if args.web:
         # --serve-web hosts the viewer without trying to start a browser here; --web-viewer also opens one.
@@ -50,13 +92,21 @@ def main(args: argparse.Namespace) -> int:
                    "--port", str(args.grpc_port), str(path)]
     else:
         command = [rerun, str(path)]
-    process = subprocess.Popen(command)
-    if args.web:
-        print(f"web viewer: {web_viewer_url(args.web_port, args.grpc_port)}", flush=True)
-        print("(serving on 127.0.0.1 only; Ctrl-C to stop)", flush=True)
     # Stop the viewer on SIGTERM as on Ctrl-C.
     signal.signal(signal.SIGTERM, _interrupt)
+    process = subprocess.Popen(command)
     try:
+        if args.web:  # the address only once it answers: a viewer that failed to start is not "serving"
+            if not _wait_until_serving(process, args.web_port, SERVE_TIMEOUT_S):
+                code = process.poll()
+                if code is not None:
+                    print(f"picking-cli view: the web viewer exited (status {code}) before serving on "
+                          f"127.0.0.1:{args.web_port}", file=sys.stderr)
+                    return code or 1
+                print(f"picking-cli view: the web viewer does not answer on 127.0.0.1:{args.web_port} yet",
+                      file=sys.stderr)
+            print(f"web viewer: {web_viewer_url(args.web_port, args.grpc_port)}", flush=True)
+            print("(serving on 127.0.0.1 only; Ctrl-C to stop)", flush=True)
         return process.wait()
     except KeyboardInterrupt:
         process.terminate()

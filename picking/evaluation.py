@@ -17,7 +17,10 @@ Metrics (pure functions of per-episode :class:`EpisodeRecord` s, all in percent)
 
 :func:`evaluate` runs the episodes (seeds ``seed + i``) in worker processes ("spawn" context); each worker
 builds its environment and policy once and runs many episodes. The env and the policy are reset with the
-episode's seed, so results do not depend on how episodes are spread over workers.
+episode's seed, so results do not depend on how episodes are spread over workers. The scene and the policy
+file are checked in the calling process before any worker starts; a worker that fails (it cannot build
+its env or policy, an episode raises, or the process dies) ends the whole evaluation with an
+:class:`EvaluationError` of one line.
 """
 
 from __future__ import annotations
@@ -188,6 +191,16 @@ def run_episode(env, policy, seed: int, grasp_only: bool = False) -> EpisodeReco
                          completed=left == 0 and reason is None, truncated_reason=reason, wall_s=wall)
 
 
+class EvaluationError(RuntimeError):
+    """A worker failed; the message (one line) says which and why."""
+
+
+def _one_line(exc: BaseException, limit: int = 500) -> str:
+    text = " ".join(f"{type(exc).__name__}: {exc}".split()) if not isinstance(exc, ValueError) \
+        else " ".join(str(exc).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 # Per-process state of a worker (spawn context: each worker imports this module afresh).
 _WORKER: dict[str, Any] = {}
 
@@ -201,18 +214,54 @@ def _limit_threads(threads: int) -> None:
 
 
 def _worker_init(scene: str, policy_spec: str, seed: int, threads: int) -> None:
-    from picking.env import PickingEnv
-    from picking.policies import make_policy
+    # An initializer that raises makes the pool useless (multiprocessing.Pool even restarts it forever):
+    # keep the error and report it with the first task instead.
+    try:
+        _limit_threads(threads)
+        from picking.env import PickingEnv
+        from picking.policies import make_policy
 
-    env = PickingEnv(scene, mode="train")
-    _WORKER["env"] = env
-    _WORKER["policy"] = make_policy(policy_spec, env, seed=seed)
-    _limit_threads(threads)
+        env = PickingEnv(scene, mode="train")
+        _WORKER["env"] = env
+        _WORKER["policy"] = make_policy(policy_spec, env, seed=seed)
+    except Exception as exc:
+        _WORKER["error"] = f"a worker could not start: {_one_line(exc)}"
 
 
 def _worker_run(task: tuple[int, bool]) -> dict[str, Any]:
     seed, grasp_only = task
-    return run_episode(_WORKER["env"], _WORKER["policy"], seed, grasp_only).to_dict()
+    if "error" in _WORKER:
+        raise EvaluationError(_WORKER["error"])
+    try:
+        return run_episode(_WORKER["env"], _WORKER["policy"], seed, grasp_only).to_dict()
+    except Exception as exc:  # a plain, picklable one-liner for the parent
+        raise EvaluationError(f"episode seed {seed} failed in a worker: {_one_line(exc)}") from None
+
+
+def _run_in_workers(tasks, workers: int, initargs: tuple, collect) -> None:
+    """Runs ``tasks`` in ``workers`` spawn processes, calling ``collect`` with each record as it arrives.
+    The first failure (a task's EvaluationError, or a worker process that died) stops every worker."""
+    import concurrent.futures as cf
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = multiprocessing.get_context("spawn")
+    pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=initargs)
+    ok = False
+    try:
+        futures = [pool.submit(_worker_run, task) for task in tasks]
+        for future in cf.as_completed(futures):
+            try:
+                data = future.result()
+            except BrokenProcessPool:
+                raise EvaluationError("a worker process died (killed, or out of memory?); "
+                                      "the evaluation is incomplete") from None
+            collect(EpisodeRecord.from_dict(data))
+        ok = True
+    finally:
+        if not ok:  # do not wait for the other workers' episodes
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _scene_name(scene: str) -> str:
@@ -233,10 +282,17 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     """
     from tqdm import tqdm
 
+    from picking.policies import check_policy
+
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
     workers = max(1, min(int(workers), episodes))
     scene, policy_spec = str(scene), str(policy_spec)
+    scene_name = _scene_name(scene)  # a bad scene fails here, in this process, in one line
+    if workers > 1:
+        check_policy(policy_spec)  # as does a bad policy file, before any worker starts
     tasks = [(seed + i, bool(grasp_only)) for i in range(episodes)]
     records: list[EpisodeRecord] = []
     start = time.perf_counter()
@@ -259,10 +315,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
                 collect(run_episode(env, policy, s, g))
         else:
             threads = max(1, (os.cpu_count() or 1) // workers)
-            ctx = multiprocessing.get_context("spawn")
-            with ctx.Pool(workers, initializer=_worker_init, initargs=(scene, policy_spec, seed, threads)) as pool:
-                for data in pool.imap_unordered(_worker_run, tasks, chunksize=1):
-                    collect(EpisodeRecord.from_dict(data))
+            _run_in_workers(tasks, workers, (scene, policy_spec, seed, threads), collect)
     finally:
         bar.close()
     records.sort(key=lambda r: r.seed)
@@ -271,7 +324,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         **{k: summary[k] for k in METRICS},
         "episodes": len(records),
         "scene": scene,
-        "scene_name": _scene_name(scene),
+        "scene_name": scene_name,
         "policy": policy_spec,
         "policy_sha256": policy_digest(policy_spec),
         "seed": int(seed),
@@ -352,6 +405,28 @@ def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     return buf.getvalue()
+
+
+REPORT_FILES = ("metrics.png", "episodes.png", "report.md", "result.json")
+
+
+def report_paths(directory: str | os.PathLike) -> list[str]:
+    """The files :func:`write_report` writes into ``directory``, in its order."""
+    return [os.path.join(os.fspath(directory), name) for name in REPORT_FILES]
+
+
+def check_output_dir(directory: str | os.PathLike) -> None:
+    """Makes ``directory`` (with its parents) and checks a file can be written there, so that a run
+    fails before its episodes rather than after them. Raises ValueError naming the directory."""
+    import tempfile
+
+    out = os.fspath(directory)
+    try:
+        os.makedirs(out, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-check-"):
+            pass
+    except OSError as e:
+        raise ValueError(f"{out}: cannot write there: {e.strerror or e}") from None
 
 
 def write_report(result: dict[str, Any], directory: str | os.PathLike) -> list[str]:

@@ -72,6 +72,22 @@ def rerun_executable() -> str:
     raise FileNotFoundError("no rerun executable: install rerun-sdk (pip install rerun-sdk)")
 
 
+def check_record_path(path: str | Path) -> None:
+    """Checks that a recording can be written at ``path`` (its folder is made and a file is written and
+    removed there), before anything runs. Raises ValueError naming the path."""
+    import tempfile
+
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a directory; give a file name such as {path / 'session.rrd'}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".check"):
+            pass
+    except OSError as e:
+        raise ValueError(f"{path}: cannot write a recording there: {e.strerror or e}") from None
+
+
 def verify_recording(path: str | Path, timeout: float = 120.0) -> tuple[bool, str]:
     """(ok, message) from ``rerun rrd verify``; checks the file exists and starts like an rrd first."""
     path = Path(path)
@@ -615,13 +631,7 @@ class SessionRecorder:
         self.log("log/actions", rr.TextLog(f"session ended: {text}", level=rr.TextLogLevel.INFO))
 
     # ------------------------------------------------------------------ closing
-    def close(self) -> Path | None:
-        """Flushes, closes the sinks and renames the file into place; returns its path."""
-        if self._closed:
-            return self.path
-        self._closed = True
-        if self.station is not None:
-            self.flush_motion()
+    def _finish_sinks(self) -> None:
         try:
             self.stream.flush(timeout_sec=30.0)
         except RuntimeError as e:  # a viewer that never answered: the file sink is still complete
@@ -635,8 +645,30 @@ class SessionRecorder:
                 if self._tmp.exists():
                     break
                 time.sleep(0.05)
+
+    def close(self) -> Path | None:
+        """Flushes, closes the sinks and renames the file into place; returns its path."""
+        if self._closed:
+            return self.path
+        self._closed = True
+        if self.station is not None:
+            self.flush_motion()
+        self._finish_sinks()
+        if self._tmp is not None:
+            if not self._tmp.exists():
+                raise OSError(f"{self.path}: the recording was not written (no {self._tmp.name})")
             os.replace(self._tmp, self.path)
         return self.path
+
+    def discard(self) -> None:
+        """Closes the sinks and deletes what was recorded, leaving any file already at ``path`` as it was
+        (for a session that never started: a failed run must not replace a good recording)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._finish_sinks()
+        if self._tmp is not None:
+            self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> "SessionRecorder":
         return self

@@ -152,11 +152,19 @@ class Scenario:
     source: str = spec("<defaults>", "where this scenario came from (set by the loader)")
 
 
+def scene_names() -> list[str]:
+    """The scenes that exist in ``scenes/``, by bare name."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.yaml"))
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Loads a scene file; a bare name like ``random`` means ``scenes/random.yaml``."""
     p = Path(path)
     if not p.suffix and not p.exists():
         p = SCENES_DIR / f"{p}.yaml"
+        if not p.is_file():
+            raise ConfigError(f"unknown scene {typed_yaml.show(str(path))} (no {p}); the scenes in "
+                              f"{SCENES_DIR}: {', '.join(scene_names())}; or give the path of a .yaml file")
     scenario = typed_yaml.load(Scenario, p)
     scenario.source = str(p)
     return scenario

@@ -2,7 +2,8 @@
 
 Every policy has ``name``, ``reset(seed)`` and ``act(observation, step=0, grasp_only=False) -> Action``;
 learned ones also leave their last Q-maps in ``last_q_maps`` ({Primitive: (60, 80) array}) for viewers.
-:func:`make_policy` turns a command-line name or a policy file into one.
+:func:`make_policy` turns a command-line name or a policy file into one; :func:`check_policy` checks one
+without an environment.
 """
 
 from __future__ import annotations
@@ -34,9 +35,20 @@ def make_policy(spec: str | Path, env, seed: int = 0) -> Policy:
         return HeuristicPolicy(env.validator, seed=seed)
     if str(spec) == "random":
         return RandomPolicy(seed=seed)
+    from picking.policies.loading import PolicyFileMissing, load_any_policy
+
     path = Path(spec)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such policy file (or use one of: {', '.join(BUILTIN)})")
-    from picking.policies.loading import load_any_policy
-
+        raise PolicyFileMissing(f"{path}: no such policy file (or use one of: {', '.join(BUILTIN)})")
     return load_any_policy(path, env, seed=seed)
+
+
+def check_policy(spec: str | Path) -> None:
+    """Raises what :func:`make_policy` would (FileNotFoundError, or a one-line PolicyFileError naming the
+    file) without an environment: reads the file and builds its networks. For checking a command's input
+    before starting workers or opening output files."""
+    import types
+
+    if str(spec) in BUILTIN:
+        return
+    make_policy(spec, types.SimpleNamespace(validator=None), seed=0)

@@ -588,15 +588,10 @@ class BerscheidPolicy:
 
 def load_berscheid_policy(path: str | os.PathLike, validator, seed: int = 0) -> BerscheidPolicy:
     """A :class:`BerscheidPolicy` from a file of :meth:`BerscheidLearner.export_policy`; ValueError naming
-    the file when it is not one."""
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise
-    except Exception as exc:
-        raise ValueError(f"{path}: not a {POLICY_FORMAT} policy file (torch.load failed: "
-                         f"{type(exc).__name__}: {exc})") from exc
-    try:
+    the file when it is not one (a one-line PolicyFileError from the one reader of every policy file,
+    picking/policies/loading.py; FileNotFoundError when there is no file)."""
+    from picking.policies.loading import building, read_checkpoint
+
+    data = read_checkpoint(path, POLICY_FORMAT, required=("config", "networks"), max_version=VERSION)
+    with building(path, POLICY_FORMAT):
         return BerscheidPolicy(validator, data, seed)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from exc

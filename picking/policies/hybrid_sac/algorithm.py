@@ -351,6 +351,13 @@ class HybridSAC:
         cfg, last = self.config, self.networks.is_last(t)
         if last and primitive == Primitive.SHIFT and not cfg.train_last_shift:
             return torch.zeros((), device=self.device), {}, None  # its Q is 0 by definition (see max_next_q)
+        if cfg.own_states_only:  # ours: only this primitive's transitions (its critic's data) reach this FCN
+            rows = torch.nonzero((batch["primitive"] == int(primitive)) & train)[:, 0]
+            if len(rows) == 0:
+                return torch.zeros((), device=self.device), {}, None
+            batch = {"heightmap": batch["heightmap"][rows.to(batch["heightmap"].device)], "pixel": batch["pixel"][rows],
+                     "params": batch["params"][rows], "primitive": batch["primitive"][rows]}
+            y, train = y[rows], train[rows]
         heightmap = self._heightmaps(batch["heightmap"])
         shape = tuple(heightmap.shape[-2:])
         d = ACTION_DIMS[primitive]
@@ -478,21 +485,11 @@ class HybridSAC:
 
 # ---------------------------------------------------------------------- files
 def _load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]) -> dict[str, Any]:
-    if not Path(path).is_file():
-        raise FileNotFoundError(f"no such policy file: {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # not a torch file, or one that needs pickle beyond weights_only
-        raise ValueError(f"{path} is not a {fmt} file: torch.load failed ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(data, dict) or data.get("format") != fmt:
-        found = data.get("format") if isinstance(data, dict) else type(data).__name__
-        raise ValueError(f"{path} is not a {fmt} file (format marker {found!r})")
-    if int(data.get("version", -1)) > VERSION:
-        raise ValueError(f"{path} has {fmt} version {data.get('version')}, this code reads up to {VERSION}")
-    missing = [key for key in required if key not in data]
-    if missing:
-        raise ValueError(f"{path} is not a complete {fmt} file: missing {missing}")
-    return data
+    """The one reader of every policy file (picking/policies/loading.py): weights_only, format, version,
+    required keys, finite weights; a one-line PolicyFileError (a ValueError) naming ``path``."""
+    from picking.policies.loading import read_checkpoint
+
+    return read_checkpoint(path, fmt, required=required, max_version=VERSION)
 
 
 def save_policy(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None,
@@ -519,13 +516,13 @@ def load_policy(path: str | os.PathLike, use_bf16: bool | None = None, device: s
     """A :class:`HybridSAC` with the saved networks, ready for ``act``. Raises ValueError naming ``path``
     when the file is not a hybrid SAC policy. ``use_bf16`` (None: auto for this machine) and ``device``
     replace the saved values. The checkpoint's metadata is on ``agent.metadata``."""
+    from picking.policies.loading import building
+
     data = _load_checkpoint(path, POLICY_FORMAT, ("config", "networks"))
-    try:
+    with building(path, POLICY_FORMAT):
         config = HybridSACConfig.from_dict({**data["config"], "use_bf16": use_bf16, "device": device})
         agent = HybridSAC(config)
         agent.networks.load_state_dict(data["networks"])
-    except (TypeError, ValueError, RuntimeError, KeyError) as exc:
-        raise ValueError(f"{path} holds a {POLICY_FORMAT} checkpoint that does not fit this code: {exc}") from exc
     if agent.target_networks is not None:
         agent.target_networks.load_state_dict(agent.networks.state_dict())
     agent.networks.eval()

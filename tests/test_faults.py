@@ -1,0 +1,387 @@
+"""Bad inputs and faults give one-line errors, early, and never damage earlier output (issue 18's sweep).
+
+Each test is small: none runs an episode; the SIGTERM test starts one session and stops it at once.
+Read-only places are made with a regular file where a folder should be (the tests may run as root,
+whom permission bits do not stop).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CUBE = "scenes/cube_center.yaml"
+
+
+def _one_line(text: str) -> str:
+    lines = [line for line in text.strip().splitlines() if line.strip()]
+    assert len(lines) == 1, text
+    assert "Traceback" not in text, text
+    return lines[0]
+
+
+def _blocked_dir(tmp_path: Path) -> Path:
+    """A folder that cannot be made: its parent is a regular file."""
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file, not a folder")
+    return blocker / "out"
+
+
+# ---------------------------------------------------------------------- scene files (item 5, 8)
+def _scene(tmp_path: Path, data: bytes | str, name: str = "bad.yaml") -> Path:
+    path = tmp_path / name
+    path.write_bytes(data.encode() if isinstance(data, str) else data)
+    return path
+
+
+@pytest.mark.parametrize("text, field", [
+    ("settle:\n  max_time: .nan\n", "settle.max_time"),
+    ("settle:\n  max_time: .inf\n", "settle.max_time"),
+    ("physics:\n  time_step: -.inf\n", "physics.time_step"),
+    ("objects:\n  drop_height: [.nan, 0.1]\n", "objects.drop_height[0]"),
+    ("camera:\n  extrinsic:\n    xyz: [0, .NaN, 0]\n", "camera.extrinsic.xyz[1]"),
+    ("hand:\n  grasp_force: 1.0e+400\n", "hand.grasp_force"),
+    ("objects:\n  placement: listed\n  listed:\n    - {family: cube, size: [.nan]}\n", "objects.listed[0].size[0]"),
+])
+def test_non_finite_scene_values_are_rejected(tmp_path, text, field):
+    from picking.scenario import load_scenario
+    from picking.typed_yaml import ConfigError
+
+    path = _scene(tmp_path, text)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    message = str(err.value)
+    assert str(path) in message and f"'{field}'" in message and "allowed [" in message, message
+
+
+def test_a_number_beyond_any_float_is_out_of_range(tmp_path):
+    from picking.scenario import load_scenario
+    from picking.typed_yaml import ConfigError
+
+    path = _scene(tmp_path, "settle:\n  max_time: " + "9" * 400 + "\n")
+    with pytest.raises(ConfigError, match=r"settle\.max_time.*out of range; allowed \[0\.1, 10\.0\]"):
+        load_scenario(path)
+    path = _scene(tmp_path, "settle:\n  max_time: " + "9" * 5000 + "\n")  # beyond Python's int parsing
+    with pytest.raises(ConfigError, match="bad.yaml"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("data, expected", [
+    ("name: caf\xe9\n".encode("latin-1"), "not UTF-8 text (byte 0xe9 at offset 9)"),
+    ("name: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than"),
+    ("name: !!python/object/apply:os.system [echo hi]\n", "YAML tags"),
+    ("name: !!str random\n", "YAML tags"),
+    ("name: !custom x\n", "YAML tags"),
+    ("a: &a x\nname: *a\n", "YAML anchors"),
+    ("settle: {max_time: 1}\nsettle2: *nowhere\n", "YAML aliases"),
+    ("1: 2\nname: x\n", "unknown field '1'"),
+])
+def test_malformed_scene_files_give_one_line_errors(tmp_path, data, expected):
+    from picking.scenario import load_scenario
+    from picking.typed_yaml import ConfigError
+
+    path = _scene(tmp_path, data)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    message = str(err.value)
+    assert message.startswith(str(path)) and expected in message and "\n" not in message, message
+
+
+def test_alias_bomb_is_refused_and_messages_stay_short(tmp_path):
+    from picking.scenario import load_scenario
+    from picking.typed_yaml import VALUE_MAX, ConfigError, build, show
+
+    # the classic bomb (9^9 strings once expanded) in a typed field
+    lines = ['a0: &a0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    for i in range(1, 9):
+        lines.append(f"a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 9) + "]")
+    lines.append("name: *a8")
+    path = _scene(tmp_path, "\n".join(lines) + "\n")
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match="anchors") as err:
+        load_scenario(path)
+    assert time.perf_counter() - t0 < 5.0 and len(str(err.value)) < 300
+
+    # whatever a value is, a message shows at most about VALUE_MAX characters of it
+    nested: list = ["lol"] * 9
+    for _ in range(8):
+        nested = [nested] * 9  # shared, as YAML aliases would build it: 9^9 strings when printed whole
+    from picking.scenario import Scenario
+
+    with pytest.raises(ConfigError) as err:
+        build(Scenario, {"name": nested}, "x.yaml")
+    assert len(str(err.value)) < 2 * VALUE_MAX and "field 'name'" in str(err.value)
+    assert len(show("x" * 10_000)) <= VALUE_MAX and len(show(10 ** 3000)) < 60
+
+
+def test_shipped_scenes_use_no_yaml_anchors():
+    """The loader refuses anchors and aliases; no shipped scene needs them."""
+    from picking.scenario import SCENES_DIR, load_scenario
+
+    for path in sorted(SCENES_DIR.glob("*.yaml")):
+        load_scenario(path)
+
+
+def test_unknown_scene_lists_the_scenes():
+    from picking.scenario import load_scenario, scene_names
+    from picking.typed_yaml import ConfigError
+
+    assert {"random", "cube_center", "train"} <= set(scene_names())
+    with pytest.raises(ConfigError) as err:
+        load_scenario("rnadom")
+    message = str(err.value)
+    assert "unknown scene 'rnadom'" in message and all(name in message for name in scene_names()), message
+
+
+def test_cli_prints_scene_errors_in_one_line(tmp_path, capsys):
+    from cli.main import main
+
+    path = _scene(tmp_path, "settle:\n  max_time: .nan\n")
+    assert main(["scene", "--scene", str(path), "--out", str(tmp_path / "out")]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "settle.max_time" in line and str(path) in line
+
+
+# ---------------------------------------------------------------------- policy files (item 6)
+@pytest.fixture(scope="module")
+def policy_files(tmp_path_factory):
+    """Small valid hybrid SAC and Berscheid policy files and broken variants of each: {name: path}."""
+    import torch
+
+    from picking.policies.berscheid import BerscheidConfig, BerscheidLearner
+    from picking.policies.hybrid_sac import HybridSAC, HybridSACConfig, save_policy
+
+    d = tmp_path_factory.mktemp("policies")
+    save_policy(d / "hybrid.pt", HybridSAC(HybridSACConfig(heightmap_shape=(16, 20), batch_size=4, actor_pixels=8,
+                                                           seed=3, use_bf16=False)))
+    BerscheidLearner(BerscheidConfig(channels=(8, 8, 16), batch_size=4, min_grasps=4, min_shifts=2, use_bf16=False),
+                     None, seed=0).export_policy(d / "berscheid.pt")
+    hybrid = torch.load(d / "hybrid.pt", weights_only=True)
+    berscheid = torch.load(d / "berscheid.pt", weights_only=True)
+    first = next(iter(hybrid["networks"]))
+
+    def poisoned(t, value):
+        t = t.clone(memory_format=torch.contiguous_format)
+        t.view(-1)[0] = value
+        return t
+
+    edits = {
+        "h_shape": (hybrid, lambda c: c["networks"].__setitem__(first, torch.zeros(3, 3))),
+        "h_missing_tensor": (hybrid, lambda c: c["networks"].pop(first)),
+        "h_no_config": (hybrid, lambda c: c.pop("config")),
+        "h_nan": (hybrid, lambda c: c["networks"].__setitem__(first, poisoned(c["networks"][first], float("nan")))),
+        "h_inf_setting": (hybrid, lambda c: c["config"].__setitem__("rgb_std", float("inf"))),
+        "h_bad_setting": (hybrid, lambda c: c["config"].__setitem__("lr", "fast")),
+        "b_shape": (berscheid, lambda c: c["networks"]["grasp"].__setitem__("enc1.0.weight", torch.zeros(2))),
+        "b_no_shift": (berscheid, lambda c: c["networks"].pop("shift")),
+        "b_inf": (berscheid, lambda c: c["networks"]["grasp"].__setitem__(
+            "enc1.0.weight", poisoned(c["networks"]["grasp"]["enc1.0.weight"], float("inf")))),
+        "b_version": (berscheid, lambda c: c.__setitem__("version", 99)),
+        "b_version_text": (berscheid, lambda c: c.__setitem__("version", "one")),
+    }
+    files = {"hybrid": d / "hybrid.pt", "berscheid": d / "berscheid.pt"}
+    for name, (base, edit) in edits.items():
+        checkpoint = copy.deepcopy(base)
+        edit(checkpoint)
+        torch.save(checkpoint, d / f"{name}.pt")
+        files[name] = d / f"{name}.pt"
+    (d / "junk.pt").write_bytes(b"\x00 not a torch file")
+    files["junk"] = d / "junk.pt"
+    return files
+
+
+BROKEN = {
+    "h_shape": "size mismatch", "h_missing_tensor": "Missing key", "h_no_config": "'config'",
+    "h_nan": "non-finite", "h_inf_setting": "non-finite values in config.rgb_std", "h_bad_setting": "",
+    "b_shape": "size mismatch", "b_no_shift": "'shift'", "b_inf": "non-finite", "b_version": "version 99",
+    "b_version_text": "version", "junk": "torch.load failed",
+}
+
+
+def test_every_policy_loader_names_the_file_and_the_problem(policy_files):
+    from picking.policies import check_policy
+    from picking.policies.berscheid import load_berscheid_policy
+    from picking.policies.hybrid_sac import load_policy
+    from picking.policies.loading import PolicyFileError
+    from picking.typed_yaml import ConfigError
+
+    assert issubclass(PolicyFileError, ConfigError) and issubclass(PolicyFileError, ValueError)
+    check_policy(policy_files["hybrid"])
+    check_policy(policy_files["berscheid"])
+    for name, expected in BROKEN.items():
+        path = policy_files[name]
+        loaders = [check_policy]
+        if name.startswith("h_"):
+            loaders.append(load_policy)
+        if name.startswith("b_"):
+            loaders.append(lambda p: load_berscheid_policy(p, None))
+        for load in loaders:
+            with pytest.raises(PolicyFileError) as err:
+                load(path)
+            message = str(err.value)
+            assert message.startswith(str(path)) and expected in message and "\n" not in message, (name, message)
+            assert len(message) < 600, message
+
+
+def test_missing_policy_file_is_both_file_not_found_and_a_config_error(tmp_path):
+    from picking.policies import check_policy
+    from picking.policies.loading import PolicyFileError
+
+    with pytest.raises(FileNotFoundError) as err:
+        check_policy(tmp_path / "nope.pt")
+    assert isinstance(err.value, PolicyFileError) and "nope.pt" in str(err.value)
+
+
+# ---------------------------------------------------------------------- picking-cli eval (items 1, 4, 7)
+@pytest.mark.timeout(120)
+def test_eval_with_workers_checks_its_inputs_first(policy_files, tmp_path, capsys):
+    from cli.main import main
+
+    base = ["eval", "--workers", "2", "--episodes", "2", "--no-progress"]
+    assert main(base + ["--scene", "nosuch", "--policy", "heuristic"]) == 2
+    assert "unknown scene 'nosuch'" in _one_line(capsys.readouterr().err)
+    for policy in (str(tmp_path / "missing.pt"), "heurstic", str(policy_files["junk"]), str(policy_files["h_nan"])):
+        assert main(base + ["--scene", "cube_center", "--policy", policy]) == 2
+        assert policy in _one_line(capsys.readouterr().err)
+
+
+@pytest.mark.timeout(120)
+def test_a_worker_that_cannot_start_fails_the_whole_run():
+    """Past the checks in the parent (here: skipped), a worker's failure ends the run instead of the pool
+    restarting the worker forever."""
+    from picking.evaluation import EvaluationError, _run_in_workers
+
+    t0 = time.perf_counter()
+    with pytest.raises(EvaluationError, match="a worker could not start: unknown scene 'nosuch'"):
+        _run_in_workers([(0, False), (1, False), (2, False)], 2, ("nosuch", "heuristic", 0, 1), lambda r: None)
+    assert time.perf_counter() - t0 < 60
+
+
+def test_eval_seed_must_not_be_negative(capsys):
+    from cli.main import main
+
+    for command in (["eval", "--policy", "heuristic"], ["run"], ["scene"]):
+        with pytest.raises(SystemExit) as err:
+            main(command + ["--seed", "-1"])
+        assert err.value.code == 2
+        assert "argument --seed: must be 0 or more" in capsys.readouterr().err
+
+
+def test_eval_report_location_is_checked_before_the_episodes(tmp_path, capsys, monkeypatch):
+    import picking.evaluation as evaluation
+    from cli.main import main
+
+    monkeypatch.setattr(evaluation, "evaluate", lambda *a, **k: pytest.fail("episodes ran"))
+    report = _blocked_dir(tmp_path)
+    assert main(["eval", "--policy", "heuristic", "--scene", "cube_center", "--report", str(report)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert str(report) in line and "cannot write" in line
+
+
+def test_eval_prints_results_before_writing_the_report(tmp_path, capsys, monkeypatch):
+    import picking.evaluation as evaluation
+    from cli.main import main
+
+    fake = {"policy": "heuristic", "scene": "cube_center", "episodes": 1, "seed": 0, "workers": 1, "wall_s": 1.0,
+            "clearance": 100.0, "completion": 100.0, "grasp_success": 100.0, "action_efficiency": 100.0,
+            "records": [], "summary": {"mean_wall_s": 1.0}}
+
+    def fail_to_write(result, directory):
+        raise PermissionError(13, "Permission denied", str(Path(directory) / "metrics.png"))
+
+    monkeypatch.setattr(evaluation, "evaluate", lambda *a, **k: dict(fake))
+    monkeypatch.setattr(evaluation, "write_report", fail_to_write)
+    report = tmp_path / "report"
+    assert main(["eval", "--policy", "heuristic", "--report", str(report), "--json"]) == 1
+    captured = capsys.readouterr()
+    shown = json.loads(captured.out)
+    assert shown["clearance"] == 100.0 and shown["report"][-1] == str(report / "result.json")
+    assert "Permission denied" in _one_line(captured.err)
+
+
+# ---------------------------------------------------------------------- picking-cli run (items 2, 3, 6, 7)
+@pytest.mark.timeout(120)
+def test_failed_run_keeps_the_previous_recording(policy_files, tmp_path, capsys):
+    from cli.main import main
+
+    record = tmp_path / "session.rrd"
+    record.write_bytes(b"RRF2 an earlier, good recording")
+    for policy in (str(tmp_path / "missing.pt"), str(policy_files["junk"]), str(policy_files["b_shape"])):
+        assert main(["run", "--scene", CUBE, "--policy", policy, "--record", str(record), "--teleport"]) == 2
+        assert policy in _one_line(capsys.readouterr().err)
+        assert record.read_bytes() == b"RRF2 an earlier, good recording"
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["session.rrd"]  # no stub, no .part
+
+
+def test_run_record_into_an_unwritable_place(tmp_path, capsys):
+    from cli.main import main
+
+    record = _blocked_dir(tmp_path) / "session.rrd"
+    assert main(["run", "--scene", CUBE, "--policy", "heuristic", "--record", str(record)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert str(record) in line and "cannot write" in line
+
+
+def test_discarded_recorder_leaves_the_old_file(tmp_path):
+    from picking.recording import SessionRecorder
+
+    path = tmp_path / "r.rrd"
+    path.write_bytes(b"old")
+    SessionRecorder(path).discard()
+    assert path.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["r.rrd"]
+
+
+@pytest.mark.timeout(120)
+def test_sigterm_finishes_the_recording(tmp_path):
+    from picking.recording import verify_recording
+
+    record = tmp_path / "session.rrd"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "run", "--scene", CUBE, "--policy", "heuristic", "--teleport",
+         "--record", str(record)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in process.stdout:
+            if line.startswith("session:"):  # the session has begun
+                process.send_signal(signal.SIGTERM)
+                break
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 143, err[-3000:]
+    assert "interrupted (SIGTERM)" in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["session.rrd"]  # no hidden .part left
+    ok, message = verify_recording(record)
+    assert ok, message
+
+
+# ---------------------------------------------------------------------- picking-cli view (item 7)
+@pytest.mark.timeout(60)
+def test_view_web_says_which_port_is_taken(tmp_path, capsys):
+    from cli.main import main
+
+    recording = tmp_path / "r.rrd"
+    recording.write_bytes(b"RRF2")
+    with socket.socket() as busy, socket.socket() as free:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        free.bind(("127.0.0.1", 0))
+        taken, other = busy.getsockname()[1], free.getsockname()[1]
+        free.close()
+        for option in ("--web-port", "--grpc-port"):
+            ports = {"--web-port": other, "--grpc-port": other, option: taken}
+            assert main(["view", "--web", "--no-verify", "--web-port", str(ports["--web-port"]), "--grpc-port",
+                         str(ports["--grpc-port"]), str(recording)]) == 2
+            captured = capsys.readouterr()
+            assert "web viewer:" not in captured.out
+            line = _one_line(captured.err)
+            assert f"port {taken}" in line and option in line, line
