@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -23,7 +24,14 @@ def main(args: argparse.Namespace) -> int:
     from picking.station import make_station
     from picking.views import overview_image, depth_to_colormap
 
+    from picking.evaluation import check_output_dir
+
     scenario = load_scenario(args.scene)
+    try:
+        check_output_dir(args.out)  # before building the cell, not after
+    except ValueError as e:
+        print(f"picking-cli scene: {e}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     station = make_station(scenario)
     build_s = time.perf_counter() - t0
@@ -31,9 +39,13 @@ def main(args: argparse.Namespace) -> int:
     capture = station.capture()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(out / "wrist_rgb.png"), cv2.cvtColor(capture["rgb"], cv2.COLOR_RGB2BGR))
-    cv2.imwrite(str(out / "wrist_depth.png"), depth_to_colormap(capture["depth"]))
-    cv2.imwrite(str(out / "overview.png"), cv2.cvtColor(overview_image(station), cv2.COLOR_RGB2BGR))
+    images = {"wrist_rgb.png": cv2.cvtColor(capture["rgb"], cv2.COLOR_RGB2BGR),
+              "wrist_depth.png": depth_to_colormap(capture["depth"]),
+              "overview.png": cv2.cvtColor(overview_image(station), cv2.COLOR_RGB2BGR)}
+    for name, image in images.items():
+        if not cv2.imwrite(str(out / name), image):  # cv2 reports a failed write only by returning False
+            print(f"picking-cli scene: could not write {out / name}", file=sys.stderr)
+            return 1
     summary = {"scene": scenario.source, "seed": args.seed, "build_s": round(build_s, 3),
                **{k: (round(v, 3) if isinstance(v, float) else v) for k, v in stats.items()},
                "files": sorted(str(p) for p in out.glob("*.png"))}

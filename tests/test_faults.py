@@ -385,3 +385,12 @@ def test_view_web_says_which_port_is_taken(tmp_path, capsys):
             assert "web viewer:" not in captured.out
             line = _one_line(captured.err)
             assert f"port {taken}" in line and option in line, line
+
+
+def test_scene_out_into_an_unwritable_place(tmp_path, capsys):
+    from cli.main import main
+
+    out = _blocked_dir(tmp_path)
+    assert main(["scene", "--scene", CUBE, "--out", str(out)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert str(out) in line and "cannot write" in line

@@ -60,15 +60,20 @@ def _non_finite(value: Any, where: str, depth: int = 0) -> str | None:
     """The first place in a checkpoint (a tensor or a float) that holds NaN or infinity."""
     import math
 
+    import numpy as np
     import torch
 
     if depth > 32:
         return None
     if isinstance(value, torch.Tensor):
         if (value.is_floating_point() or value.is_complex()) and value.numel():
-            bad = int((~torch.isfinite(value)).sum())
-            if bad:
-                return f"{where} ({bad} of {value.numel()} values NaN or infinite)"
+            # in numpy: one small torch op per tensor costs milliseconds on busy cores (thread pool)
+            t = value.detach().cpu()
+            if t.dtype not in (torch.float16, torch.float32, torch.float64, torch.complex64, torch.complex128):
+                t = t.float()  # bfloat16 and friends
+            finite = np.isfinite(t.numpy())
+            if not finite.all():
+                return f"{where} ({int(finite.size - finite.sum())} of {finite.size} values NaN or infinite)"
         return None
     if isinstance(value, float):
         return None if math.isfinite(value) else f"{where} ({value})"
