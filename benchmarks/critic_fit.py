@@ -12,7 +12,9 @@ Variants of the critic's action input (``--variants``, each a HybridSACConfig se
   Yaw wraps at +-90 degrees (the hand is symmetric), where the pitch changes sign.
 * ``periodic``: ``action_encoding="periodic"``: (cos 2 yaw, sin 2 yaw, sin pitch cos yaw, sin pitch sin
   yaw, width), continuous across the wrap; concatenated.
-* ``ours``: periodic and ``critic_fusion="product"``: the action's features multiply the pixel's.
+* ``product``: periodic and ``critic_fusion="product"``: the action's features multiply the pixel's.
+* ``ours``: product, and ``orientation_features``: the embedding also carries the height's local
+  orientation (structure tensor, doubled angle), the form the periodic yaw code has.
 * ``rotated``: rotation-aware (VPG, Berscheid): the heightmap is turned by -yaw about the grid centre
   before the encoder, so every grasp closes along the same image axis and yaw leaves the action input
   (it is 0 there); scoring 16 yaws costs 16 encoder passes instead of one.
@@ -49,10 +51,11 @@ from picking.policies.numerics import bf16_supported
 from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg, yaw_sweep
 
 VARIANTS = {
-    "paper": {"action_encoding": "normalized", "critic_fusion": "concat"},
-    "periodic": {"action_encoding": "periodic", "critic_fusion": "concat"},
-    "ours": {"action_encoding": "periodic", "critic_fusion": "product"},
-    "rotated": {"action_encoding": "normalized", "critic_fusion": "concat"},
+    "paper": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False},
+    "periodic": {"action_encoding": "periodic", "critic_fusion": "concat", "orientation_features": False},
+    "product": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": False},
+    "ours": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True},
+    "rotated": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False},
 }
 
 
@@ -134,7 +137,7 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
     fcn = FCN(3, config, Primitive.GRASP).to(memory_format=torch.channels_last)
     params = list(fcn.encoder.parameters()) + list(fcn.state_bridge.parameters()) + \
         list(fcn.action_bridge.parameters()) + list(fcn.critic.parameters())
-    optimizer = torch.optim.Adam(params, lr=config.lr)
+    optimizer = torch.optim.Adam(params, lr=args.lr if args.lr is not None else config.lr)
     use_bf16 = bf16_supported()
     autocast = (lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if use_bf16 else contextlib.nullcontext
     rng = np.random.default_rng(args.seed)
@@ -179,6 +182,7 @@ def main() -> int:
     p.add_argument("--updates", type=int, default=1500)
     p.add_argument("--eval-every", type=int, default=250)
     p.add_argument("--variants", default="paper,ours", help=f"comma-separated from {sorted(VARIANTS)}")
+    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default: HybridSACConfig.lr, 1e-4)")
     p.add_argument("--held-out", type=float, default=0.25, help="share of episodes held out")
     p.add_argument("--yaws", type=int, default=16)
     p.add_argument("--elongation", type=float, default=1.6)

@@ -53,6 +53,8 @@ class HybridSACConfig:
     # --- critic input (ours; the paper: normalized + concat) ---
     action_encoding: str = "periodic"  # "normalized" (paper) or "periodic": yaw as (cos 2 yaw, sin 2 yaw), tilts as vectors
     critic_fusion: str = "product"  # "concat" (paper) or "product": critic input (state, state * action features)
+    orientation_features: bool = True  # ours: the embedding also carries the height's local orientation (structure
+    #                                    tensor, doubled angle) at each pixel; paper: the encoder's 64 channels only
     # --- decisions (ours) ---
     act_on_objects: bool = True  # rank pixels of the change-detection mask first (the paper: exploration only)
     object_margin_cells: int = 1  # cells the mask is grown by for that ranking (a grasp at an edge still holds)
@@ -128,7 +130,7 @@ PAPER: dict[str, Any] = {
     "alpha_lr": 1e-4, "actor_updates_encoder": True, "action_encoding": "normalized", "critic_fusion": "concat",
     "actor_on_objects": False, "bootstrap_pixels": None, "prior_correction": False, "train_last_shift": True,
     "balance_per_primitive": False, "search_fp32": False, "tabu": False, "validate_exploration": False,
-    "own_states_only": False,
+    "own_states_only": False, "orientation_features": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu), which need no retraining and apply to older policies too.

@@ -124,6 +124,45 @@ class PixelEncoder(nn.Module):
         return self.conv_out(x)
 
 
+ORIENTATION_CHANNELS = 3  # (cos 2 phi, sin 2 phi) of the local height gradient, and its strength
+ORIENTATION_SIGMA = 2.0  # cells: the structure tensor's averaging window (a 2.5 cm rod is 5 cells wide)
+ORIENTATION_FLOOR = 0.002 ** 2  # (m per cell)^2: gradients below ~2 mm per cell (sensor noise) count as flat
+
+
+class OrientationFeatures(nn.Module):
+    """The local orientation of the height channel (ours), as a structure tensor: per cell the doubled angle
+    (cos 2 phi, sin 2 phi) of the dominant height gradient phi (across an elongated object's long axis) and
+    its strength in [0, 1) (0 on flat floor). The same doubled-angle form as the periodic yaw code, so the
+    critic's product fusion can compare the closing axis with the object's axis at once. Fixed kernels, no
+    weights; computed after rotation augmentation, so it turns with the scene."""
+
+    def __init__(self):
+        super().__init__()
+        sobel = torch.tensor([[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0], [-1.0, 0.0, 1.0]]) / 8.0
+        self.register_buffer("d_col", sobel.view(1, 1, 3, 3), persistent=False)  # d/d(col) = d/dy
+        self.register_buffer("d_row", sobel.t().contiguous().view(1, 1, 3, 3), persistent=False)  # d/dx
+        r = int(math.ceil(2.5 * ORIENTATION_SIGMA))
+        g = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=torch.float32) / ORIENTATION_SIGMA) ** 2)
+        g = g / g.sum()
+        self.register_buffer("smooth", (g[:, None] * g[None, :]).view(1, 1, 2 * r + 1, 2 * r + 1), persistent=False)
+
+    def forward(self, height: torch.Tensor) -> torch.Tensor:
+        """(B, 1, H, W) heights in m -> (B, 3, H, W) float32 (also under autocast: squared gradients of
+        millimetres are below bf16's resolution)."""
+        with torch.autocast(device_type=height.device.type, enabled=False):
+            return self._features(height.float())
+
+    def _features(self, height: torch.Tensor) -> torch.Tensor:
+        h = F.pad(height, (1, 1, 1, 1), mode="replicate")
+        gx, gy = F.conv2d(h, self.d_row), F.conv2d(h, self.d_col)
+        r = self.smooth.shape[-1] // 2
+        tensor = F.conv2d(F.pad(torch.cat([gx * gx, gy * gy, gx * gy], 1).view(-1, 1, *gx.shape[-2:]),
+                                (r, r, r, r), mode="replicate"), self.smooth).view(gx.shape[0], 3, *gx.shape[-2:])
+        jxx, jyy, jxy = tensor.unbind(1)
+        energy = jxx + jyy + ORIENTATION_FLOOR
+        return torch.stack([(jxx - jyy) / energy, 2.0 * jxy / energy, 1.0 - ORIENTATION_FLOOR / energy], dim=1)
+
+
 def _fused_linear_relu(x: torch.Tensor, weight: torch.Tensor) -> bool:
     """Whether to run linear + ReLU as one oneDNN kernel: bf16 inference on a CPU build with oneDNN.
 
@@ -217,6 +256,10 @@ class FCN(nn.Module):
         self.register_buffer("input_std", std.view(1, 4, 1, 1), persistent=False)
         c, h = EMBEDDING_CHANNELS, HEAD_CHANNELS
         self.encoder = PixelEncoder(HEIGHTMAP_CHANNELS, c)
+        # ours: the embedding carries the height's local orientation beside the encoder's 64 channels
+        self.orientation = OrientationFeatures() if config.orientation_features else None
+        if self.orientation is not None:
+            c += ORIENTATION_CHANNELS
         self.state_bridge = PointwiseMLP((c, 64, 64))
         self.action_bridge = PointwiseMLP((encoded_dims(self.primitive, self.action_encoding), 64, 64))
         self.actor = PointwiseMLP((c, h, h, h, 2 * self.action_dim))
@@ -224,9 +267,16 @@ class FCN(nn.Module):
 
     # ----- whole maps -----
     def embed(self, heightmap: torch.Tensor) -> torch.Tensor:
-        """(B, 4, H, W) float heightmap (RGB in [0, 1], height in m) -> embedding (B, 64, H, W)."""
+        """(B, 4, H, W) float heightmap (RGB in [0, 1], height in m) -> embedding (B, C, H, W): the Pixel
+        Encoder's 64 channels (+ 3 orientation channels with ``orientation_features``)."""
         x = (heightmap.float() - self.input_mean) / self.input_std  # in fp32 whatever the weights' dtype
-        return self.encoder(x.to(self.encoder.conv_in.weight.dtype))
+        embedding = self.encoder(x.to(self.encoder.conv_in.weight.dtype))
+        if self.orientation is None:
+            return embedding
+        features = self.orientation(heightmap[:, 3:4]).to(embedding.dtype)
+        out = torch.cat([embedding, features], dim=1)
+        return out.contiguous(memory_format=torch.channels_last) if embedding.is_contiguous(
+            memory_format=torch.channels_last) else out
 
     def _mean_log_std(self, out: torch.Tensor, dim: int) -> tuple[torch.Tensor, torch.Tensor]:
         mean, log_std = out.float().chunk(2, dim=dim)
