@@ -15,6 +15,9 @@ Variants of the critic's action input (``--variants``, each a HybridSACConfig se
 * ``product``: periodic and ``critic_fusion="product"``: the action's features multiply the pixel's.
 * ``ours``: product, and ``orientation_features``: the embedding also carries the height's local
   orientation (structure tensor, doubled angle), the form the periodic yaw code has.
+* ``steered``: ours, and ``steered_critic``: the critic also reads the embedding at 27 points laid out
+  in the gripper's frame (turned by the yaw) around the pixel, where the fingers land.
+* ``steered_wide``: steered with 16 sampled channels and 9 x 5 points (+-2 cm along the hand).
 * ``rotated``: rotation-aware (VPG, Berscheid): the heightmap is turned by -yaw about the grid centre
   before the encoder, so every grasp closes along the same image axis and yaw leaves the action input
   (it is 0 there); scoring 16 yaws costs 16 encoder passes instead of one.
@@ -55,6 +58,10 @@ VARIANTS = {
     "periodic": {"action_encoding": "periodic", "critic_fusion": "concat", "orientation_features": False},
     "product": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": False},
     "ours": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True},
+    "steered": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True,
+                "steered_critic": True},
+    "steered_wide": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True,
+                     "steered_critic": True, "steered_channels": 16, "steered_reach": 4},
     "rotated": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False},
 }
 
@@ -68,7 +75,7 @@ def rotated_scores(fcn: FCN, heightmaps: torch.Tensor, pixels: torch.Tensor, par
                           theta=-yaw)
     kept = (batch["rotation"] != 0) | (yaw == 0)
     embedding = fcn.embed(batch["heightmap"].contiguous(memory_format=torch.channels_last))
-    raw = fcn.critic_points(FCN.gather(embedding, batch["pixel"]), batch["params"]).float()
+    raw = fcn.query(embedding, batch["pixel"], batch["params"]).float()
     return raw.masked_fill(~kept, -math.inf)
 
 
@@ -113,16 +120,16 @@ def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, yaws: 
             continue
         else:
             embedding = fcn.embed(torch.as_tensor(memory.heightmaps(chunk)).contiguous(memory_format=torch.channels_last))
-            points = FCN.gather(embedding, torch.as_tensor(memory.pixel[chunk]))
+            pixels = torch.as_tensor(memory.pixel[chunk])
             params = torch.as_tensor(memory.params[chunk, :3])
-            scores += fcn.critic_points(points, params).float().tolist()
+            scores += fcn.query(embedding, pixels, params).float().tolist()
             for j, i in enumerate(chunk):
                 axis = axes.get(int(i))
                 if axis is None:
                     continue
                 width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
                 sweep = torch.as_tensor(yaw_sweep(width, yaws), dtype=torch.float32)
-                q = fcn.critic_points(points[j:j + 1].expand(len(yaws), -1), sweep).float()
+                q = fcn.query(embedding[j:j + 1], pixels[j:j + 1].expand(len(yaws), -1)[None], sweep).float()
                 errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
     fcn.train()
     labels = memory.reward[idx] > 0.5
@@ -167,8 +174,7 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
             else:
                 batch = augment_batch(batch, generator, config.rotation_tries, config.rotation_interpolation)
                 embedding = fcn.embed(batch["heightmap"].contiguous(memory_format=torch.channels_last))
-                points = FCN.gather(embedding, batch["pixel"])
-                raw = fcn.critic_points(points, batch["params"][:, :3]).float()
+                raw = fcn.query(embedding, batch["pixel"], batch["params"][:, :3]).float()
         loss = F.binary_cross_entropy_with_logits(raw, target)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -1,5 +1,6 @@
 """Learning curves from training runs' metrics.jsonl: grasp success (last 100 executed grasps; dashed,
-those the learner chose, where logged) and clearance (last 20 episodes) against env steps.
+those the learner chose, where logged), the share of the learner's last 100 actions that validation
+rejected (where logged), and clearance (last 20 episodes) against env steps.
 
     .venv/bin/python benchmarks/learning_curve.py runs/hybrid runs/berscheid --out docs/learning_curve.png
 """
@@ -30,7 +31,7 @@ def main() -> int:
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--out", default="docs/learning_curve.png")
     args = p.parse_args()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
     for run in args.runs:
         rows = read(run)
         steps = [r["env_step"] for r in rows]
@@ -39,8 +40,13 @@ def main() -> int:
                if r.get("policy_grasp_success_100") is not None]  # absent in lines logged before it existed
         if own:
             axes[0].plot(*zip(*own), ls="--", color=line.get_color(), label=f"{run.name}, policy's own grasps")
-        axes[1].plot(steps, [r["clearance_20"] for r in rows], label=run.name)
-    for ax, title in zip(axes, ("grasp success, last 100 grasps (%)", "clearance, last 20 episodes (%)")):
+        rejected = [(r["env_step"], r["policy_rejected_100"]) for r in rows if r.get("policy_rejected_100") is not None]
+        if rejected:
+            axes[1].plot(*zip(*rejected), color=line.get_color(), label=run.name)
+        axes[2].plot(steps, [r["clearance_20"] for r in rows], color=line.get_color(), label=run.name)
+    titles = ("grasp success, last 100 grasps (%)", "learner's actions rejected by validation, last 100 (%)",
+              "clearance, last 20 episodes (%)")
+    for ax, title in zip(axes, titles):
         ax.set_xlabel("env steps")
         ax.set_title(title, fontsize=10)
         ax.set_ylim(0, 100)

@@ -660,3 +660,25 @@ def test_tabu_avoids_a_failed_action_until_the_scene_changes_there(monkeypatch):
     moved = hm.copy()
     moved[3, max(first.row - 2, 0):first.row + 3, max(first.col - 2, 0):first.col + 3] += 0.03
     assert HybridSACPolicy._changed_near(hm[3], moved[3], first.row, first.col)
+
+
+def test_steered_critic_matches_its_map_turns_with_yaw_and_is_continuous_at_the_wrap():
+    agent = HybridSAC(small_config(use_bf16=False, steered_critic=True))
+    hm = torch.as_tensor(random_heightmap(np.random.default_rng(2), SMALL))[None]
+    fcn = agent.networks.fcn(0, Primitive.GRASP)
+    with torch.no_grad():
+        out = fcn(hm)
+        pixels = torch.tensor([[[3, 4], [9, 12]]])
+        actions = out["action"][0, :, pixels[0, :, 0], pixels[0, :, 1]].T
+        q = fcn.query(out["embedding"], pixels, actions)
+        torch.testing.assert_close(q, out["q"][0, 0, pixels[0, :, 0], pixels[0, :, 1]], rtol=1e-4, atol=1e-5)
+        # the same hand pose either side of the +-90 degree wrap gives the same value
+        eps = 1e-4
+        a = torch.tensor(np.stack([normalize(Primitive.GRASP, [0.2, math.pi / 2 - eps, 0.05]),
+                                   normalize(Primitive.GRASP, [-0.2, -math.pi / 2 + eps, 0.05])]), dtype=torch.float32)
+        q2 = fcn.query(out["embedding"], torch.tensor([[9, 12], [9, 12]]), a)
+        assert float((q2[0] - q2[1]).abs()) < 1e-3
+    # the actor's gradient sees the yaw through the sampling positions
+    yaw = torch.tensor([[0.3, 0.1, 0.0]], requires_grad=True)
+    fcn.query(out["embedding"], torch.tensor([[9, 12]]), yaw, detach_params=True, detach_embedding=True).sum().backward()
+    assert float(yaw.grad[0, 1].abs()) > 0

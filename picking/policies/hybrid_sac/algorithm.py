@@ -181,9 +181,9 @@ class HybridSAC:
         heightmap's ``embedding`` (1, 64, H, W): the critic head alone, no encoder pass."""
         k = self.networks.network_index(t)
         fcn = self.inference_networks(bf16).fcn(k, primitive)
-        points = FCN.gather(embedding, torch.as_tensor(np.asarray(pixels)[None], device=self.device))
-        points = points.to(fcn.critic.layers[0].weight.dtype)  # a bf16 embedding into fp32 heads
-        raw = fcn.critic_points(points, torch.as_tensor(np.asarray(params, np.float32), device=self.device))
+        embedding = embedding.to(fcn.critic.layers[0].weight.dtype)  # a bf16 embedding into fp32 heads
+        raw = fcn.query(embedding, torch.as_tensor(np.asarray(pixels)[None], device=self.device),
+                        torch.as_tensor(np.asarray(params, np.float32), device=self.device))
         return self.networks.q_value(k, raw).cpu().numpy()
 
     @torch.no_grad()
@@ -232,8 +232,8 @@ class HybridSAC:
             mean = maps[primitive]["mean"][0, :, row, col]
             log_std = maps[primitive]["log_std"][0, :, row, col]
             params, _ = squashed_gaussian(mean, log_std, False, self.act_generator)
-            point = maps[primitive]["embedding"][:, :, row, col]  # (1, 64): the critic needs only this pixel
-            raw = networks.fcn(k, primitive).critic_points(point, params[None].to(self.device))
+            pixel = torch.tensor([[row, col]], device=self.device)  # the critic needs only this pixel
+            raw = networks.fcn(k, primitive).query(maps[primitive]["embedding"], pixel, params[None].to(self.device))
             q_value = float(self.networks.q_value(k, raw)[0])
         return Decision(primitive, int(row), int(col), params.cpu().numpy().astype(np.float64), q_value, q_maps)
 
@@ -299,11 +299,15 @@ class HybridSAC:
                 if k is not None:
                     weights = next_mask[:, int(p)] if next_mask is not None else torch.ones((b, h, w))
                     pixels, some = self._draw_pixels(weights, k)
-                    points = FCN.gather(embedding, pixels.to(self.device))  # (B*K, C)
+                    pixels = pixels.to(self.device)
+                    points = FCN.gather(embedding, pixels)  # (B*K, C)
+                    mean, _ = fcn.actor_points(points)
+                    raw = fcn.query(embedding, pixels, torch.tanh(mean))
                 else:
                     points = FCN.to_points(embedding)  # (B*H*W, C)
-                mean, _ = fcn.actor_points(points)
-                raw = fcn.critic_points(points, torch.tanh(mean)).float().cpu() + offset
+                    mean, _ = fcn.actor_points(points)
+                    raw = fcn.critic_map(embedding, FCN.to_map(torch.tanh(mean), b, h, w)).reshape(-1)
+                raw = raw.float().cpu() + offset
                 q = nets.q_value(t, raw).view(b, -1)
                 if k is not None:
                     q = q.masked_fill(~some[:, None], -math.inf)
@@ -369,8 +373,9 @@ class HybridSAC:
             sel = (batch["primitive"] == int(primitive)) & train
             critic_loss = torch.zeros((), device=self.device)
             if bool(sel.any()):
-                points = FCN.gather(embedding, batch["pixel"].to(self.device))[sel.to(self.device)]
-                raw = fcn.critic_points(points, batch["params"][sel, :d].to(self.device)).float()
+                sel_d = sel.to(self.device)
+                raw = fcn.query(embedding[sel_d], batch["pixel"].to(self.device)[sel_d],
+                                batch["params"][sel, :d].to(self.device)).float()
                 target = y[sel].to(self.device)
                 if last:
                     critic_loss = F.binary_cross_entropy_with_logits(raw, target)
@@ -386,13 +391,16 @@ class HybridSAC:
             if bool(states.any()):
                 pixels = self._actor_pixels(batch["pixel"], shape, heightmap)
                 emb = embedding[states]
-                if pixels is None:
-                    points = emb.permute(0, 2, 3, 1).reshape(-1, emb.shape[1])
-                else:
-                    points = FCN.gather(emb, pixels[states.cpu()].to(self.device))
+                if pixels is None:  # every pixel
+                    h, w = shape
+                    rows, cols = torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")
+                    pixels = torch.stack([rows.reshape(-1), cols.reshape(-1)], -1).expand(len(states), h * w, 2)
+                pixels = pixels[states.cpu()].to(self.device)
+                points = FCN.gather(emb, pixels)
                 mean, log_std = fcn.actor_points(points if cfg.actor_updates_encoder else points.detach())
                 action, log_prob = squashed_gaussian(mean, log_std, False, self.generator)
-                q_pi = self.networks.q_value(t, fcn.critic_points(points.detach(), action, detach_params=True))
+                q_pi = self.networks.q_value(t, fcn.query(emb, pixels, action, detach_params=True,
+                                                          detach_embedding=True))
                 actor_loss = (alpha * log_prob - q_pi).mean()
                 metrics["actor_loss"] = float(actor_loss.detach())
                 metrics["entropy"] = float(-log_prob.detach().mean())

@@ -53,6 +53,11 @@ class HybridSACConfig:
     # --- critic input (ours; the paper: normalized + concat) ---
     action_encoding: str = "periodic"  # "normalized" (paper) or "periodic": yaw as (cos 2 yaw, sin 2 yaw), tilts as vectors
     critic_fusion: str = "product"  # "concat" (paper) or "product": critic input (state, state * action features)
+    steered_critic: bool = False  # ours: the critic also reads the embedding at 27 points laid out in the gripper's
+    #                               frame (turned by the action's yaw) around the pixel: 9 across the fingers'
+    #                               closing axis (+-4 cm) x 3 along the hand; paper: the pixel only
+    steered_channels: int = 8  # ours: channels of the embedding's projection that the steered critic samples
+    steered_reach: int = 2  # ours: cells along the hand's long axis either side of the pixel (points every 2 cells)
     orientation_features: bool = True  # ours: the embedding also carries the height's local orientation (structure
     #                                    tensor, doubled angle) at each pixel; paper: the encoder's 64 channels only
     # --- decisions (ours) ---
@@ -131,6 +136,7 @@ PAPER: dict[str, Any] = {
     "actor_on_objects": False, "bootstrap_pixels": None, "prior_correction": False, "train_last_shift": True,
     "balance_per_primitive": False, "search_fp32": False, "tabu": False, "validate_exploration": False,
     "own_states_only": False, "orientation_features": False,
+    "steered_critic": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu), which need no retraining and apply to older policies too.

@@ -163,6 +163,29 @@ class OrientationFeatures(nn.Module):
         return torch.stack([(jxx - jyy) / energy, 2.0 * jxy / energy, 1.0 - ORIENTATION_FLOOR / energy], dim=1)
 
 
+STEERED_ACROSS = tuple(range(-8, 9, 2))  # cells along the fingers' closing axis (+-4 cm: where they land)
+
+
+def steered_along(reach: int) -> tuple[int, ...]:
+    """Cells along the hand's long axis: every second cell within +-reach (a finger is ~2 cm wide)."""
+    return tuple(range(-reach, reach + 1, 2))
+
+
+def steered_offsets(yaw: torch.Tensor, along: tuple[int, ...] = steered_along(2)) -> torch.Tensor:
+    """(N,) yaws -> (N, P, 2) (row, col) offsets in cells of the sampling points in the gripper's frame.
+
+    Conventions of :mod:`picking.action_space` ((row, col) = (x, y)): at pitch 0 the fingers close along
+    tool y = (sin yaw, -cos yaw) and the hand's long axis is tool x = (cos yaw, sin yaw). The pattern is
+    symmetric under the hand's half turn, so the sampled set does not jump at the yaw wrap.
+    """
+    across = torch.tensor(STEERED_ACROSS, dtype=torch.float32, device=yaw.device)
+    along = torch.tensor(along, dtype=torch.float32, device=yaw.device)
+    u, v = torch.meshgrid(across, along, indexing="ij")
+    u, v = u.reshape(1, -1), v.reshape(1, -1)
+    cos, sin = torch.cos(yaw.float())[:, None], torch.sin(yaw.float())[:, None]
+    return torch.stack([u * sin + v * cos, -u * cos + v * sin], dim=-1)
+
+
 def _fused_linear_relu(x: torch.Tensor, weight: torch.Tensor) -> bool:
     """Whether to run linear + ReLU as one oneDNN kernel: bf16 inference on a CPU build with oneDNN.
 
@@ -261,6 +284,15 @@ class FCN(nn.Module):
         if self.orientation is not None:
             c += ORIENTATION_CHANNELS
         self.state_bridge = PointwiseMLP((c, 64, 64))
+        # ours: the critic also reads the embedding at points laid out in the gripper's frame (turned by the
+        # action's yaw), where the fingers would land: the local geometry in the hand's own axes
+        self.steered = config.steered_critic
+        if self.steered:
+            self.steered_channels = int(config.steered_channels)
+            self.steered_along = steered_along(int(config.steered_reach))
+            self.steered_projection = PointwiseMLP((c, self.steered_channels))
+            points = len(STEERED_ACROSS) * len(self.steered_along)
+            self.steered_bridge = PointwiseMLP((2 * self.steered_channels * points, 64, 64))
         self.action_bridge = PointwiseMLP((encoded_dims(self.primitive, self.action_encoding), 64, 64))
         self.actor = PointwiseMLP((c, h, h, h, 2 * self.action_dim))
         self.critic = PointwiseMLP((128, h, h, h, 1))
@@ -304,8 +336,19 @@ class FCN(nn.Module):
     def critic_map(self, embedding: torch.Tensor, action_map: torch.Tensor) -> torch.Tensor:
         """Raw critic output map (B, 1, H, W) for a normalized action map (B, |a|, H, W)."""
         b, _, h, w = embedding.shape
-        q = self.critic_points(self.to_points(embedding), self.to_points(action_map))
+        actions = self.to_points(action_map)
+        q = self.critic_points(self.to_points(embedding), actions, steered=self._steered_map(embedding, actions))
         return q.reshape(b, 1, h, w)
+
+    def _steered_map(self, embedding: torch.Tensor, actions: torch.Tensor) -> torch.Tensor | None:
+        """Steered features at every pixel (B*H*W, 64) for per-pixel actions (B*H*W, |a|), or None."""
+        if not self.steered:
+            return None
+        b, _, h, w = embedding.shape
+        rows, cols = torch.meshgrid(torch.arange(h, device=embedding.device), torch.arange(w, device=embedding.device),
+                                    indexing="ij")
+        pixels = torch.stack([rows.reshape(-1), cols.reshape(-1)], -1).expand(b, h * w, 2)
+        return self.steered_features(embedding, pixels, actions)
 
     def forward(
         self, heightmap: torch.Tensor, deterministic: bool = True, generator: torch.Generator | None = None
@@ -321,7 +364,7 @@ class FCN(nn.Module):
         points = self.to_points(embedding)
         mean, log_std = self.actor_points(points)
         action, log_prob = squashed_gaussian(mean, log_std, deterministic, generator, dim=-1)
-        q = self.critic_points(points, action)
+        q = self.critic_points(points, action, steered=self._steered_map(embedding, action))
         return {
             "embedding": embedding,
             "action": self.to_map(action, b, h, w),
@@ -349,19 +392,68 @@ class FCN(nn.Module):
         """(N, 64) pixel embeddings -> pre-tanh mean, log_std, each (N, |a|), float32."""
         return self._mean_log_std(self.actor.forward_points(points), dim=-1)
 
-    def critic_points(self, points: torch.Tensor, actions: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
-        """(N, 64) pixel embeddings and (N, |a|) normalized actions -> raw critic output (N,)."""
+    def critic_points(self, points: torch.Tensor, actions: torch.Tensor, detach_params: bool = False,
+                      steered: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, C) pixel embeddings and (N, |a|) normalized actions -> raw critic output (N,).
+
+        ``steered``: (N, 64) features of :meth:`steered_features` (required with ``steered_critic``; use
+        :meth:`query`, which computes them)."""
         actions = encode_actions(self.primitive, actions, self.action_encoding).to(points.dtype)
         state = self.state_bridge.forward_points(points, detach_params)
+        if self.steered:
+            if steered is None:
+                raise ValueError("a steered critic needs its steered features: call FCN.query")
+            state = state + steered.to(state.dtype)
         action = self.action_bridge.forward_points(actions, detach_params)
         # concat (paper): the action is one input among 128; product (ours): the action's features gate the
         # pixel's, so a parameter can change Q at every pixel differently (FiLM-like multiplicative fusion).
         second = action if self.critic_fusion == "concat" else state * action
         return self.critic.forward_points(torch.cat([state, second], dim=-1), detach_params).squeeze(-1)
 
+    def steered_features(self, embedding: torch.Tensor, pixels: torch.Tensor, actions: torch.Tensor,
+                         detach_params: bool = False) -> torch.Tensor:
+        """(N, 64): the embedding sampled (bilinear) at points in the gripper's frame around each pixel.
+
+        ``pixels`` as in :meth:`gather` ((B, 2) or (B, K, 2)), ``actions`` (N, |a|) normalized, N = B or B*K.
+        Differentiable in the action's yaw (through the sampling positions), so the actor's gradient sees
+        how Q changes as the hand turns.
+        """
+        b, _, h, w = embedding.shape
+        pixels = pixels.reshape(b, -1, 2).to(torch.float32)
+        k = pixels.shape[1]
+        spec = A.PARAMETERS[self.primitive][A.YAW_INDEX[self.primitive]]
+        u = actions.float().clamp(-1.0, 1.0)[:, A.YAW_INDEX[self.primitive]]
+        yaw = spec.low + (u + 1.0) * 0.5 * (spec.high - spec.low)
+        where = pixels.reshape(-1, 1, 2) + steered_offsets(yaw, self.steered_along)  # (N, P, 2) rows, cols
+        grid = torch.stack([(2.0 * where[..., 1] + 1.0) / w - 1.0, (2.0 * where[..., 0] + 1.0) / h - 1.0], -1)
+        n_points = where.shape[1]
+        proj = self.steered_projection.layers[0]
+        weight, bias = proj.weight, proj.bias
+        if detach_params:
+            weight, bias = weight.detach(), bias.detach()
+        projected = F.conv2d(embedding, weight.to(embedding.dtype), bias.to(embedding.dtype)).float()
+        sampled = F.grid_sample(projected, grid.reshape(b, k * n_points, 1, 2), mode="bilinear",
+                                padding_mode="border", align_corners=False)  # (B, S, K*P, 1)
+        sampled = sampled.reshape(b, self.steered_channels, k, n_points).permute(0, 2, 1, 3)  # (B, K, S, P)
+        # The hand's half turn maps point i onto point P-1-i (the pattern is point-symmetric): sums and
+        # absolute differences of the pairs do not change under it, so Q does not jump at the yaw wrap.
+        mirrored = sampled.flip(-1)
+        features = torch.cat([sampled + mirrored, (sampled - mirrored).abs()], dim=-1).reshape(b * k, -1)
+        return self.steered_bridge.forward_points(features.to(weight.dtype), detach_params)
+
+    def query(self, embedding: torch.Tensor, pixels: torch.Tensor, actions: torch.Tensor,
+              detach_params: bool = False, detach_embedding: bool = False) -> torch.Tensor:
+        """Raw critic output (N,) at ``pixels`` (as in :meth:`gather`) of an embedding map for actions (N, |a|).
+        ``detach_embedding``: no gradient into the embedding (the actor loss); the actions keep theirs."""
+        if detach_embedding:
+            embedding = embedding.detach()
+        points = self.gather(embedding, pixels)
+        steered = self.steered_features(embedding, pixels, actions, detach_params) if self.steered else None
+        return self.critic_points(points, actions, detach_params, steered)
+
     def critic_at(self, heightmap: torch.Tensor, pixels: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Raw critic output (B,) at one pixel (B, 2) per heightmap for actions (B, |a|); no actor needed."""
-        return self.critic_points(self.gather(self.embed(heightmap), pixels), actions)
+        return self.query(self.embed(heightmap), pixels, actions)
 
 
 class HybridPolicyNetworks(nn.Module):
