@@ -53,7 +53,7 @@ class HybridSACConfig:
     # --- critic input (ours; the paper: normalized + concat) ---
     action_encoding: str = "periodic"  # "normalized" (paper) or "periodic": yaw as (cos 2 yaw, sin 2 yaw), tilts as vectors
     critic_fusion: str = "product"  # "concat" (paper) or "product": critic input (state, state * action features)
-    steered_critic: bool = False  # ours: the critic also reads the embedding at 27 points laid out in the gripper's
+    steered_critic: bool = True  # ours: the critic also reads the embedding at 27 points laid out in the gripper's
     #                               frame (turned by the action's yaw) around the pixel: 9 across the fingers'
     #                               closing axis (+-4 cm) x 3 along the hand; paper: the pixel only
     steered_channels: int = 8  # ours: channels of the embedding's projection that the steered critic samples
