@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -52,7 +53,13 @@ def main(args: argparse.Namespace) -> int:
                          checkpoint_every_s=args.checkpoint_every, seed=args.seed, ray_address=args.ray_address,
                          max_minutes=args.max_minutes, heuristic_random_yaw=args.heuristic_random_yaw,
                          store_rejected=args.store_rejected)
-    trainer = Trainer(config, args.out, progress=not args.no_progress)
+    from picking.training import TrainingError
+
+    try:
+        trainer = Trainer(config, args.out, progress=not args.no_progress)
+    except TrainingError as exc:
+        print(f"picking-cli train: {exc}", file=sys.stderr)
+        return 2
     if trainer.env_steps:
         print(f"resuming {args.out} at env step {trainer.env_steps} ({trainer.updates} updates)")
     summary = trainer.train()

@@ -31,6 +31,26 @@ from picking.perception import object_pixels
 from picking.primitives import Action
 
 CHECKPOINT_FORMAT = "picking.training"
+LOCK_FILE = "train.lock"
+
+
+class TrainingError(ValueError):
+    """A run folder, checkpoint or replay memory that cannot be used; one line naming the file."""
+
+
+def _lock(out: Path):
+    """An exclusive lock on the run folder for this process's life (released when it exits), so a second
+    trainer at the same ``--out`` is refused instead of interleaving its files with the first's."""
+    import fcntl
+
+    handle = open(out / LOCK_FILE, "a+")
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise TrainingError(f"{out}: another picking-cli train is running in this run folder "
+                            f"(it holds {out / LOCK_FILE}); wait for it or choose another --out") from None
+    return handle
 
 
 @dataclasses.dataclass
@@ -166,7 +186,17 @@ class Trainer:
     def __init__(self, config: TrainConfig, out: Path, progress: bool = True):
         self.config = config
         self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
+        if self.out.exists() and not self.out.is_dir():
+            raise TrainingError(f"--out {self.out} is a file, not a run folder")
+        if config.steps < 1:
+            raise TrainingError(f"--steps must be >= 1, got {config.steps}")
+        if config.workers < 0:
+            raise TrainingError(f"--workers must be >= 0, got {config.workers}")
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            self._lock = _lock(self.out)
+        except OSError as exc:
+            raise TrainingError(f"--out {self.out}: cannot write there ({exc.strerror or exc})") from None
         self.progress = progress
         from picking.scenario import load_scenario
         from picking.validation import Validator
@@ -194,13 +224,26 @@ class Trainer:
         if not self.checkpoint_path.exists():
             atomic.write_text(self.out / "config.json", json.dumps(dataclasses.asdict(self.config), indent=2))
             return
-        data = torch.load(self.checkpoint_path, map_location="cpu", weights_only=True)
+        try:
+            data = torch.load(self.checkpoint_path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # empty, truncated or not a torch file: never unpickled
+            raise TrainingError(f"{self.checkpoint_path}: not a readable training checkpoint "
+                                f"({type(exc).__name__}); move it away to start afresh") from None
         if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{self.checkpoint_path}: not a picking training checkpoint")
-        if data["algo"] != self.config.algo:
-            raise ValueError(f"{self.checkpoint_path}: trained with --algo {data['algo']}, not {self.config.algo}")
-        self.learner.load_state_dict(data["learner"])
-        self.learner.load_replay(self.out / "replay.npz")
+            raise TrainingError(f"{self.checkpoint_path}: not a picking training checkpoint")
+        if data.get("algo") != self.config.algo:
+            raise TrainingError(f"{self.checkpoint_path}: trained with --algo {data.get('algo')}, not {self.config.algo}")
+        replay = self.out / "replay.npz"
+        if not replay.is_file():
+            raise TrainingError(f"{replay}: missing; {self.checkpoint_path} needs the replay memory it was saved with")
+        try:
+            self.learner.load_state_dict(data["learner"])
+            self.learner.load_replay(replay)
+        except (KeyError, RuntimeError, TypeError) as exc:
+            raise TrainingError(f"{self.checkpoint_path}: does not fit this learner ({type(exc).__name__}: "
+                                f"{str(exc)[:200]})") from None
+        except ValueError as exc:
+            raise TrainingError(" ".join(str(exc).split())[:400]) from None
         self.env_steps, self.updates = int(data["env_steps"]), int(data["updates"])
         self.episodes = list(data["episodes"])
         self.wall_s = float(data["wall_s"])
@@ -271,9 +314,12 @@ class Trainer:
                 n = 1 if not is_ray else cfg.steps_per_round
                 n = max(1, min(n, (cfg.steps - self.env_steps) // len(workers)))
                 last_round = time_up or self.env_steps + n * len(workers) >= cfg.steps
+                # A checkpoint comes after a round that ended every worker's episode, so a resumed run
+                # replays nothing: its memory and metrics equal an uninterrupted run's.
+                checkpoint_due = time.monotonic() - last_checkpoint > cfg.checkpoint_every_s
                 weights = self.learner.actor_weights() if is_ray and self.env_steps >= cfg.warmup_steps else None
                 # A run ends at an episode boundary, so stopping and resuming replays nothing differently.
-                pending = [call(w, "run", weights, n, self.env_steps, last_round) for w in workers]
+                pending = [call(w, "run", weights, n, self.env_steps, last_round or checkpoint_due) for w in workers]
                 losses: dict[str, float] = {}
                 if is_ray:  # the learner trains while the workers play
                     # Capped at one checkpoint interval: after --updates-per-step is raised on a resume, the
@@ -301,7 +347,7 @@ class Trainer:
                                     episodes=len(self.episodes), updates=self.updates)
                 if last_round:
                     break
-                if time.monotonic() - last_checkpoint > cfg.checkpoint_every_s:
+                if checkpoint_due:
                     self.checkpoint()
                     last_checkpoint = time.monotonic()
         finally:
@@ -309,7 +355,14 @@ class Trainer:
             if bar is not None:
                 bar.close()
         self.checkpoint()
+        self.release()
         return self.summary()
+
+    def release(self) -> None:
+        """Gives up the run folder's lock (at the end of :meth:`train`; a process's exit also does)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
     def record(self, tr: dict) -> None:
         """One env step's transition: into the replay memory unless validation rejected it (such an action

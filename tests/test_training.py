@@ -143,3 +143,52 @@ def test_update_cost_benchmark_runs():
                          capture_output=True, text=True, timeout=600, check=True).stdout
     result = json.loads(out)
     assert result["update_bf16_paper"]["min_ms"] > 0 and result["update_bf16_ours"]["min_ms"] > 0
+
+
+def test_second_trainer_at_the_same_out_is_refused(tmp_path):
+    from picking.training import TrainingError
+
+    first = Trainer(_config(2), tmp_path / "run", progress=False)
+    with pytest.raises(TrainingError, match="another picking-cli train is running"):
+        Trainer(_config(2), tmp_path / "run", progress=False)
+    first.release()
+    Trainer(_config(2), tmp_path / "run", progress=False).release()  # free again
+
+
+def test_bad_run_folders_and_checkpoints_are_one_line_errors(tmp_path):
+    from picking.training import TrainingError
+
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(TrainingError, match="is a file"):
+        Trainer(_config(2), tmp_path / "file", progress=False)
+    with pytest.raises(TrainingError, match="--steps"):
+        Trainer(_config(0), tmp_path / "zero", progress=False)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(b"")  # empty (a disk filled up)
+    with pytest.raises(TrainingError, match="checkpoint.pt: not a readable training checkpoint"):
+        Trainer(_config(2), run, progress=False)
+    trainer = Trainer(_config(2), tmp_path / "ok", progress=False)
+    trainer.train()
+    (tmp_path / "ok" / "replay.npz").write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(TrainingError, match="replay.npz"):
+        Trainer(_config(4), tmp_path / "ok", progress=False)
+    (tmp_path / "ok" / "replay.npz").unlink()
+    with pytest.raises(TrainingError, match="replay.npz: missing"):
+        Trainer(_config(4), tmp_path / "ok", progress=False)
+
+
+def test_periodic_checkpoints_fall_at_episode_ends(tmp_path, monkeypatch):
+    """A checkpoint inside an episode would make a resumed run replay that episode's first steps."""
+    config = _config(8)
+    config.checkpoint_every_s = 0.0  # due after every round
+    seen = []
+    original = Trainer.checkpoint
+
+    def checkpoint(self):
+        seen.append((self.env_steps, sum(e["actions"] for e in self.episodes)))
+        original(self)
+
+    monkeypatch.setattr(Trainer, "checkpoint", checkpoint)
+    Trainer(config, tmp_path / "run", progress=False).train()
+    assert len(seen) >= 2 and all(steps == played for steps, played in seen), seen

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -200,13 +201,13 @@ class ReplayMemory:
 
     # ----- persistence -----
     def save(self, path: str | os.PathLike) -> None:
-        """Writes ``path`` (npz, no pickle) atomically: ``path.tmp`` first, then ``os.replace``.
+        """Writes ``path`` (npz, no pickle) atomically: ``path.tmp<pid>`` first, then ``os.replace``.
 
         Slots are stored as they are (with the write pointer and the sampling RNG's state), so a memory
         loaded with the same capacity samples exactly as this one would.
         """
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
+        tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")  # unique per process: two writers never share it
         arrays = {name: getattr(self, name)[: self.size] for name in _ARRAYS}
         meta = {
             "format": FORMAT,
@@ -231,8 +232,9 @@ class ReplayMemory:
                 n = len(data["reward"])
                 arrays = {name: data[name] if name in data else np.full(n, _OPTIONAL[name])
                           for name in _ARRAYS}
-        except (OSError, ValueError, KeyError) as exc:
-            raise ValueError(f"{path} is not a hybrid SAC replay memory: {exc}") from exc
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:  # missing, truncated, not npz
+            raise ValueError(f"{path} is not a readable hybrid SAC replay memory ({type(exc).__name__}: "
+                             f"{' '.join(str(exc).split())[:200]})") from exc
         if meta.get("format") != FORMAT:
             raise ValueError(f"{path} is not a hybrid SAC replay memory (format {meta.get('format')!r})")
         saved_capacity = int(meta["capacity"])
