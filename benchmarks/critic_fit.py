@@ -13,7 +13,7 @@ Variants of the critic's action input (``--variants``, each a HybridSACConfig se
 * ``periodic``: ``action_encoding="periodic"``: (cos 2 yaw, sin 2 yaw, sin pitch cos yaw, sin pitch sin
   yaw, width), continuous across the wrap; concatenated.
 * ``product``: periodic and ``critic_fusion="product"``: the action's features multiply the pixel's.
-* ``ours``: product, and ``orientation_features``: the embedding also carries the height's local
+* ``ours``: product, and ``orientation_features`` (not steered): the embedding also carries the height's local
   orientation (structure tensor, doubled angle), the form the periodic yaw code has.
 * ``steered``: ours, and ``steered_critic``: the critic also reads the embedding at 27 points laid out
   in the gripper's frame (turned by the yaw) around the pixel, where the fingers land.
@@ -27,7 +27,7 @@ command: it trains nothing that is shipped. On the fixed dataset of ``picking-cl
 README reports):
 
     picking-cli collect --out runs/dataset --steps 4000 --workers 2
-    python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --updates 2000 --eval-every 250 --variants paper,periodic,ours
+    python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --updates 1500 --eval-every 250 --variants paper,product,ours,steered,steered_wide,rotated
 """
 
 from __future__ import annotations
@@ -54,15 +54,20 @@ from picking.policies.numerics import bf16_supported
 from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg, yaw_sweep
 
 VARIANTS = {
-    "paper": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False},
-    "periodic": {"action_encoding": "periodic", "critic_fusion": "concat", "orientation_features": False},
-    "product": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": False},
-    "ours": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True},
+    "paper": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False,
+              "steered_critic": False},
+    "periodic": {"action_encoding": "periodic", "critic_fusion": "concat", "orientation_features": False,
+                 "steered_critic": False},
+    "product": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": False,
+                "steered_critic": False},
+    "ours": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True,
+             "steered_critic": False},
     "steered": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True,
                 "steered_critic": True},
     "steered_wide": {"action_encoding": "periodic", "critic_fusion": "product", "orientation_features": True,
                      "steered_critic": True, "steered_channels": 16, "steered_reach": 4},
-    "rotated": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False},
+    "rotated": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False,
+                "steered_critic": False},
 }
 
 
