@@ -192,3 +192,15 @@ def test_periodic_checkpoints_fall_at_episode_ends(tmp_path, monkeypatch):
     monkeypatch.setattr(Trainer, "checkpoint", checkpoint)
     Trainer(config, tmp_path / "run", progress=False).train()
     assert len(seen) >= 2 and all(steps == played for steps, played in seen), seen
+
+
+def test_collect_writes_a_replay_of_feasible_transitions_with_episodes(tmp_path):
+    from picking.collect import CollectConfig, collect
+    from picking.policies.hybrid_sac.replay import ReplayMemory
+
+    summary = collect(CollectConfig(scene=SCENE, steps=3, workers=1, seed=2, random_yaw_share=1.0), tmp_path / "ds")
+    memory = ReplayMemory.load(tmp_path / "ds" / "replay.npz")
+    assert len(memory) == summary["stored"] == summary["steps"] - summary["rejected"]
+    assert (memory.episode[: len(memory)] >= 0).all()
+    assert json.loads((tmp_path / "ds" / "collect.json").read_text())["stored"] == len(memory)
+    assert not list((tmp_path / "ds").glob("part-*"))

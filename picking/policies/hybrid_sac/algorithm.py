@@ -33,7 +33,6 @@ import contextlib
 import copy
 import math
 import os
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
