@@ -8,7 +8,7 @@ meanwhile the learner runs ``updates_per_step`` updates per collected step. Ever
 * ``replay.npz``      the replay memory
 * ``checkpoint.pt``   networks, optimizers, alpha, RNG states, counters, worker episode seeds
 * ``policy.pt``       the current policy, in the shipped format
-* ``metrics.jsonl``   one line per round (appended) and ``metrics.rrd`` rerun scalars
+* ``metrics.jsonl``   one line per round (appended) and ``metrics.rrd``, its rerun scalars
 
 Running the same command again resumes from ``checkpoint.pt``; a SIGKILL loses at most the steps since it.
 """
@@ -265,6 +265,7 @@ class Trainer:
             "policy_grasp_window": list(self.policy_grasp_window), "worker_states": self.worker_states,
             "policy_rejected_window": list(self.policy_rejected_window), "rejected": self.rejected,
         }, self.checkpoint_path)
+        self.write_metrics_recording()
         self.learner.export_policy(self.out / "policy.pt", {
             "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
             "updates": self.updates, "wall_s": round(self.wall_s, 1)})
@@ -303,7 +304,6 @@ class Trainer:
 
             bar = tqdm(total=cfg.steps, initial=min(self.env_steps, cfg.steps), unit="step", dynamic_ncols=True)
         metrics_file = open(self.out / "metrics.jsonl", "a")
-        recording = self._rerun_recording()
         last_checkpoint = time.monotonic()
         t_start = time.monotonic() - self.wall_s
         try:
@@ -335,7 +335,7 @@ class Trainer:
                             losses = self._updates(self._updates_due(self.env_steps)) or losses
                     self.episodes.extend(result["episodes"])
                 self.wall_s = time.monotonic() - t_start
-                line = self._log(losses, metrics_file, recording)
+                line = self._log(losses, metrics_file)
                 if bar is not None:
                     bar.update(max(0, min(self.env_steps, cfg.steps) - bar.n))
                     own = line["policy_grasp_success_100"]
@@ -402,7 +402,7 @@ class Trainer:
                 out = m
         return out
 
-    def _log(self, losses: dict, metrics_file, recording) -> dict:
+    def _log(self, losses: dict, metrics_file) -> dict:
         recent = self.episodes[-20:]
         line = {
             "env_step": self.env_steps, "updates": self.updates, "episodes": len(self.episodes),
@@ -421,27 +421,37 @@ class Trainer:
         }
         metrics_file.write(json.dumps(line) + "\n")
         metrics_file.flush()
-        if recording is not None:
-            import rerun as rr
-
-            recording.set_time("env_step", sequence=self.env_steps)
-            for key in ("grasp_success_100", "clearance_20", "epsilon"):
-                recording.log(f"train/{key}", rr.Scalars(line[key]))
-            for key, value in losses.items():
-                if key.startswith(("critic_loss", "actor_loss")):
-                    recording.log(f"train/{key}", rr.Scalars(value))
         return line
 
-    def _rerun_recording(self):
+    def write_metrics_recording(self) -> None:
+        """``metrics.rrd``: the rerun scalars of every line of ``metrics.jsonl``, rebuilt at each checkpoint
+        and renamed into place, so a killed run leaves the last checkpoint's file, complete and verifiable
+        (a stream into the file would end mid-record)."""
         try:
             import rerun as rr
         except ImportError:
-            return None
+            return
+        path = self.out / "metrics.rrd"
+        tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
         rec = rr.RecordingStream("picking_train", recording_id=f"train-{self.out.name}")
-        # One file per (re)start, so a resumed run never overwrites the scalars of an earlier one.
-        k = len(list(self.out.glob("metrics*.rrd")))
-        rec.save(str(self.out / ("metrics.rrd" if k == 0 else f"metrics-{k}.rrd")))
-        return rec
+        rec.save(str(tmp))
+        lines = (self.out / "metrics.jsonl").read_text().splitlines() if (self.out / "metrics.jsonl").exists() else []
+        for text in lines:
+            line = json.loads(text)
+            rec.set_time("env_step", sequence=int(line["env_step"]))
+            for key, value in line.items():
+                if isinstance(value, (int, float)) and not isinstance(value, bool) and (
+                        key in ("grasp_success_100", "policy_grasp_success_100", "policy_rejected_100",
+                                "clearance_20", "epsilon") or key.startswith(("critic_loss", "actor_loss"))):
+                    rec.log(f"train/{key}", rr.Scalars(float(value)))
+        rec.flush(timeout_sec=30.0)
+        rec.disconnect()
+        for _ in range(100):  # the file sink finishes on its own thread
+            if tmp.exists():
+                break
+            time.sleep(0.05)
+        if tmp.exists():
+            os.replace(tmp, path)
 
     def summary(self) -> dict:
         done = self.episodes

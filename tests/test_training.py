@@ -52,6 +52,10 @@ def test_training_smoke_writes_checkpoint_and_policy(tmp_path, algo):
     assert "policy_grasp_success_100" in lines[-1]  # the learner's own grasps, apart from the heuristic's
     data = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)
     assert data["format"] == f"picking.{algo}"
+    from picking.recording import verify_recording
+
+    ok, message = verify_recording(run / "metrics.rrd")  # rebuilt at each checkpoint: a kill leaves a whole file
+    assert ok, message
 
 
 def test_resume_equals_uninterrupted(tmp_path):
