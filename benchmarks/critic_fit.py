@@ -109,33 +109,26 @@ def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, yaws: 
     scores, errors = [], []
     for start in range(0, len(idx), 32):
         chunk = idx[start:start + 32]
-        if rotated:
-            maps = torch.as_tensor(memory.heightmaps(chunk))
-            pixels = torch.as_tensor(memory.pixel[chunk])
-            scores += rotated_scores(fcn, maps, pixels, torch.as_tensor(memory.params[chunk, :3])).tolist()
-            for j, i in enumerate(chunk):
-                axis = axes.get(int(i))
-                if axis is None:
-                    continue
-                width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
-                sweep = torch.as_tensor(yaw_sweep(width, yaws), dtype=torch.float32)
-                q = rotated_scores(fcn, maps[j:j + 1].expand(len(yaws), -1, -1, -1).contiguous(),
-                                   pixels[j:j + 1].expand(len(yaws), -1), sweep)
-                errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
-            continue
-        else:
-            embedding = fcn.embed(torch.as_tensor(memory.heightmaps(chunk)).contiguous(memory_format=torch.channels_last))
-            pixels = torch.as_tensor(memory.pixel[chunk])
-            params = torch.as_tensor(memory.params[chunk, :3])
-            scores += fcn.query(embedding, pixels, params).float().tolist()
-            for j, i in enumerate(chunk):
-                axis = axes.get(int(i))
-                if axis is None:
-                    continue
-                width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
-                sweep = torch.as_tensor(yaw_sweep(width, yaws), dtype=torch.float32)
-                q = fcn.query(embedding[j:j + 1], pixels[j:j + 1].expand(len(yaws), -1)[None], sweep).float()
-                errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
+        maps = torch.as_tensor(memory.heightmaps(chunk))
+        pixels = torch.as_tensor(memory.pixel[chunk])
+        if rotated:  # the heightmap turned per grasp: one encoder pass per scored yaw
+            def critic(j: slice, where: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+                n = len(params)
+                return rotated_scores(fcn, maps[j].expand(n, -1, -1, -1).contiguous(), where.reshape(n, 2), params)
+        else:  # one encoder pass per state, the critic head per scored yaw
+            embedding = fcn.embed(maps.contiguous(memory_format=torch.channels_last))
+
+            def critic(j: slice, where: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+                return fcn.query(embedding[j], where.reshape(embedding[j].shape[0], -1, 2), params).float()
+        scores += critic(slice(None), pixels, torch.as_tensor(memory.params[chunk, :3])).tolist()
+        for j, i in enumerate(chunk):
+            axis = axes.get(int(i))
+            if axis is None:
+                continue
+            width = float(A.denormalize(Primitive.GRASP, memory.params[i, :3])[2])
+            sweep = torch.as_tensor(yaw_sweep(width, yaws), dtype=torch.float32)
+            q = critic(slice(j, j + 1), pixels[j:j + 1].expand(len(yaws), -1), sweep)
+            errors.append(float(yaw_error_deg(yaws[int(torch.argmax(q))], axis)))
     fcn.train()
     labels = memory.reward[idx] > 0.5
     errors = np.array(errors)

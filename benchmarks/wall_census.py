@@ -38,6 +38,8 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from cli.arguments import non_negative_int, positive_int  # noqa: E402  (after the repo is on the path)
+
 DEFAULT_CASES = ("cube_at_wall", "rod_at_wall", "can_at_wall", "cube_in_corner")
 SHIFT_AWAY = 0.03  # m the clearance from the nearest wall must grow for a shift to count as a success
 TOUCHING = 0.005  # m: a wall closer than this to the object's surface at the start is "its" wall
@@ -275,20 +277,6 @@ def markdown(result: dict) -> str:
             lines.append("| " + " | ".join([pname] + [str(e["part_hits"][h]) for h in PART_HITS]) + " |")
         lines.append("")
     return "\n".join(lines)
-
-
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
-    return value
 
 
 def main(argv: list[str] | None = None) -> int:

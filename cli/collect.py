@@ -5,29 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 
-
-def _share(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:  # also refuses NaN
-        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {text}")
-    return value
-
-
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
+from cli.arguments import positive_int, share
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="dataset folder (replay.npz, collect.json), e.g. runs/dataset")
     p.add_argument("--scene", default="train", help="scene file or name (default: train)")
-    p.add_argument("--steps", type=_positive, default=2000, help="env steps in all (default: 2000)")
-    p.add_argument("--workers", type=_positive, default=2, help="processes, one env each (default: 2)")
+    p.add_argument("--steps", type=positive_int, default=2000, help="env steps in all (default: 2000)")
+    p.add_argument("--workers", type=positive_int, default=2, help="processes, one env each (default: 2)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--noise", type=_share, default=0.3, help="heuristic exploration noise, 0-1 (default: 0.3)")
-    p.add_argument("--random-yaw-share", type=_share, default=0.5,
+    p.add_argument("--noise", type=share, default=0.3, help="heuristic exploration noise, 0-1 (default: 0.3)")
+    p.add_argument("--random-yaw-share", type=share, default=0.5,
                    help="share of grasps with a uniformly random yaw, 0-1 (default: 0.5)")
     p.add_argument("--json", action="store_true", help="print the JSON summary")
 

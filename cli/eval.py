@@ -11,24 +11,7 @@ import argparse
 import json
 import sys
 
-
-def non_negative_int(text: str) -> int:
-    """argparse type: an integer >= 0 (argparse names the option in its error)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    value = non_negative_int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+from cli.arguments import non_negative_int, positive_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from cli.eval import non_negative_int
+from cli.arguments import non_negative_int
 
 DEFAULT_RECORD_DIR = Path("runs/sessions")
 
