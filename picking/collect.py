@@ -20,7 +20,6 @@ import multiprocessing
 import time
 from pathlib import Path
 
-import numpy as np
 
 from picking import atomic
 
@@ -44,7 +43,7 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
     torch.set_num_threads(1)
     from picking.env import PickingEnv
     from picking.heuristic import HeuristicPolicy
-    from picking.perception import object_pixels
+    from picking.perception import bootstrap_masks
     from picking.policies.hybrid_sac.replay import ReplayMemory
 
     env = PickingEnv(config.scene, mode="train")
@@ -61,8 +60,7 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
             action = heuristic.act(obs)
             next_obs, reward, terminated, truncated, info = env.step(action)
             if info["feasible"]:
-                grown = object_pixels(next_obs.mask, config.object_margin_cells)
-                mask = np.zeros((2, *next_obs.mask.shape), bool) if grown is None else np.stack([grown, grown])
+                mask = bootstrap_masks(next_obs.mask, config.object_margin_cells)
                 memory.add(obs.heightmap, action.primitive, (action.row, action.col), action.params, reward,
                            next_obs.heightmap, terminated, step, next_masks=mask,
                            episode=worker * 1_000_000 + episodes, effective=info["effective"])

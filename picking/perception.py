@@ -123,6 +123,13 @@ def object_pixels(mask: np.ndarray | None, margin_cells: int = 1) -> np.ndarray 
     return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
 
 
+def bootstrap_masks(mask: np.ndarray, margin_cells: int = 1) -> np.ndarray:
+    """(2, H, W) bool, one per primitive: where a replay transition's bootstrap max over s' looks (the
+    grown object mask, as the decision ranks them first); all False when s' shows no object."""
+    grown = object_pixels(mask, margin_cells)
+    return np.zeros((2, *mask.shape), bool) if grown is None else np.stack([grown, grown])
+
+
 def make_observation(capture: dict, intrinsics: Intrinsics, X_W_bin: RigidTransform,
                      reference: np.ndarray | None) -> Observation:
     points, colors = depth_to_points(capture["depth"], capture["rgb"], intrinsics, capture["X_WC"])

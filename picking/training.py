@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from picking import atomic
-from picking.perception import object_pixels
+from picking.perception import bootstrap_masks
 from picking.primitives import Action
 
 CHECKPOINT_FORMAT = "picking.training"
@@ -162,13 +162,12 @@ class EnvWorker:
             else:
                 action = self.learner.act(self.obs, env_step + k, self.episode_step, explore=True)
             next_obs, reward, terminated, truncated, info = self.env.step(action)
-            grown = object_pixels(next_obs.mask, 1)  # the bootstrap max looks where the decision would
             transitions.append({
                 "heightmap": self.obs.heightmap, "primitive": int(action.primitive), "pixel": (action.row, action.col),
                 "params": np.asarray(action.params, np.float32), "reward": reward,
                 "next_heightmap": next_obs.heightmap, "done": bool(terminated), "step": self.episode_step,
                 "source": action.source, "feasible": info["feasible"], "effective": bool(info["effective"]),
-                "next_mask": np.zeros((2, *next_obs.mask.shape), bool) if grown is None else np.stack([grown, grown]),
+                "next_mask": bootstrap_masks(next_obs.mask),
                 "episode": self.worker_id * 1_000_000 + self.episode,
             })
             self.obs = next_obs
