@@ -15,8 +15,8 @@ the object's clearance from its nearest wall grows by at least 3 cm (true pose, 
 What the validator does not distinguish (so neither can the stage counts): its point model tests hand,
 fingers and camera together at the pre-pose and hand and camera together on the descent, and walls, floor
 and the heightmap (the objects) in one test; IK failures and joint limits are one reason (IK is solved
-within the limits); fingers are never tested on the descent, so fingers meeting a wall there show up only
-in execution. The check stops at its first failing stage, so the stage counts are first failures.
+within the limits); on the descent the fingers are tested against the walls only (they are meant to touch
+the objects, and the floor only stops the descent). The check stops at its first failing stage, so the stage counts are first failures.
 The part/obstacle counts re-run the point test per part and per obstacle on the pose where
 the check stopped, using the validator's point sets (its private ``_points_hit``), on both yaw branches.
 """
@@ -46,14 +46,14 @@ TOUCHING = 0.005  # m: a wall closer than this to the object's surface at the st
 
 # Stages of Validator.check in the order it runs them; a rejection is counted under the furthest stage
 # that either yaw branch reached (the other branch failed earlier).
-STAGES = ("pre-pose vs bin/objects", "descent: hand/camera vs bin/objects", "IK / joint limits (target)",
-          "path continuity", "robot vs cell (SceneGraph)")
+STAGES = ("pre-pose vs bin/objects", "descent: hand/camera vs bin/objects", "descent: fingers vs walls",
+          "IK / joint limits (target)", "path continuity", "robot vs cell (SceneGraph)")
 PART_HITS = tuple(f"{part} vs {what}" for what in ("wall/floor", "heightmap") for part in ("hand", "camera", "fingers"))
 VALIDATOR_NOTE = ("The validator distinguishes the stage only: pre-pose and descent collisions of its point model "
-                  "(hand, fingers and camera together at the pre-pose; hand and camera together on the descent; "
-                  "walls, floor and heightmap in one test), IK within the joint limits (one reason for "
-                  "unreachable and limits), path continuity, and arm-vs-cell collisions. Fingers are not tested on "
-                  "the descent. It stops at the first failing stage (pre-pose, descent, IK, continuity, cell), so the "
+                  "(hand, fingers and camera together at the pre-pose; hand and camera together on the descent, "
+                  "walls, floor and heightmap in one test; fingers against the walls on the descent), IK within the "
+                  "joint limits (one reason for unreachable and limits), path continuity, and arm-vs-cell "
+                  "collisions. It stops at the first failing stage (pre-pose, descent, IK, continuity, cell), so the "
                   "stage counts are first failures: a pose that hits a wall never reaches IK. The part/obstacle "
                   "columns are this benchmark's re-test of the point model.")
 
@@ -64,12 +64,14 @@ def stage_of(reason: str) -> int:
         return 0
     if reason.startswith("descent: hand or camera"):
         return 1
-    if "out of reach" in reason:
+    if reason.startswith("descent: a finger"):
         return 2
-    if "no continuous joint path" in reason:
+    if "out of reach" in reason:
         return 3
-    if "collide with the cell" in reason:
+    if "no continuous joint path" in reason:
         return 4
+    if "collide with the cell" in reason:
+        return 5
     raise ValueError(f"unknown validator reason {reason!r}")
 
 
@@ -123,9 +125,11 @@ class PartPoints:
             poses, parts = [plan.pre], self.parts(plan.width, fingers=True)
         else:
             body = v.gripper_points(plan.width, with_fingers=False)
+            fingers = v.gripper_points(plan.width, with_fingers=True)[len(body):]
             poses = [interpolate(plan.pre, plan.target, s) for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]]
-            poses = [X for X in poses if v._points_hit(_apply(X, body), heightmap).any()][:1]
-            parts = self.parts(plan.width, fingers=False)
+            poses = [X for X in poses if v._points_hit(_apply(X, body), heightmap).any()
+                     or v._points_hit(_apply(X, fingers), None, floor=False).any()][:1]
+            parts = self.parts(plan.width, fingers=True)
         found = set()
         for X in poses:
             for name, pts in parts.items():
@@ -212,7 +216,7 @@ def run_case(name: str, args, primitives) -> dict:
             stages[STAGES[max(idx)]] += 1
             found = set()
             for plan, k in zip((val.plan, _flip(val.plan)), idx):
-                if k <= 1:
+                if k <= 2:
                     found |= parts.hits(plan, k, heightmap)
             for h in found:
                 hits[h] += 1

@@ -69,6 +69,14 @@ ROLL_PITCH_INDEX = {Primitive.GRASP: (None, 0), Primitive.SHIFT: (0, 1)}
 GRASP_DEPTH = 0.02  # m, TCP (between the fingertips) goes this far below the local top surface
 SHIFT_DEPTH = 0.005  # m, a shift presses this far below the surface it lands on
 MIN_TCP_HEIGHT = 0.013  # m above the bin floor: the fingertips reach 1 cm below the TCP, so they clear it by 3 mm
+# The fingertips' outer corners in the TCP frame (Franka Hand fingers, models/panda/panda_hand.sdf): they reach
+# FINGERTIP_REACH beyond the TCP along the approach, +-FINGERTIP_HALF_THICKNESS along tool x, and
+# FINGERTIP_OUTER beyond half the opening along tool y. A tilted hand lowers one corner, so the TCP goes
+# higher to keep it FLOOR_CLEARANCE off the floor (ours: a fixed floor let tilted fingertips dig in).
+FINGERTIP_REACH = 0.010
+FINGERTIP_HALF_THICKNESS = 0.010
+FINGERTIP_OUTER = 0.020
+FLOOR_CLEARANCE = MIN_TCP_HEIGHT - FINGERTIP_REACH
 HEIGHT_WINDOW = 2  # cells; z is read as the max height within +-HEIGHT_WINDOW cells
 
 
@@ -132,6 +140,19 @@ def xy_to_pixel(x: float, y: float) -> tuple[int, int]:
         int(math.floor((x + BIN_INNER_SIZE[0] / 2) / RESOLUTION)),
         int(math.floor((y + BIN_INNER_SIZE[1] / 2) / RESOLUTION)),
     )
+
+
+def min_tcp_height(R: np.ndarray, width: np.ndarray | float) -> np.ndarray:
+    """Lowest TCP height (m above the floor) that keeps every fingertip corner FLOOR_CLEARANCE above it, for
+    gripper rotations ``R`` (..., 3, 3) and finger openings ``width`` (m); MIN_TCP_HEIGHT for an upright hand."""
+    R = np.asarray(R, dtype=np.float64)
+    half = np.asarray(width, dtype=np.float64) / 2 + FINGERTIP_OUTER
+    sx = np.array([1.0, 1.0, -1.0, -1.0]) * FINGERTIP_HALF_THICKNESS
+    sy = np.array([1.0, -1.0, 1.0, -1.0])
+    # z of each corner (sx, sy * half, FINGERTIP_REACH) after rotation: R[2, 0] x + R[2, 1] y + R[2, 2] z.
+    z = (R[..., 2, 0, None] * sx + R[..., 2, 1, None] * sy * np.asarray(half)[..., None]
+         + R[..., 2, 2, None] * FINGERTIP_REACH)
+    return np.maximum(FLOOR_CLEARANCE - z.min(-1), MIN_TCP_HEIGHT)
 
 
 def gripper_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:

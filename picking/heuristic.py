@@ -1,9 +1,16 @@
 """The scripted policies: the change-detection heuristic (paper, Exploration Heuristics) and uniform random.
 
 Heuristic: find objects as connected regions of the change-detection mask, pick a pixel inside one,
-close the fingers across the region's short axis, and search tilts for a pose that the batch
-feasibility check accepts. When no region has a feasible grasp, shift the region nearest a wall towards
-the bin centre. Used for exploration during training and as a reference in evaluation.
+close the fingers across the region's short axis (or its long axis, when that fits the hand), and search
+tilts for a pose that the batch feasibility check and then the exact check accept. When no region has a
+feasible grasp, search shifts (ours, after the paper's "feasible orientations for a given translation"):
+start pixels on the object, the hand's long side parallel to the walls it touches, tilted away from them,
+pushed away from them, until the exact check accepts one. Used for exploration during training and as a
+reference in evaluation.
+
+What the wall census (``benchmarks/wall_census.py``) showed and the search follows: next to a wall only
+poses with the hand's 20 cm housing parallel to the wall and tilted 20-40 degrees away from it pass
+validation; a straight push towards the bin centre from the object's far side is always rejected.
 """
 
 from __future__ import annotations
@@ -18,7 +25,21 @@ from picking.primitives import Action
 
 MIN_REGION_CELLS = 6
 PITCH_SEARCH_DEG = (0, 15, -15, 30, -30, 40, -40)
-MAX_EXACT_CHECKS = 6  # candidates per region given to the exact (IK + collision) check
+MAX_EXACT_CHECKS = 10  # grasp candidates per region given to the exact (IK + collision) check
+GRASP_PIXELS = 8  # start pixels per region the grasp search tries
+# Shift search (ours): tilts about the finger axis (pitch) in the order tried, both signs; rolls; turns of
+# the push away from the walls' normal; push lengths. A rolling rod moves about a third of the push.
+SHIFT_PITCH_DEG = (25, 30, 15, 0)
+SHIFT_ROLL_DEG = (0, 15, -15, 30, -30)  # rolling the housing's long axis lets it reach along a wall
+SHIFT_TURNS = (0.0, 0.35, -0.35)
+SHIFT_DISTANCES = (0.10, 0.06)
+MAX_SHIFT_EXACT_CHECKS = 40  # per region: shifts at walls pass the batch check far more often than the exact one
+# m between an object and a wall below which a shift pushes away from that wall: a rod along a wall is only
+# graspable ~10 cm from it (the fingers close across it, so the 20 cm housing points at the wall).
+WALL_NEAR = 0.10
+SAMPLED_CANDIDATES = 800  # uniformly sampled parameter sets per primitive when the searches find nothing
+SAMPLED_EXACT_CHECKS = 15
+CORNER = 0.01  # m: walls this much farther than the nearest one still count as near (a corner)
 
 
 def object_regions(mask: np.ndarray) -> list[np.ndarray]:
@@ -55,6 +76,7 @@ class HeuristicPolicy:
         self.noise = noise
         self.random_yaw_share = float(random_yaw_share)
         self._noise, self._stuck, self._last = noise, 0, None
+        self._shift_fallback: Action | None = None
 
     def reset(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
@@ -76,15 +98,25 @@ class HeuristicPolicy:
             if action is not None:
                 return action
         if grasp_only:
-            return self._grasp_region(regions[order[0]], obs.heightmap, require_feasible=False)
-        return self._shift_nearest_wall(regions, obs.heightmap)
+            return (self._sampled(Primitive.GRASP, regions, obs.heightmap)
+                    or self._grasp_region(regions[order[0]], obs.heightmap, require_feasible=False))
+        return self.propose_shift(obs, regions) or self._shift_fallback
+
+    def propose_shift(self, obs: Observation, regions: list[np.ndarray] | None = None) -> Action | None:
+        """The shift the heuristic makes when no grasp is feasible: the targeted search, then sampled
+        parameters; None when no shift passes the exact check."""
+        regions = object_regions(obs.mask) if regions is None else regions
+        if not regions:
+            return None
+        return (self._shift_nearest_wall(regions, obs.heightmap, obs.mask)
+                or self._sampled(Primitive.SHIFT, regions, obs.heightmap))
 
     def _random(self, primitive: Primitive) -> Action:
         rows, cols = A.HEIGHTMAP_SHAPE
         return Action(primitive, int(self.rng.integers(rows)), int(self.rng.integers(cols)),
                       self.rng.uniform(-1, 1, A.ACTION_DIMS[primitive]), source="heuristic")
 
-    def _pick_pixels(self, region: np.ndarray, k: int = 6) -> np.ndarray:
+    def _pick_pixels(self, region: np.ndarray, k: int = GRASP_PIXELS) -> np.ndarray:
         """Pixels deep inside the region (far from its border), a few of them."""
         r0, c0 = region.min(0)
         patch = np.zeros(tuple(region.max(0) - region.min(0) + 3), np.uint8)
@@ -97,64 +129,158 @@ class HeuristicPolicy:
 
     def _grasp_region(self, region: np.ndarray, heightmap: np.ndarray,
                       require_feasible: bool = True) -> Action | None:
-        angle, _, minor = principal_axis(region)
+        angle, major, minor = principal_axis(region)
         pixels = self._pick_pixels(region)
         # Fingers close along tool y, which is perpendicular to the yaw direction: yaw = long axis.
         yaw = angle + self.rng.normal(0, 0.3 * self._noise)
         if self.random_yaw_share and self.rng.uniform() < self.random_yaw_share:
             yaw = self.rng.uniform(-np.pi / 2, np.pi / 2)
-        width = float(np.clip(minor + 0.03, A.GRASP_PARAMETERS[2].low, A.GRASP_PARAMETERS[2].high))
+        low, high = A.GRASP_PARAMETERS[2].low, A.GRASP_PARAMETERS[2].high
+        # Across the short axis first; across the long one too when it fits (a cube at a wall can only be
+        # taken with the fingers closing along the wall, whichever axis the mask's noise calls the long one).
+        options = [(yaw, float(np.clip(minor + 0.03, low, high)))]
+        if major + 0.02 <= high:
+            options.append((yaw + np.pi / 2, float(np.clip(major + 0.03, low, high))))
         candidates, cand_pixels = [], []
         for pitch_deg in PITCH_SEARCH_DEG:
-            wrapped_yaw, _, pitch = A.wrap_yaw(yaw, 0.0, np.radians(pitch_deg))
-            params = A.normalize(Primitive.GRASP, [pitch, wrapped_yaw, width])
-            for p in pixels:
-                candidates.append(params)
-                cand_pixels.append(p)
+            for option_yaw, width in options:
+                wrapped_yaw, _, pitch = A.wrap_yaw(option_yaw, 0.0, np.radians(pitch_deg))
+                params = A.normalize(Primitive.GRASP, [pitch, wrapped_yaw, width])
+                for p in pixels:
+                    candidates.append(params)
+                    cand_pixels.append(p)
         candidates, cand_pixels = np.array(candidates), np.array(cand_pixels)
         return self._first_feasible(Primitive.GRASP, candidates, cand_pixels, heightmap, require_feasible)
 
     def _first_feasible(self, primitive: Primitive, candidates: np.ndarray, pixels: np.ndarray,
-                        heightmap: np.ndarray, require_feasible: bool) -> Action | None:
+                        heightmap: np.ndarray, require_feasible: bool,
+                        max_checks: int = MAX_EXACT_CHECKS) -> Action | None:
         """The first candidate that passes the batch check and then the exact check (arm included)."""
-        ok = self.validator.batch_feasible(primitive, candidates, heightmap, pixels)
-        for k in np.flatnonzero(ok)[:MAX_EXACT_CHECKS]:
+        ok = np.flatnonzero(self.validator.batch_feasible(primitive, candidates, heightmap, pixels))
+        if len(ok) > max_checks:
+            # Half the exact checks in the order given (the preferred candidates), half spread at random over
+            # the rest: neighbours in the order share a pose and mostly fail the same way.
+            head = max_checks // 2
+            ok = np.concatenate([ok[:head], self.rng.choice(ok[head:], max_checks - head, replace=False)])
+        for k in ok:
             action = Action(primitive, int(pixels[k][0]), int(pixels[k][1]), candidates[k], source="heuristic")
             if self.validator.check(action, heightmap).feasible:
                 return action
         if require_feasible:
             return None
-        k = int(np.flatnonzero(ok)[0]) if ok.any() else 0
+        k = int(ok[0]) if len(ok) else 0
         return Action(primitive, int(pixels[k][0]), int(pixels[k][1]), candidates[k], source="heuristic")
 
-    def _shift_nearest_wall(self, regions: list[np.ndarray], heightmap: np.ndarray) -> Action:
+    def _shift_nearest_wall(self, regions: list[np.ndarray], heightmap: np.ndarray,
+                            mask: np.ndarray) -> Action | None:
+        """A feasible shift of the region nearest a wall, away from the walls it is near; the regions are
+        tried nearest-wall first. None when no candidate is feasible; ``_shift_fallback`` then holds the
+        first unvalidated one (what the heuristic returns when nothing at all is feasible)."""
+        self._shift_fallback = None
+        for region in sorted(regions, key=lambda r: _wall_gaps(r).min()):
+            candidates, pixels = self._shift_candidates(region, mask)
+            action = self._first_feasible(Primitive.SHIFT, candidates, pixels, heightmap, require_feasible=True,
+                                          max_checks=MAX_SHIFT_EXACT_CHECKS)
+            if action is not None:
+                return action
+            if self._shift_fallback is None:
+                self._shift_fallback = Action(Primitive.SHIFT, int(pixels[0][0]), int(pixels[0][1]), candidates[0],
+                                              source="heuristic")
+        return None
+
+    def _sampled(self, primitive: Primitive, regions: list[np.ndarray], heightmap: np.ndarray) -> Action | None:
+        """Last resort before an infeasible action (ours): uniformly sampled parameters at object pixels,
+        as the wall census samples them, the first that passes both checks. Objects leaning on a wall or
+        on each other take poses that the targeted searches do not cover."""
+        pixels = np.vstack(regions)
+        picks = pixels[self.rng.integers(len(pixels), size=SAMPLED_CANDIDATES)]
+        params = self.rng.uniform(-1.0, 1.0, size=(SAMPLED_CANDIDATES, A.ACTION_DIMS[primitive]))
+        return self._first_feasible(primitive, params, picks, heightmap, require_feasible=True,
+                                    max_checks=SAMPLED_EXACT_CHECKS)
+
+    def _shift_candidates(self, region: np.ndarray, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Shift parameter sets (normalized) and start pixels for one region, in the order to try them.
+        ``occupied`` is the whole object mask (gap pixels must be free of every object)."""
         rows, cols = A.HEIGHTMAP_SHAPE
-        centre = np.array([(rows - 1) / 2, (cols - 1) / 2])
-
-        def wall_distance(region):
-            c = region.mean(0)
-            return min(c[0], rows - 1 - c[0], c[1], cols - 1 - c[1])
-
-        region = min(regions, key=wall_distance)
         c = region.mean(0)
-        # Push from the wall side of the object towards the centre, fingers on the object's top.
-        direction = float(np.arctan2(*(centre - c)[::-1]))  # angle of (d_row, d_col) = (d_x, d_y)
-        direction += self.rng.normal(0, 0.5 * self._noise)
-        distance = 0.06
-        # Press on the object's side away from the wall, so the hand stays clear of the wall.
-        away = (region - c) @ np.array([np.cos(direction), np.sin(direction)])
-        pixels = region[np.argsort(-away)[: max(3, len(region) // 4)]]
-        pixels = pixels[self.rng.choice(len(pixels), size=min(4, len(pixels)), replace=False)]
+        gaps = _wall_gaps(region)
+        # Inward normals (row, col) of the walls near the object: -x, +x, -y, +y walls.
+        normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+        near = (gaps < WALL_NEAR) & (gaps <= gaps.min() + CORNER)
+        if near.any():
+            away = normals[near].sum(0)
+            directions = [float(np.arctan2(away[1], away[0]))]
+            if near.sum() > 1:  # a corner: along each wall's normal too
+                directions += [float(np.arctan2(n[1], n[0])) for n in normals[near]]
+        centre = np.array([(rows - 1) / 2, (cols - 1) / 2])
+        to_centre = float(np.arctan2(*(centre - c)[::-1]))
+        if not near.any():  # nothing at a wall: towards the bin centre, as before
+            directions = [to_centre]
+        elif min(abs(A.wrap_angle(to_centre - d)) for d in directions) > 0.3:
+            directions.append(to_centre)  # near the end of a wall, diagonally out of the corner zone
+        jitter = self.rng.normal(0, 0.5 * self._noise)
         candidates, cand_pixels = [], []
-        for pitch_deg in (20, 30, 10, 0, -20, -30):
-            for turn in (0.0, 0.4, -0.4):
-                yaw, _, pitch = A.wrap_yaw(direction + turn, 0.0, np.radians(pitch_deg))
-                params = A.normalize(Primitive.SHIFT, [0.0, pitch, yaw, distance, A.wrap_angle(direction + turn)])
-                for p in pixels:
-                    candidates.append(params)
-                    cand_pixels.append(p)
-        candidates, cand_pixels = np.array(candidates), np.array(cand_pixels)
-        return self._first_feasible(Primitive.SHIFT, candidates, cand_pixels, heightmap, require_feasible=False)
+        for base in directions:
+            base += jitter
+            # Start pixels spread over the object, from its side away from the walls (where the hand fits)
+            # to its middle; one of each quantile of the projection on the push direction.
+            along = (region - c) @ np.array([np.cos(base), np.sin(base)])
+            order = np.argsort(-along)
+            starts = list(region[order[np.unique((np.array([0.1, 0.25, 0.4, 0.6]) * (len(order) - 1)).astype(int))]])
+            # Once there is a gap between the object and its wall wide enough for the fingers, start in the
+            # gap and push the object's side: a push moves it the whole distance, a drag on its top only
+            # part of it (a rod rolls under the hand).
+            starts = _gap_pixels(region, normals[near], occupied) + starts
+            for distance in SHIFT_DISTANCES:
+                for pitch_deg in SHIFT_PITCH_DEG:
+                    for sign in ((1, -1) if pitch_deg else (1,)):
+                        for roll_deg in SHIFT_ROLL_DEG:
+                            for turn in SHIFT_TURNS:
+                                direction = A.wrap_angle(base + turn)
+                                # yaw = push direction: the housing's long side faces the push (and runs
+                                # along the wall it is leaving).
+                                yaw, roll, pitch = A.wrap_yaw(direction, np.radians(roll_deg),
+                                                              sign * np.radians(pitch_deg))
+                                params = A.normalize(Primitive.SHIFT, [roll, pitch, yaw, distance, direction])
+                                for start in starts:
+                                    candidates.append(params)
+                                    cand_pixels.append(start)
+        return np.array(candidates), np.array(cand_pixels)
+
+
+GAP_MIN_WALL = 0.02  # m from the wall a gap start pixel keeps (the tilted fingertips need it)
+GAP_FROM_OBJECT = 3  # cells between a gap start pixel and any object (z is read over +-2 cells)
+
+
+def _gap_pixels(region: np.ndarray, inward: np.ndarray, occupied: np.ndarray, k: int = 2) -> list[np.ndarray]:
+    """Up to ``k`` start pixels per near wall between the region and that wall, clear of every object and
+    GAP_MIN_WALL from the wall; none where the gap is too narrow. ``inward`` holds the walls' inward normals."""
+    rows, cols = A.HEIGHTMAP_SHAPE
+    free = cv2.dilate(occupied.astype(np.uint8), np.ones((2 * GAP_FROM_OBJECT + 1,) * 2, np.uint8)) == 0
+    keep = int(np.ceil(GAP_MIN_WALL / A.RESOLUTION))
+    out = []
+    for n in inward:
+        step = -np.asarray(n, dtype=np.int64)  # towards the wall
+        found = []
+        for offset in range(GAP_FROM_OBJECT + 1, 12):
+            p = region + offset * step
+            p = p[(p[:, 0] >= keep) & (p[:, 0] < rows - keep) & (p[:, 1] >= keep) & (p[:, 1] < cols - keep)]
+            p = p[free[p[:, 0], p[:, 1]]] if len(p) else p
+            if len(p):
+                found = p
+                break
+        if len(found):
+            along = found @ np.array([-step[1], step[0]])  # position along the wall
+            order = np.argsort(along)
+            out += [found[order[i]] for i in np.unique(np.linspace(0.3, 0.7, k) * (len(order) - 1)).astype(int)]
+    return out
+
+
+def _wall_gaps(region: np.ndarray) -> np.ndarray:
+    """Distances (m) from a region's outermost pixels to the -x, +x, -y, +y walls."""
+    rows, cols = A.HEIGHTMAP_SHAPE
+    lo, hi = region.min(0), region.max(0)
+    return A.RESOLUTION * np.array([lo[0], rows - 1 - hi[0], lo[1], cols - 1 - hi[1]], dtype=np.float64)
 
 
 class RandomPolicy:

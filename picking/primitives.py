@@ -64,12 +64,13 @@ class Plan:
         return [self.pre, self.target, self.end, self.retreat]
 
 
-def target_height(heightmap: np.ndarray, row: int, col: int, depth: float) -> float:
-    """z of the TCP (above the table): the local top surface minus ``depth``, never into the floor."""
+def target_height(heightmap: np.ndarray, row: int, col: int, depth: float, floor: float = A.MIN_TCP_HEIGHT) -> float:
+    """z of the TCP (above the table): the local top surface minus ``depth``, never below ``floor`` (the
+    lowest height at which the fingertips clear the floor, :func:`picking.action_space.min_tcp_height`)."""
     r0, r1 = max(row - A.HEIGHT_WINDOW, 0), row + A.HEIGHT_WINDOW + 1
     c0, c1 = max(col - A.HEIGHT_WINDOW, 0), col + A.HEIGHT_WINDOW + 1
     top = float(heightmap[3, r0:r1, c0:c1].max())
-    return max(top - depth, A.MIN_TCP_HEIGHT)
+    return max(top - depth, floor)
 
 
 def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan:
@@ -79,14 +80,11 @@ def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan
     named = {p.name: float(v) for p, v in zip(A.PARAMETERS[prim], values)}
     x, y = A.pixel_to_xy(action.row, action.col)
     if prim == Primitive.GRASP:
-        roll, pitch, yaw = 0.0, named["pitch"], named["yaw"]
-        z = target_height(heightmap, action.row, action.col, A.GRASP_DEPTH)
-        width = named["width"]
+        roll, pitch, yaw, width, depth = 0.0, named["pitch"], named["yaw"], named["width"], A.GRASP_DEPTH
     else:
-        roll, pitch, yaw = named["roll"], named["pitch"], named["yaw"]
-        z = target_height(heightmap, action.row, action.col, A.SHIFT_DEPTH)
-        width = 0.0
+        roll, pitch, yaw, width, depth = named["roll"], named["pitch"], named["yaw"], 0.0, A.SHIFT_DEPTH
     R = RotationMatrix(A.gripper_rotation(roll, pitch, yaw))
+    z = target_height(heightmap, action.row, action.col, depth, float(A.min_tcp_height(R.matrix(), width)))
     p_target = X_W_bin @ np.array([x, y, 0.0])
     p_target[2] = z  # heights are above the table, which is world z = 0
     approach = R.matrix()[:, 2]  # tool z: the direction the hand moves in to reach the target

@@ -3,7 +3,8 @@
 Exact check (:meth:`Validator.check`), for the action about to run: IK of every waypoint within the joint
 limits (both yaw branches of the symmetric hand, since the wrist camera is not symmetric), then a
 SceneGraph collision query of arm links, hand, fingers and camera against bins and table, and a check of
-hand, fingers and camera against the heightmap (the objects, as the camera sees them) on the way down.
+hand and camera against the heightmap (the objects, as the camera sees them) and fingers against the
+walls on the way down.
 
 Batch check (:meth:`Validator.batch_feasible`), for masking a whole Q-map: points sampled on the real
 collision shapes of hand, fingers and camera, moved to every candidate pose at once in numpy, tested
@@ -140,14 +141,16 @@ class Validator:
             parts += [p + a * (width / 2) for p, a in zip(self._finger_points, self._finger_axes)]
         return np.vstack(parts)
 
-    def _points_hit(self, points_W: np.ndarray, heightmap: np.ndarray | None) -> np.ndarray:
-        """Per point: would it hit a wall, the floor, the table, or what the heightmap shows?
-        ``points_W`` is (..., 3) in world; returns (...) bool."""
+    def _points_hit(self, points_W: np.ndarray, heightmap: np.ndarray | None, floor: bool = True) -> np.ndarray:
+        """Per point: would it hit a wall, the floor (unless ``floor`` is False), the table, or what the
+        heightmap shows? ``points_W`` is (..., 3) in world; returns (...) bool."""
         p = points_W - self.X_W_bin.translation()
         hx, hy = A.BIN_INNER_SIZE[0] / 2 - WALL_MARGIN, A.BIN_INNER_SIZE[1] / 2 - WALL_MARGIN
         inside_xy = (np.abs(p[..., 0]) < hx) & (np.abs(p[..., 1]) < hy)
         below_rim = p[..., 2] < BIN_WALL_HEIGHT + WALL_MARGIN
-        hit = (~inside_xy & below_rim) | (points_W[..., 2] < 0.0)
+        hit = ~inside_xy & below_rim
+        if floor:
+            hit |= points_W[..., 2] < 0.0
         if heightmap is not None:
             i = np.floor((p[..., 0] + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION).astype(np.int64)
             j = np.floor((p[..., 1] + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION).astype(np.int64)
@@ -176,11 +179,11 @@ class Validator:
         x, y = A.pixel_to_xy(pixels[:, 0], pixels[:, 1])
         depth = A.GRASP_DEPTH if prim == Primitive.GRASP else A.SHIFT_DEPTH
         top = _window_max(heightmap[3], A.HEIGHT_WINDOW)[pixels[:, 0], pixels[:, 1]]
-        z = np.maximum(top - depth, A.MIN_TCP_HEIGHT)
+        widths = get("width") if prim == Primitive.GRASP else np.zeros(len(values))
+        z = np.maximum(top - depth, A.min_tcp_height(R, widths))
         p_target = np.stack([x, y, np.zeros_like(x)], 1) + self.X_W_bin.translation()
         p_target[:, 2] = z
         approach = R[:, :, 2]
-        widths = get("width") if prim == Primitive.GRASP else np.zeros(len(values))
         feasible = np.ones(len(pixels), bool)
         # Fingers depend on the width; group candidates by rounded width to share point sets.
         for w in np.unique(np.round(widths, 2)):
@@ -231,10 +234,16 @@ class Validator:
         body = self.gripper_points(p.width, with_fingers=False)
         if self._points_hit(_transform(p.pre, full), heightmap).any():
             return "pre-pose collides with the bin or the objects"
+        fingers = full[len(body):]
         for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]:
             X = interpolate(p.pre, p.target, s)
             if self._points_hit(_transform(X, body), heightmap).any():
                 return "descent: hand or camera would hit the bin or an object"
+            # The fingers are meant to reach around or press on the objects, and a fingertip meeting the floor
+            # only stops the descent early (contact), but a finger must never come down into a wall (ours:
+            # the check left the fingers out here, so such grasps failed only in execution).
+            if self._points_hit(_transform(X, fingers), None, floor=False).any():
+                return "descent: a finger would hit a wall"
         # The arm: IK for the target first (the hardest pose), then outwards from it along the path, each
         # seeded by its neighbour so the joint path is continuous for differential IK to follow.
         target = solve_arm_ik(self.control_plant, TCP_FRAME, p.target, self._q_seed, READY_Q, IK_LIMIT_MARGIN)
