@@ -218,6 +218,9 @@ class HeuristicPolicy:
             directions = [to_centre]
         elif min(abs(A.wrap_angle(to_centre - d)) for d in directions) > 0.3:
             directions.append(to_centre)  # near the end of a wall, diagonally out of the corner zone
+        # The housing's long side parallel to a near wall fits at any push direction (a push out of a wall's
+        # end zone runs along the housing); a yaw is the same for the housing's two ends.
+        wall_yaws = [float(np.arctan2(n[1], n[0])) for n in normals[near]]
         jitter = self.rng.normal(0, 0.5 * self._noise)
         candidates, cand_pixels = [], []
         for base in directions:
@@ -238,13 +241,16 @@ class HeuristicPolicy:
                             for turn in SHIFT_TURNS:
                                 direction = A.wrap_angle(base + turn)
                                 # yaw = push direction: the housing's long side faces the push (and runs
-                                # along the wall it is leaving).
-                                yaw, roll, pitch = A.wrap_yaw(direction, np.radians(roll_deg),
-                                                              sign * np.radians(pitch_deg))
-                                params = A.normalize(Primitive.SHIFT, [roll, pitch, yaw, distance, direction])
-                                for start in starts:
-                                    candidates.append(params)
-                                    cand_pixels.append(start)
+                                # along the wall it is leaving); or parallel to a near wall.
+                                yaws = [direction] + [w for w in wall_yaws
+                                                      if abs(np.sin(w - direction)) > 0.3 and turn == 0.0]
+                                for yaw_choice in yaws:
+                                    yaw, roll, pitch = A.wrap_yaw(yaw_choice, np.radians(roll_deg),
+                                                                  sign * np.radians(pitch_deg))
+                                    params = A.normalize(Primitive.SHIFT, [roll, pitch, yaw, distance, direction])
+                                    for start in starts:
+                                        candidates.append(params)
+                                        cand_pixels.append(start)
         return np.array(candidates), np.array(cand_pixels)
 
 
