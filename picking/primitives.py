@@ -1,7 +1,7 @@
 """Motion primitives (paper, Motion Primitives): from a pixel and parameters to the poses the TCP passes.
 
-* Grasp (x, y, pitch, yaw, width), roll 0, z from the heightmap: pre-pose 10 cm back along the approach
-  axis, descend to z (stopping early on contact), close, lift 20 cm.
+* Grasp (x, y, pitch, yaw, width), roll 0, z from the heightmap: pre-pose 10 cm above the target
+  (:data:`APPROACH`), descend to z (stopping early on contact), close, lift 20 cm.
 * Shift (x, y, roll, pitch, yaw, distance, direction), fingers closed: pre-pose, descend to z, push
   ``distance`` horizontally in ``direction``, lift.
 """
@@ -16,7 +16,13 @@ from pydrake.all import RigidTransform, RotationMatrix
 from picking import action_space as A
 from picking.action_space import Primitive
 
-APPROACH_DISTANCE = 0.10  # m, pre-pose offset back along the tool's approach (z) axis
+APPROACH_DISTANCE = 0.10  # m between the pre-pose and the target
+# How the hand reaches the target (paper: "moved to a point above the target position ... then lowered"):
+# "vertical" puts the pre-pose straight above the target, with the target's orientation, and descends
+# vertically; "tool_axis" (ours before) came in along the tilted tool axis, which at a wall pushed the object
+# into the wall before a shift could drag it off.
+APPROACHES = ("vertical", "tool_axis")
+APPROACH = "vertical"
 LIFT_HEIGHT = 0.20  # m (paper: lifted 20 cm)
 SHIFT_LIFT = 0.06  # m, retreat after a push
 DESCEND_SPEED = 0.40  # m/s, peak (minimum-jerk profiles)
@@ -73,7 +79,19 @@ def target_height(heightmap: np.ndarray, row: int, col: int, depth: float, floor
     return max(top - depth, floor)
 
 
-def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan:
+def approach_offsets(R: np.ndarray, approach: str | None = None) -> np.ndarray:
+    """Pre-pose minus target position (..., 3) for gripper rotations ``R`` (..., 3, 3); ``approach``
+    defaults to the module's :data:`APPROACH`, read at call time."""
+    approach = APPROACH if approach is None else approach
+    if approach not in APPROACHES:
+        raise ValueError(f"approach must be one of {APPROACHES}, got {approach!r}")
+    R = np.asarray(R, dtype=np.float64)
+    if approach == "vertical":
+        return np.broadcast_to(np.array([0.0, 0.0, APPROACH_DISTANCE]), R.shape[:-1]).copy()
+    return -APPROACH_DISTANCE * R[..., :, 2]  # back along tool z, the approach direction
+
+
+def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform, approach: str | None = None) -> Plan:
     """Turns an action into TCP poses in the world frame (z read from the heightmap)."""
     prim = Primitive(action.primitive)
     values = A.denormalize(prim, action.params)
@@ -87,9 +105,8 @@ def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan
     z = target_height(heightmap, action.row, action.col, depth, float(A.min_tcp_height(R.matrix(), width)))
     p_target = X_W_bin @ np.array([x, y, 0.0])
     p_target[2] = z  # heights are above the table, which is world z = 0
-    approach = R.matrix()[:, 2]  # tool z: the direction the hand moves in to reach the target
     target = RigidTransform(R, p_target)
-    pre = RigidTransform(R, p_target - APPROACH_DISTANCE * approach)
+    pre = RigidTransform(R, p_target + approach_offsets(R.matrix(), approach))
     if prim == Primitive.GRASP:
         end = RigidTransform(R, p_target + [0.0, 0.0, LIFT_HEIGHT])
         retreat = end

@@ -35,7 +35,7 @@ from pydrake.all import (
 from picking import action_space as A
 from picking.action_space import Primitive
 from picking.cell import FINGER_JOINTS, TCP_FRAME, add_cell
-from picking.primitives import APPROACH_DISTANCE, Action, Plan, interpolate, plan
+from picking.primitives import Action, Plan, approach_offsets, interpolate, plan
 from picking.scenario import Scenario
 from picking.station import BIN_WALL_HEIGHT, READY_Q, make_control_plant, solve_arm_ik
 
@@ -183,14 +183,13 @@ class Validator:
         z = np.maximum(top - depth, A.min_tcp_height(R, widths))
         p_target = np.stack([x, y, np.zeros_like(x)], 1) + self.X_W_bin.translation()
         p_target[:, 2] = z
-        approach = R[:, :, 2]
         feasible = np.ones(len(pixels), bool)
         # Fingers depend on the width; group candidates by rounded width to share point sets.
         for w in np.unique(np.round(widths, 2)):
             sel = np.nonzero(np.round(widths, 2) == w)[0]
             full = self.gripper_points(float(w), with_fingers=True)
             body = self.gripper_points(float(w), with_fingers=False)
-            pre = p_target[sel] - APPROACH_DISTANCE * approach[sel]
+            pre = p_target[sel] + approach_offsets(R[sel])
             R_sel = R[sel].astype(np.float32)
             pts_pre = np.matmul(R_sel, full.T.astype(np.float32)).transpose(0, 2, 1) + pre[:, None, :]
             pts_tgt = np.matmul(R_sel, body.T.astype(np.float32)).transpose(0, 2, 1) + p_target[sel][:, None, :]

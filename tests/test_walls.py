@@ -99,12 +99,16 @@ def test_a_rejected_action_moves_nothing(make_env):
 
 
 @pytest.mark.parametrize("primitive", [Primitive.GRASP, Primitive.SHIFT])
-def test_no_accepted_descent_puts_a_finger_into_the_bin(make_env, primitive):
+@pytest.mark.parametrize("approach", ["vertical", "tool_axis"])
+def test_no_accepted_descent_puts_a_finger_into_a_wall(make_env, monkeypatch, primitive, approach):
     """Sampled actions at a wall: whatever the exact check accepts keeps every finger point off the walls
-    on the whole descent (the fingers used to be left out there)."""
+    on the whole descent (the fingers used to be left out there). Along the tilted tool axis the fingers
+    come in sideways, and the finger test is what rejects some of those."""
+    from picking import primitives
     from picking.primitives import Action, interpolate
     from picking.validation import DESCENT_SAMPLES, _transform
 
+    monkeypatch.setattr(primitives, "APPROACH", approach)
     env = make_env("scenes/can_at_wall.yaml")
     obs, _ = env.reset(0)
     v = env.validator
@@ -123,7 +127,9 @@ def test_no_accepted_descent_puts_a_finger_into_the_bin(make_env, primitive):
         for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]:
             X = interpolate(result.plan.pre, result.plan.target, s)
             assert not v._points_hit(_transform(X, fingers), None, floor=False).any()
-    assert accepted > 0 and finger_rejections > 0, (accepted, finger_rejections)
+    assert accepted > 0
+    if approach == "tool_axis" and primitive == Primitive.GRASP:
+        assert finger_rejections > 0
 
 
 def test_min_tcp_height_matches_the_finger_model(make_env):
