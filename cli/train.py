@@ -32,6 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--store-rejected", action="store_true",
                    help="store actions that validation rejected as r = 0, s' = s transitions (the code before; "
                         "default: they are not stored)")
+    p.add_argument("--no-heuristic-fallback", action="store_true",
+                   help="step a learner action that validation rejects (the code before; default: the heuristic's "
+                        "action runs instead, and the rejection still counts in policy_rejected_100)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
 
@@ -52,7 +55,7 @@ def main(args: argparse.Namespace) -> int:
                          updates_per_step=args.updates_per_step, warmup_steps=args.warmup,
                          checkpoint_every_s=args.checkpoint_every, seed=args.seed, ray_address=args.ray_address,
                          max_minutes=args.max_minutes, heuristic_random_yaw=args.heuristic_random_yaw,
-                         store_rejected=args.store_rejected)
+                         store_rejected=args.store_rejected, heuristic_fallback=not args.no_heuristic_fallback)
     from picking.training import TrainingError
 
     try:

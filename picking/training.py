@@ -68,6 +68,9 @@ class TrainConfig:
     #                                    contrast in the data; 0: the heuristic's principal-axis yaw always)
     store_rejected: bool = False  # True: actions validation rejected are stored as r = 0, s' = s (the code before
     #                               this option); False: they never reach a replay memory (paper: discarded)
+    heuristic_fallback: bool = True  # ours: a learner action that validation rejects is replaced by the heuristic's
+    #                                  (it still counts in policy_rejected_100); False: the rejected action is
+    #                                  stepped and the step is lost (the code before this option)
     seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
     ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
     batch_size: int | None = None  # learner mini-batch; None keeps the algorithm's default (16, paper)
@@ -110,8 +113,10 @@ class EnvWorker:
     """Plays episodes in its own environment; run as a Ray actor (or in-process for tests)."""
 
     def __init__(self, scene: str, algo: str, worker_id: int, seed: int, heuristic_noise: float,
-                 learner: Learner | None = None, heuristic_random_yaw: float = 0.0):
-        """``learner``: act with this learner itself (in-process training) instead of a copy."""
+                 learner: Learner | None = None, heuristic_random_yaw: float = 0.0,
+                 heuristic_fallback: bool = False):
+        """``learner``: act with this learner itself (in-process training) instead of a copy.
+        ``heuristic_fallback``: see :class:`TrainConfig`."""
         torch.set_num_threads(1)
         try:  # Ray starts its workers niced; the simulation is this run's main work, so undo that
             os.setpriority(os.PRIO_PROCESS, 0, 0)
@@ -126,6 +131,7 @@ class EnvWorker:
                                          random_yaw_share=heuristic_random_yaw)
         self.worker_id = worker_id
         self.seed = seed
+        self.heuristic_fallback = heuristic_fallback
         self.rng = np.random.default_rng(seed + 104729 * (worker_id + 1))
         self.episode = 0
         self.obs = None
@@ -157,10 +163,15 @@ class EnvWorker:
                     self.learner.reset_episode(self._episode_seed())
                 self.episode_step = 0
             use_heuristic = self.rng.uniform() < self.learner.config.epsilon(env_step + k)
+            learner_rejected = False
             if use_heuristic:
                 action = self.heuristic.act(self.obs)
             else:
                 action = self.learner.act(self.obs, env_step + k, self.episode_step, explore=True)
+                # The exact check is cached, so the env's own check of the same action costs nothing.
+                if self.heuristic_fallback and not self.env.validator.check(action, self.obs.heightmap).feasible:
+                    learner_rejected = True
+                    action = self.heuristic.act(self.obs)
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             transitions.append({
                 "heightmap": self.obs.heightmap, "primitive": int(action.primitive), "pixel": (action.row, action.col),
@@ -168,7 +179,7 @@ class EnvWorker:
                 "next_heightmap": next_obs.heightmap, "done": bool(terminated), "step": self.episode_step,
                 "source": action.source, "feasible": info["feasible"], "effective": bool(info["effective"]),
                 "next_mask": bootstrap_masks(next_obs.mask),
-                "episode": self.worker_id * 1_000_000 + self.episode,
+                "episode": self.worker_id * 1_000_000 + self.episode, "learner_rejected": learner_rejected,
             })
             self.obs = next_obs
             self.episode_step += 1
@@ -274,7 +285,7 @@ class Trainer:
         cfg = self.config
         if cfg.workers == 0:  # in-process and deterministic: the worker acts with the learner itself
             return [EnvWorker(cfg.scene, cfg.algo, 0, cfg.seed, cfg.heuristic_noise, self.learner,
-                          cfg.heuristic_random_yaw)], False
+                          cfg.heuristic_random_yaw, cfg.heuristic_fallback)], False
         import ray
 
         if not ray.is_initialized():
@@ -286,7 +297,8 @@ class Trainer:
                 ray.init(num_cpus=max(cfg.workers, 1) + 1, include_dashboard=False, log_to_driver=False,
                          _node_ip_address="127.0.0.1", dashboard_host="127.0.0.1")
         remote = ray.remote(num_cpus=1)(EnvWorker)
-        return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw)
+        return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw,
+                              cfg.heuristic_fallback)
                 for w in range(cfg.workers)], True
 
     def train(self) -> dict:
@@ -370,7 +382,9 @@ class Trainer:
         if tr["feasible"] or self.config.store_rejected:
             self.learner.add_transition(tr)
         self.rejected += not tr["feasible"]
-        if tr["source"] != "heuristic":
+        if tr.get("learner_rejected"):  # the learner's choice was rejected and the heuristic's ran instead
+            self.policy_rejected_window.append(1.0)
+        elif tr["source"] != "heuristic":
             self.policy_rejected_window.append(float(not tr["feasible"]))
         self.env_steps += 1
         if tr["primitive"] == 0 and tr["feasible"]:

@@ -208,3 +208,28 @@ def test_collect_writes_a_replay_of_feasible_transitions_with_episodes(tmp_path)
     assert (memory.episode[: len(memory)] >= 0).all()
     assert json.loads((tmp_path / "ds" / "collect.json").read_text())["stored"] == len(memory)
     assert not list((tmp_path / "ds").glob("part-*"))
+
+
+def test_a_rejected_learner_action_is_replaced_by_the_heuristic(tmp_path):
+    """With the heuristic fallback, a learner action that validation rejects never runs: the heuristic's runs in
+    its place, and the learner's rejection still counts."""
+    from picking.action_space import Primitive
+    from picking.primitives import Action
+    from picking.training import EnvWorker
+
+    trainer = Trainer(_config(4), tmp_path / "run", progress=False)
+    worker = EnvWorker(SCENE, "hybrid_sac", 0, 3, 0.0, trainer.learner, heuristic_fallback=True)
+    import numpy as np
+
+    into_the_wall = Action(Primitive.GRASP, 30, 79, np.zeros(3), source="policy")  # the hand across the +y wall
+    trainer.learner.act = lambda *args, **kwargs: into_the_wall
+    trainer.learner.config.epsilon = lambda step: 0.0  # always the learner
+    out = worker.run(None, 1, 0)
+    (tr,) = out["transitions"]
+    assert tr["learner_rejected"] and tr["source"] == "heuristic" and tr["feasible"]
+    trainer.record(tr)
+    assert list(trainer.policy_rejected_window) == [1.0] and trainer.rejected == 0
+    worker.heuristic_fallback = False  # the code before: the rejected action is stepped
+    worker.obs = None
+    (tr,) = worker.run(None, 1, 1)["transitions"]
+    assert not tr["learner_rejected"] and tr["source"] == "policy" and not tr["feasible"]
