@@ -100,7 +100,9 @@ class HeuristicPolicy:
         if grasp_only:
             return (self._sampled(Primitive.GRASP, regions, obs.heightmap)
                     or self._grasp_region(regions[order[0]], obs.heightmap, require_feasible=False))
-        return self.propose_shift(obs, regions) or self._shift_fallback
+        # A sampled grasp rarely holds, but it beats an action that validation rejects (nothing moves then).
+        return (self.propose_shift(obs, regions) or self._sampled(Primitive.GRASP, regions, obs.heightmap)
+                or self._shift_fallback)
 
     def propose_shift(self, obs: Observation, regions: list[np.ndarray] | None = None) -> Action | None:
         """The shift the heuristic makes when no grasp is feasible: the targeted search, then sampled
