@@ -10,7 +10,7 @@ from the same reset: a grasp succeeds when it holds the object (``info["success"
 the object's clearance from its nearest wall grows by at least 3 cm (true pose, simulation only).
 
     python benchmarks/wall_census.py --cases cube_at_wall,rod_at_wall,can_at_wall,cube_in_corner \\
-        --samples 2000 --execute 30 --seed 0 --out out/wall_census.json
+        --samples 2000 --execute 30 --heuristic 10 --seed 0 --out out/wall_census.json
 
 What the validator does not distinguish (so neither can the stage counts): its point model tests hand,
 fingers and camera together at the pre-pose and hand and camera together on the descent, and walls, floor
@@ -253,8 +253,44 @@ def run_case(name: str, args, primitives) -> dict:
         if prim == A.Primitive.SHIFT:
             entry["away_from_one_wall"] = sum(r["away_from_one_wall"] for r in runs)
         case["primitives"][pname] = entry
+    if args.heuristic:
+        case["heuristic"] = heuristic_arm(env, obj, args)
     case["wall_s"] = round(time.perf_counter() - t0, 1)
     return case
+
+
+def heuristic_arm(env, obj, args) -> dict:
+    """What the heuristic's own searches propose from the same reset, ``args.heuristic`` times (exploration
+    noise 0.3, a seed each): its first action (a grasp when one is feasible) and its shift search alone
+    (``HeuristicPolicy.propose_shift``), each executed and judged as above."""
+    from picking import action_space as A
+    from picking.heuristic import HeuristicPolicy
+
+    out = {}
+    for kind in ("first action", "shift search"):
+        runs = []
+        for k in range(args.heuristic):
+            obs, _ = env.reset(args.seed)
+            policy = HeuristicPolicy(env.validator, seed=k, noise=0.3 if k else 0.0)
+            start = wall_clearances(env.station, obj)
+            action = policy.act(obs) if kind == "first action" else policy.propose_shift(obs)
+            if action is None:
+                runs.append({"proposed": False})
+                continue
+            _, reward, _, _, info = env.step(action)
+            after = wall_clearances(env.station, obj) if obj in env.station.active_objects() else None
+            record = {"proposed": True, "primitive": action.primitive.name.lower(), "feasible": bool(info["feasible"]),
+                      "physical": {n: round(v, 4) for n, v in action.physical().items()}}
+            if action.primitive == A.Primitive.GRASP:
+                record["success"] = bool(info["success"])
+            else:
+                gain = min(after.values()) - min(start.values())
+                record.update(success=bool(gain >= SHIFT_AWAY), clearance_gain_mm=round(1e3 * gain, 1))
+            runs.append(record)
+        done = [r for r in runs if r["proposed"]]
+        out[kind] = {"tries": len(runs), "proposed": len(done), "feasible": sum(r["feasible"] for r in done),
+                     "succeeded": sum(r["success"] for r in done), "runs": runs}
+    return out
 
 
 # ----------------------------------------------------------------------------- output
@@ -280,6 +316,15 @@ def markdown(result: dict) -> str:
         for pname, e in case["primitives"].items():
             lines.append("| " + " | ".join([pname] + [str(e["part_hits"][h]) for h in PART_HITS]) + " |")
         lines.append("")
+        if "heuristic" in case:
+            lines += ["The heuristic's searches from the same reset:", "",
+                      "| proposal | tries | proposed | feasible | succeeded | shift gains, mm |", "|---|---|---|---|---|---|"]
+            for kind, h in case["heuristic"].items():
+                gains = [r["clearance_gain_mm"] for r in h["runs"] if "clearance_gain_mm" in r]
+                kinds = sorted({r["primitive"] for r in h["runs"] if r["proposed"]})
+                lines.append(f"| {kind} ({', '.join(kinds) or '-'}) | {h['tries']} | {h['proposed']} | {h['feasible']} "
+                             f"| {h['succeeded']} | {', '.join(f'{g:.0f}' for g in gains) or '-'} |")
+            lines.append("")
     return "\n".join(lines)
 
 
@@ -290,6 +335,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=positive_int, default=2000, help="parameter sets per primitive and case")
     p.add_argument("--execute", type=non_negative_int, default=30, help="feasible ones run per primitive and case")
     p.add_argument("--primitives", default="grasp,shift")
+    p.add_argument("--heuristic", type=non_negative_int, default=0,
+                   help="also execute this many of the heuristic's own proposals per case (first action, shift search)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="env reset seed and sampling seed")
     p.add_argument("--json", action="store_true", help="print the JSON result instead of the tables")
     p.add_argument("--out", help="also write the JSON result to this file (atomically)")
@@ -308,7 +355,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.out and not Path(args.out).parent.is_dir():
         p.error(f"--out: folder {Path(args.out).parent} does not exist")
     primitives = [Primitive[s.upper()] for s in names]
-    result = {"seed": args.seed, "samples": args.samples, "execute": args.execute, "shift_away_m": SHIFT_AWAY,
+    result = {"seed": args.seed, "samples": args.samples, "execute": args.execute, "heuristic": args.heuristic,
+              "shift_away_m": SHIFT_AWAY,
               "validator_note": VALIDATOR_NOTE, "cases": {}}
     for c in cases:
         result["cases"][c] = run_case(c, args, primitives)

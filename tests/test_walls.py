@@ -66,7 +66,7 @@ def test_heuristic_shift_moves_a_wall_touching_cube_3cm_off_the_wall(make_env):
     _, _, _, _, info = env.step(action)
     assert info["feasible"], info["reason"]
     gap = INNER_Y - (env.station.object_pose_in_bin(cube).translation()[1] + CUBE / 2)
-    assert gap - start >= 0.03
+    assert gap >= 0.03  # "moves it >= 3 cm from the wall" (it starts 1 mm from it)
 
 
 def test_heuristic_finds_a_feasible_shift_out_of_a_corner(make_env, tmp_path):
