@@ -77,6 +77,24 @@ class TrainConfig:
     max_minutes: float | None = None  # wall-time budget of the whole run (resumes count): stop at an episode end past it
 
 
+LOCAL_RAY_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # "0": Ray's node address is the loopback one
+
+
+def init_local_ray(num_cpus: int) -> None:
+    """Starts a local Ray whose servers listen on 127.0.0.1 only. Ray turns a node address of 127.0.0.1
+    passed to ray.init into the machine's reachable address, and then its gRPC servers and agents listen on
+    all interfaces; with LOCAL_RAY_ENV=0, read when ray is first imported and inherited by its processes, the
+    node's address is the loopback one and every server binds there. Raises when ray was imported earlier
+    without it (the servers would listen on all interfaces)."""
+    os.environ.setdefault(LOCAL_RAY_ENV, "0")
+    import ray
+
+    if ray.util.get_node_ip_address() not in ("127.0.0.1", "::1"):
+        raise TrainingError(f"a local Ray would listen on all interfaces: ray was imported before {LOCAL_RAY_ENV}=0 "
+                            "was set; set it in the environment, or join a cluster with --ray-address")
+    ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, dashboard_host="127.0.0.1")
+
+
 class Learner(Protocol):
     algo: str
 
@@ -292,10 +310,7 @@ class Trainer:
             if cfg.ray_address:
                 ray.init(address=cfg.ray_address, log_to_driver=False)
             else:
-                # A local Ray on the loopback interface only: with the node address 127.0.0.1 its servers and
-                # agents bind there instead of all interfaces (Ray >= 2.49).
-                ray.init(num_cpus=max(cfg.workers, 1) + 1, include_dashboard=False, log_to_driver=False,
-                         _node_ip_address="127.0.0.1", dashboard_host="127.0.0.1")
+                init_local_ray(max(cfg.workers, 1) + 1)
         remote = ray.remote(num_cpus=1)(EnvWorker)
         return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw,
                               cfg.heuristic_fallback)

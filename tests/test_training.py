@@ -233,3 +233,31 @@ def test_a_rejected_learner_action_is_replaced_by_the_heuristic(tmp_path):
     worker.obs = None
     (tr,) = worker.run(None, 1, 1)["transitions"]
     assert not tr["learner_rejected"] and tr["source"] == "policy" and not tr["feasible"]
+
+
+LISTENERS = r"""
+import json, psutil
+from picking.training import init_local_ray
+init_local_ray(1)  # imports ray, as the CLI does
+import ray
+ray.get(ray.remote(lambda: 1).remote())  # a worker process up as well
+me = psutil.Process()
+pids = {me.pid} | {c.pid for c in me.children(recursive=True)}
+found = [(c.laddr.ip, c.pid) for c in psutil.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN and c.pid in pids]
+print(json.dumps(found))
+ray.shutdown()
+"""
+
+
+def test_local_ray_listens_on_loopback_only():
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}  # as a user runs it
+    out = subprocess.run([sys.executable, "-c", LISTENERS], capture_output=True, text=True, timeout=120, env=env,
+                         check=True).stdout
+    found = json.loads(out.strip().splitlines()[-1])
+    assert found, "no Ray server found listening"
+    assert all(ip in ("127.0.0.1", "::1", "::ffff:127.0.0.1") for ip, _ in found), found
