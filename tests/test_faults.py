@@ -394,3 +394,20 @@ def test_scene_out_into_an_unwritable_place(tmp_path, capsys):
     assert main(["scene", "--scene", CUBE, "--out", str(out)]) == 2
     line = _one_line(capsys.readouterr().err)
     assert str(out) in line and "cannot write" in line
+
+
+def test_soak_benchmark_reports_memory_growth(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "soak.json"
+    proc = subprocess.run([sys.executable, "benchmarks/soak.py", "--scene", "cube_center", "--episodes", "2",
+                           "--every", "1", "--out", str(out)], cwd=Path(__file__).resolve().parent.parent,
+                          capture_output=True, text=True, timeout=180)
+    result = json.loads(out.read_text())
+    assert proc.returncode == (0 if result["passed"] else 1)
+    assert result["episodes"] == 2 and [s["episode"] for s in result["samples"]] == [1, 2]
+    assert result["rss_start_mib"] > 100 and result["rss_end_mib"] > 100  # a real simulator in this process
+    assert result["growth_percent"] == round(100 * (result["rss_end_mib"] - result["rss_start_mib"])
+                                             / result["rss_start_mib"], 2)
