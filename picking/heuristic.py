@@ -129,8 +129,31 @@ class HeuristicPolicy:
         picks = self.rng.choice(len(region), size=min(k, len(region)), replace=False, p=weights)
         return region[picks]
 
+    def candidates(self, obs: Observation, grasp_only: bool = False,
+                   max_shifts: int = 400) -> list[tuple[Primitive, np.ndarray, np.ndarray]]:
+        """What the searches would consider, unchecked: per object region its grasp candidates and (unless
+        ``grasp_only``) up to ``max_shifts`` of its shift candidates, as (primitive, normalized parameters
+        (N, dims), pixels (N, 2)). For a learned critic to rank (``HybridSACConfig.heuristic_candidates``)."""
+        out = []
+        for region in object_regions(obs.mask):
+            out.append((Primitive.GRASP, *self._grasp_candidates(region)))
+            if not grasp_only:
+                params, pixels = self._shift_candidates(region, obs.mask)
+                if len(params) > max_shifts:  # the preferred ones first, then a spread of the rest
+                    head = max_shifts // 2
+                    keep = np.concatenate([np.arange(head), self.rng.choice(np.arange(head, len(params)),
+                                                                            max_shifts - head, replace=False)])
+                    params, pixels = params[keep], pixels[keep]
+                out.append((Primitive.SHIFT, params, pixels))
+        return out
+
     def _grasp_region(self, region: np.ndarray, heightmap: np.ndarray,
                       require_feasible: bool = True) -> Action | None:
+        candidates, cand_pixels = self._grasp_candidates(region)
+        return self._first_feasible(Primitive.GRASP, candidates, cand_pixels, heightmap, require_feasible)
+
+    def _grasp_candidates(self, region: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grasp parameter sets (normalized) and pixels for one region, in the order to try them."""
         angle, major, minor = principal_axis(region)
         pixels = self._pick_pixels(region)
         # Fingers close along tool y, which is perpendicular to the yaw direction: yaw = long axis.
@@ -151,8 +174,7 @@ class HeuristicPolicy:
                 for p in pixels:
                     candidates.append(params)
                     cand_pixels.append(p)
-        candidates, cand_pixels = np.array(candidates), np.array(cand_pixels)
-        return self._first_feasible(Primitive.GRASP, candidates, cand_pixels, heightmap, require_feasible)
+        return np.array(candidates), np.array(cand_pixels)
 
     def _first_feasible(self, primitive: Primitive, candidates: np.ndarray, pixels: np.ndarray,
                         heightmap: np.ndarray, require_feasible: bool,

@@ -682,3 +682,52 @@ def test_steered_critic_matches_its_map_turns_with_yaw_and_is_continuous_at_the_
     yaw = torch.tensor([[0.3, 0.1, 0.0]], requires_grad=True)
     fcn.query(out["embedding"], torch.tensor([[9, 12]]), yaw, detach_params=True, detach_embedding=True).sum().backward()
     assert float(yaw.grad[0, 1].abs()) > 0
+
+
+def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
+    """With heuristic_candidates (ours), poses the heuristic proposes reach the critic: here the only feasible
+    candidate is the heuristic's, and it is what the policy chooses."""
+    agent = HybridSAC(small_config(use_bf16=False))
+    hm = random_heightmap(np.random.default_rng(6), SMALL)
+    mask = np.zeros(SMALL, bool)
+    mask[4:8, 10:14] = True
+    obs = types.SimpleNamespace(heightmap=hm, mask=mask)
+    proposal = normalize(Primitive.GRASP, [0.3, 1.0, 0.05])
+
+    class OnlyTheProposal(RejectRows):
+        def batch_feasible(self, primitive, params, heightmap, pixels):
+            if primitive != Primitive.GRASP:
+                return np.zeros(len(params), bool)
+            return np.all(np.isclose(np.asarray(params), proposal), axis=1) & (np.asarray(pixels)[:, 0] == 5)
+
+        def check(self, action, heightmap):
+            return types.SimpleNamespace(feasible=bool(np.allclose(action.params, proposal)), reason="")
+
+    policy = HybridSACPolicy(agent, OnlyTheProposal(0))
+    assert policy.heuristic is not None
+    monkeypatch.setattr(policy.heuristic, "candidates", lambda o, grasp_only=False: [
+        (Primitive.GRASP, proposal[None], np.array([[5, 11]]))])
+    a = policy.act(obs)
+    assert (a.primitive, a.row, a.col) == (Primitive.GRASP, 5, 11)
+    np.testing.assert_allclose(a.params, proposal)
+    # The paper's decision has no such candidates: nothing passes its critic search here.
+    agent.config.heuristic_candidates = False
+    assert HybridSACPolicy(agent, OnlyTheProposal(0)).heuristic is None
+
+
+def test_heuristic_candidates_cover_every_region_and_primitive():
+    from picking.heuristic import HeuristicPolicy
+
+    mask = np.zeros(HEIGHTMAP_SHAPE, bool)
+    mask[10:18, 10:14] = True  # a rod-like region
+    mask[40:46, 70:76] = True  # a cube-like region near the +y wall
+    obs = types.SimpleNamespace(heightmap=np.zeros((4, *HEIGHTMAP_SHAPE), np.float32), mask=mask)
+    heuristic = HeuristicPolicy(validator=None, seed=0)
+    found = heuristic.candidates(obs)
+    assert [p for p, _, _ in found] == [Primitive.GRASP, Primitive.SHIFT] * 2
+    for p, params, pixels in found:
+        assert params.shape == (len(pixels), ACTION_DIMS[p]) and np.all(np.abs(params) <= 1.0)
+        on = mask[pixels[:, 0], pixels[:, 1]]
+        assert on.all() if p == Primitive.GRASP else on.mean() > 0.3  # shifts also start in the gap to a wall
+        assert p == Primitive.GRASP or len(params) <= 400
+    assert all(p == Primitive.GRASP for p, _, _ in heuristic.candidates(obs, grasp_only=True))

@@ -67,6 +67,9 @@ class HybridSACConfig:
     search_fp32: bool = True  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
     tabu: bool = True  # ours: after an action that changed nothing near it, the episode's next decisions avoid
     #                    that pixel neighbourhood with similar parameters until the scene there changes
+    heuristic_candidates: bool = True  # ours: the critic search also scores the heuristic's candidate poses (its
+    #                                    grasp and shift searches per object, unchecked), so the critic ranks
+    #                                    poses that fit the objects and walls; False: the actor and the grid only
     # --- exploration of the learner (ours where the paper is silent) ---
     validate_exploration: bool = True  # sampled parameters go through the checks before they run (paper: infeasible
     #                                    attempts are discarded); False: the code before, masks for the mean only
@@ -136,9 +139,10 @@ PAPER: dict[str, Any] = {
     "actor_on_objects": False, "bootstrap_pixels": None, "prior_correction": False, "train_last_shift": True,
     "balance_per_primitive": False, "search_fp32": False, "tabu": False, "validate_exploration": False,
     "own_states_only": False, "orientation_features": False,
-    "steered_critic": False,
+    "steered_critic": False, "heuristic_candidates": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
-# the decision rule's fixes (fp32 search, tabu), which need no retraining and apply to older policies too.
-LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in ("search_fp32", "tabu")}
+# the decision rule's fixes (fp32 search, tabu, heuristic candidates), which need no retraining and apply to
+# older policies too.
+LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in ("search_fp32", "tabu", "heuristic_candidates")}
 

@@ -78,6 +78,11 @@ class HybridSACPolicy:
         self.validator = validator
         self.step_network = step_network  # receding horizon: always one step of look-ahead (Phi_0)
         self.last_q_maps: dict[Primitive, np.ndarray] = {}
+        self.heuristic = None
+        if agent.config.heuristic_candidates and validator is not None:
+            from picking.heuristic import HeuristicPolicy
+
+            self.heuristic = HeuristicPolicy(validator, seed=seed)
         self.reset(seed)
 
     @classmethod
@@ -98,6 +103,8 @@ class HybridSACPolicy:
         self._tried: list[tuple[Primitive, int, int]] = []
         self._tried_height: list[np.ndarray] = []  # the height channel when each was tried (tabu)
         self._last_height: np.ndarray | None = None
+        if self.heuristic is not None:
+            self.heuristic.reset(seed)
 
     def _note_scene(self, heightmap: np.ndarray) -> None:
         """Forgets tried actions once the scene changed: a greedy policy would otherwise repeat an action
@@ -143,7 +150,7 @@ class HybridSACPolicy:
         self._note_scene(heightmap)
         maps = self.agent.predict_maps(heightmap, t=t, keep_embedding=True)  # one network pass per decision
         if self.agent.config.critic_search:
-            action = self._critic_search(heightmap, t, preferred, grasp_only, maps)
+            action = self._critic_search(heightmap, t, preferred, grasp_only, maps, observation)
             if action is not None:
                 return self._remember(action)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
@@ -180,13 +187,19 @@ class HybridSACPolicy:
         return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None,
-                       grasp_only: bool, maps: dict) -> Action | None:
+                       grasp_only: bool, maps: dict, observation=None) -> Action | None:
         """Maximizes Q over parameters more thoroughly than the actor alone: at the best-ranked untried
-        pixels of each primitive, the actor's parameters and a fixed grid (:func:`search_grid`) are batch
-        checked and scored by the critic; the best in turn through the exact check. None when none
-        passes."""
+        pixels of each primitive, the actor's parameters and a fixed grid (:func:`search_grid`), and with
+        ``heuristic_candidates`` the heuristic's candidate poses at untried pixels, are batch checked and
+        scored by the critic; the best in turn through the exact check. None when none passes."""
         shape = heightmap.shape[-2:]
         found = []  # (sort key, q, primitive, row, col, params)
+        proposals = []
+        if self.heuristic is not None and observation is not None:
+            for prim, a, w in self.heuristic.candidates(observation, grasp_only):
+                fresh = np.array([not self._was_tried(prim, int(r), int(c)) for r, c in w], bool)
+                if fresh.any():
+                    proposals.append((prim, np.asarray(a, np.float64)[fresh], np.asarray(w)[fresh]))
         for p in (Primitive.GRASP, Primitive.SHIFT):
             if grasp_only and p == Primitive.SHIFT:
                 continue
@@ -202,6 +215,10 @@ class HybridSACPolicy:
             grid = search_grid(p)
             params = np.concatenate([np.vstack([actor[:, r, c][None], grid]) for r, c in pixels])
             where = np.repeat(np.array(pixels), len(grid) + 1, axis=0)
+            extra = [(a, w) for prim, a, w in proposals if prim == p]
+            if extra:
+                params = np.concatenate([params] + [a for a, _ in extra])
+                where = np.concatenate([where] + [w for _, w in extra])
             ok = np.asarray(self.validator.batch_feasible(p, params, heightmap, where), bool)
             if not ok.any():
                 continue
