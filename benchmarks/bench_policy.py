@@ -9,7 +9,8 @@ argmax), bf16 autocast + channels_last vs fp32. ms per update: ``HybridSAC.updat
 ``--variants`` times bf16 updates of learner variants on the same batches (A/B of the update's cost):
 ``paper`` (configuration.PAPER), each of our cheaper choices alone on top of it, and ``ours`` (the defaults).
 
-    .venv/bin/python benchmarks/bench_policy.py --threads 1 --repeats 3 --update-repeats 6 --skip-fp32-update --variants paper,detached,own_states,bootstrap,last_shift,ours
+    .venv/bin/python benchmarks/bench_policy.py --threads 1 --repeats 3 --update-repeats 6 --skip-fp32-update \\
+        --variants paper,detached,own_states,bootstrap,last_shift,ours
 """
 
 from __future__ import annotations
@@ -94,14 +95,16 @@ def main() -> None:
     result["parameters_per_fcn"] = sum(p.numel() for p in agent.networks.fcn(0, Primitive.GRASP).parameters())
     counter = iter(range(10**9))
     for name, bf16 in (("bf16", True), ("fp32", False)):
-        result[f"act_{name}"] = _timed(lambda: agent.act(states[next(counter) % len(states)], t=0, bf16=bf16), args.repeats, 3)
+        # Each lambda is timed at once; binding the loop's values keeps it so if that changes.
+        act = lambda bf16=bf16: agent.act(states[next(counter) % len(states)], t=0, bf16=bf16)
+        result[f"act_{name}"] = _timed(act, args.repeats, 3)
     for name, bf16 in (("bf16", True), ("fp32", False)):
         if args.update_repeats <= 0 or (name == "fp32" and args.skip_fp32_update):
             continue
         learner = HybridSAC(HybridSACConfig(batch_size=args.batch_size, use_bf16=bf16))
         batches = [memory.sample(args.batch_size) for _ in range(args.update_repeats + 1)]
         it = iter(batches)
-        result[f"update_{name}"] = _timed(lambda: learner.update(next(it)), args.update_repeats, 1)
+        result[f"update_{name}"] = _timed(lambda learner=learner, it=it: learner.update(next(it)), args.update_repeats, 1)
     for variant in [v.strip() for v in args.variants.split(",") if v.strip()]:
         if variant not in VARIANTS:
             parser.error(f"--variants: {variant!r} is not one of {sorted(VARIANTS)}")
@@ -109,9 +112,10 @@ def main() -> None:
         learner = HybridSAC(cfg)
         share = cfg.shift_share if cfg.balance_per_primitive else None
         sampler = np.random.default_rng(1)  # the same batches for every variant
-        batches = [memory.sample(args.batch_size, rng=sampler, shift_share=share) for _ in range(args.update_repeats + 1)]
+        batches = [memory.sample(args.batch_size, rng=sampler, shift_share=share)
+                   for _ in range(args.update_repeats + 1)]
         it = iter(batches)
-        result[f"update_bf16_{variant}"] = _timed(lambda: learner.update(next(it)), args.update_repeats, 1)
+        result[f"update_bf16_{variant}"] = _timed(lambda learner=learner, it=it: learner.update(next(it)), args.update_repeats, 1)
     print(json.dumps(result, indent=2))
 
 

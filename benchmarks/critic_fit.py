@@ -27,7 +27,8 @@ command: it trains nothing that is shipped. On the fixed dataset of ``picking-cl
 README reports):
 
     picking-cli collect --out runs/dataset --steps 4000 --workers 2
-    python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --updates 1500 --eval-every 250 --variants paper,product,ours,steered,steered_wide,rotated
+    python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --updates 1500 --eval-every 250 \\
+        --variants paper,product,ours,steered,steered_wide,rotated
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ import time
 import numpy as np
 import torch
 import torch.nn.functional as F
+from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg, yaw_sweep
 
 from picking import action_space as A
 from picking import atomic
@@ -50,8 +52,6 @@ from picking.policies.hybrid_sac.model import FCN
 from picking.policies.hybrid_sac.processing import augment_batch
 from picking.policies.hybrid_sac.replay import ReplayMemory
 from picking.policies.numerics import bf16_supported
-
-from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg, yaw_sweep
 
 VARIANTS = {
     "paper": {"action_encoding": "normalized", "critic_fusion": "concat", "orientation_features": False,
@@ -112,13 +112,13 @@ def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, yaws: 
         maps = torch.as_tensor(memory.heightmaps(chunk))
         pixels = torch.as_tensor(memory.pixel[chunk])
         if rotated:  # the heightmap turned per grasp: one encoder pass per scored yaw
-            def critic(j: slice, where: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+            def critic(j: slice, where: torch.Tensor, params: torch.Tensor, maps=maps) -> torch.Tensor:
                 n = len(params)
                 return rotated_scores(fcn, maps[j].expand(n, -1, -1, -1).contiguous(), where.reshape(n, 2), params)
         else:  # one encoder pass per state, the critic head per scored yaw
             embedding = fcn.embed(maps.contiguous(memory_format=torch.channels_last))
 
-            def critic(j: slice, where: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+            def critic(j: slice, where: torch.Tensor, params: torch.Tensor, embedding=embedding) -> torch.Tensor:
                 return fcn.query(embedding[j], where.reshape(embedding[j].shape[0], -1, 2), params).float()
         scores += critic(slice(None), pixels, torch.as_tensor(memory.params[chunk, :3])).tolist()
         for j, i in enumerate(chunk):

@@ -16,7 +16,8 @@ What the validator does not distinguish (so neither can the stage counts): its p
 fingers and camera together at the pre-pose and hand and camera together on the descent, and walls, floor
 and the heightmap (the objects) in one test; IK failures and joint limits are one reason (IK is solved
 within the limits); on the descent the fingers are tested against the walls only (they are meant to touch
-the objects, and the floor only stops the descent). The check stops at its first failing stage, so the stage counts are first failures.
+the objects, and the floor only stops the descent). The check stops at its first failing stage, so the stage
+counts are first failures.
 The part/obstacle counts re-run the point test per part and per obstacle on the pose where
 the check stopped, using the validator's point sets (its private ``_points_hit``), on both yaw branches.
 """
@@ -277,7 +278,7 @@ def heuristic_arm(env, obj, args) -> dict:
             if action is None:
                 runs.append({"proposed": False})
                 continue
-            _, reward, _, _, info = env.step(action)
+            _, _, _, _, info = env.step(action)
             after = wall_clearances(env.station, obj) if obj in env.station.active_objects() else None
             record = {"proposed": True, "primitive": action.primitive.name.lower(), "feasible": bool(info["feasible"]),
                       "physical": {n: round(v, 4) for n, v in action.physical().items()}}

@@ -10,6 +10,7 @@ before its session starts leaves an earlier recording at the same path as it was
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import signal
 import sys
@@ -62,10 +63,8 @@ def _on_sigterm(signum, frame) -> None:
 
 def main(args: argparse.Namespace) -> int:
     previous = None
-    try:
+    with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread: leave signals alone
-        pass
     try:
         return _main(args)
     except KeyboardInterrupt as e:  # before the session started (building the cell, loading the policy)

@@ -88,8 +88,8 @@ def main(args: argparse.Namespace) -> int:
     rerun = rerun_executable()
     if args.web:
         # --serve-web hosts the viewer without trying to start a browser here; --web-viewer also opens one.
-        command = [rerun, "--web-viewer" if args.open else "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(args.web_port),
-                   "--port", str(args.grpc_port), str(path)]
+        command = [rerun, "--web-viewer" if args.open else "--serve-web", "--bind", "127.0.0.1",
+                   "--web-viewer-port", str(args.web_port), "--port", str(args.grpc_port), str(path)]
     else:
         command = [rerun, str(path)]
     # Stop the viewer on SIGTERM as on Ctrl-C.

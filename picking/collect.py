@@ -20,7 +20,6 @@ import multiprocessing
 import time
 from pathlib import Path
 
-
 from picking import atomic
 
 PART = "part-{worker}.npz"

@@ -7,7 +7,8 @@ impedance law then pulls the real TCP towards ``X_ref = FK(q_ref)``:
 
     tau = J^T (K e + D J (v_ref - v)) + N^T (K_null (q_ref - q) - D_null v) + tau_gravity + C(q, v) v
 
-with ``v_ref`` the reference joint velocity (a discrete derivative of ``q_ref``), ``e`` the pose error (rotation as an angle-axis vector, then translation, both in world) and ``N``
+with ``v_ref`` the reference joint velocity (a discrete derivative of ``q_ref``), ``e`` the pose error
+(rotation as an angle-axis vector, then translation, both in world) and ``N``
 the dynamically consistent null-space projector. Contact makes the arm yield like the real arm does.
 """
 

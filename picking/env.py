@@ -12,7 +12,7 @@ nothing, a shift that moves nothing, or any action that validation rejects (whic
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -9,7 +9,7 @@ saves most of the simulated time per primitive. Everything near the objects is s
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.all import RigidTransform

@@ -53,7 +53,7 @@ def principal_axis(pixels: np.ndarray) -> tuple[float, float, float]:
     """Angle of the long axis (about world z, in index space), and extents along long and short axes, m."""
     centred = pixels - pixels.mean(0)
     cov = centred.T @ centred / max(len(pixels) - 1, 1)
-    values, vectors = np.linalg.eigh(cov)
+    _, vectors = np.linalg.eigh(cov)  # eigenvalues ascending: the last vector is the long axis
     major = vectors[:, 1]
     angle = float(np.arctan2(major[1], major[0]))
     proj_major = centred @ major

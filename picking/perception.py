@@ -28,7 +28,7 @@ class Intrinsics:
     cy: float
 
     @classmethod
-    def from_depth_camera(cls, depth_camera) -> "Intrinsics":
+    def from_depth_camera(cls, depth_camera) -> Intrinsics:
         k = depth_camera.core().intrinsics()
         return cls(k.width(), k.height(), k.focal_x(), k.focal_y(), k.center_x(), k.center_y())
 

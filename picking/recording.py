@@ -35,8 +35,9 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -215,7 +216,7 @@ class CandidateLog:
         self.batch_rejected = 0
         self.exact_checked = 0
 
-    def __enter__(self) -> "CandidateLog":
+    def __enter__(self) -> CandidateLog:
         v = self.validator
         original_check, original_batch = v.check, v.batch_feasible
 
@@ -514,7 +515,8 @@ class SessionRecorder:
         self.log("heightmap/mask", rr.SegmentationImage(obs.mask.astype(np.uint8)))
 
         # The choice, and the plan it implies.
-        from picking.primitives import Action, plan as make_plan
+        from picking.primitives import Action
+        from picking.primitives import plan as make_plan
 
         prim = Primitive(action.primitive)
         chosen_px = [_pixel_centre(action.row, action.col)]
@@ -670,7 +672,7 @@ class SessionRecorder:
         if self._tmp is not None:
             self._tmp.unlink(missing_ok=True)
 
-    def __enter__(self) -> "SessionRecorder":
+    def __enter__(self) -> SessionRecorder:
         return self
 
     def __exit__(self, exc_type, *exc) -> None:

@@ -41,7 +41,6 @@ from pydrake.all import (
     DepthRenderCamera,
     DiagramBuilder,
     DiscreteDerivative,
-
     InverseKinematics,
     LeafSystem,
     MakeRenderEngineVtk,

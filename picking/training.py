@@ -15,6 +15,7 @@ Running the same command again resumes from ``checkpoint.pt``; a SIGKILL loses a
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -43,7 +44,7 @@ def _lock(out: Path):
     trainer at the same ``--out`` is refused instead of interleaving its files with the first's."""
     import fcntl
 
-    handle = open(out / LOCK_FILE, "a+")
+    handle = open(out / LOCK_FILE, "a+")  # noqa: SIM115  (held open: the lock lasts as long as the trainer)
     try:
         fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -136,10 +137,9 @@ class EnvWorker:
         """``learner``: act with this learner itself (in-process training) instead of a copy.
         ``heuristic_fallback``: see :class:`TrainConfig`."""
         torch.set_num_threads(1)
-        try:  # Ray starts its workers niced; the simulation is this run's main work, so undo that
+        # Ray starts its workers niced; the simulation is this run's main work, so undo that.
+        with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, 0, 0)
-        except (OSError, PermissionError):
-            pass
         from picking.env import PickingEnv
         from picking.heuristic import HeuristicPolicy
 
@@ -329,7 +329,7 @@ class Trainer:
             from tqdm import tqdm
 
             bar = tqdm(total=cfg.steps, initial=min(self.env_steps, cfg.steps), unit="step", dynamic_ncols=True)
-        metrics_file = open(self.out / "metrics.jsonl", "a")
+        metrics_file = open(self.out / "metrics.jsonl", "a")  # noqa: SIM115  (closed in the loop's finally)
         last_checkpoint = time.monotonic()
         t_start = time.monotonic() - self.wall_s
         try:

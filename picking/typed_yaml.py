@@ -108,18 +108,16 @@ def _convert(value: Any, tp: Any, where: str, source: str, meta: dict) -> Any:
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             fail(f"expected an integer, got {type(value).__name__} {show(value)}")
-    elif tp is bool:
-        if not isinstance(value, bool):
-            fail(f"expected true or false, got {show(value)}")
-    elif tp is str:
-        if not isinstance(value, str):
-            fail(f"expected a string, got {type(value).__name__} {show(value)}")
+    elif tp is bool and not isinstance(value, bool):
+        fail(f"expected true or false, got {show(value)}")
+    elif tp is str and not isinstance(value, str):
+        fail(f"expected a string, got {type(value).__name__} {show(value)}")
     if meta.get("choices") is not None and value not in meta["choices"]:
         fail(f"{show(value)} is not allowed; choose one of {', '.join(map(str, meta['choices']))}")
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        # written so that anything that is not a number inside the range (NaN included) fails
-        if not ((low is None or value >= low) and (high is None or value <= high)):
-            fail(f"{show(value)} is out of range{allowed}")
+    # written so that anything that is not a number inside the range (NaN included) fails
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if number and not ((low is None or value >= low) and (high is None or value <= high)):
+        fail(f"{show(value)} is out of range{allowed}")
     return value
 
 

@@ -22,9 +22,9 @@ import numpy as np
 from pydrake.all import (
     AddMultibodyPlantSceneGraph,
     Box,
+    Capsule,
     CollisionFilterDeclaration,
     Cylinder,
-    Capsule,
     DiagramBuilder,
     GeometrySet,
     RigidTransform,

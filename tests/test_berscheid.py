@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import sys
 import types
 
@@ -308,7 +309,7 @@ def test_replay_ring_and_bad_file(tmp_path):
     other.load_replay(tmp_path / "r.npz")
     assert other.replay.reward[: len(other.replay)].tolist() == [2.0, 3.0, 4.0, 5.0, 6.0]  # oldest first
     (tmp_path / "bad.npz").write_bytes(b"junk")
-    with pytest.raises(ValueError, match="bad.npz"):
+    with pytest.raises(ValueError, match=re.escape("bad.npz")):
         other.load_replay(tmp_path / "bad.npz")
 
 
@@ -391,6 +392,6 @@ def test_learner_acts_in_the_env(make_env):
     obs, _ = env.reset(0)
     a = learner.act(obs, env_step=0, episode_step=0, explore=True)
     assert env.validator.batch_feasible(a.primitive, a.params[None], obs.heightmap, np.array([[a.row, a.col]]))[0]
-    obs2, reward, terminated, truncated, info = env.step(a)
+    obs2, reward, terminated, _, info = env.step(a)
     learner.add(obs, a, reward, obs2, terminated, info)
     assert len(learner.replay) == 1 and learner.last_reward is not None

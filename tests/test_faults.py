@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import signal
 import socket
 import subprocess
@@ -71,7 +72,7 @@ def test_a_number_beyond_any_float_is_out_of_range(tmp_path):
     with pytest.raises(ConfigError, match=r"settle\.max_time.*out of range; allowed \[0\.1, 10\.0\]"):
         load_scenario(path)
     path = _scene(tmp_path, "settle:\n  max_time: " + "9" * 5000 + "\n")  # beyond Python's int parsing
-    with pytest.raises(ConfigError, match="bad.yaml"):
+    with pytest.raises(ConfigError, match=re.escape("bad.yaml")):
         load_scenario(path)
 
 

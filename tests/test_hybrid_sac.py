@@ -13,9 +13,6 @@ import torch.nn.functional as F
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive, denormalize, normalize, pixel_to_xy
 from picking.perception import object_pixels
-from picking.policies.hybrid_sac.model import PRIMITIVES
-from picking.policies.hybrid_sac.configuration import PAPER
-from picking.policies.hybrid_sac.policy import HybridSACPolicy
 from picking.policies.hybrid_sac import (
     HybridSAC,
     HybridSACConfig,
@@ -27,6 +24,9 @@ from picking.policies.hybrid_sac import (
     save_policy,
     save_training_state,
 )
+from picking.policies.hybrid_sac.configuration import PAPER
+from picking.policies.hybrid_sac.model import PRIMITIVES
+from picking.policies.hybrid_sac.policy import HybridSACPolicy
 
 torch.set_num_threads(1)  # the machine is shared: 2 threads collapse under contention
 
@@ -57,7 +57,7 @@ def random_heightmap(rng: np.random.Generator, shape=HEIGHTMAP_SHAPE) -> np.ndar
 def filled_replay(n: int, shape=SMALL, seed: int = 0, success_rate: float = 0.3) -> ReplayMemory:
     rng = np.random.default_rng(seed)
     memory = ReplayMemory(capacity=max(n, 1), heightmap_shape=shape, seed=seed)
-    for i in range(n):
+    for _ in range(n):
         p = Primitive(int(rng.integers(2)))
         mask = rng.random((2, *shape)) < 0.7
         memory.add(
@@ -107,7 +107,7 @@ def test_map_shapes_and_critic_at_matches_map():
                 torch.testing.assert_close(at, expected, rtol=1e-4, atol=1e-5)
     maps = agent.predict_maps(x, t=1)
     assert maps[Primitive.SHIFT]["q"].shape == (2, 60, 80)
-    assert 0.0 <= float(maps[Primitive.GRASP]["q"].min()) and float(maps[Primitive.GRASP]["q"].max()) <= 1.0
+    assert float(maps[Primitive.GRASP]["q"].min()) >= 0.0 and float(maps[Primitive.GRASP]["q"].max()) <= 1.0
 
 
 def test_encoder_keeps_odd_sizes():
@@ -283,7 +283,7 @@ def test_replay_save_load_round_trip(tmp_path):
     np.testing.assert_array_equal(smaller.reward, memory.reward[[9, 10, 11, 0, 1]])
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="bad.npz"):
+    with pytest.raises(ValueError, match=re.escape("bad.npz")):
         ReplayMemory.load(bad)
 
 
@@ -455,7 +455,8 @@ def test_bf16_and_fp32_choose_the_same_action():
         d16 = agent.act(hm, masks, t=0, bf16=True)
         assert (d32.primitive, d32.row, d32.col) == (d16.primitive, d16.row, d16.col)
         assert d16.q_value == pytest.approx(d32.q_value, rel=0.05, abs=0.5)
-        np.testing.assert_allclose(d16.params, d32.params, atol=0.1)  # He-init heads amplify bf16 rounding; 0.1 is 5 % of the range
+        # He-init heads amplify bf16 rounding; 0.1 is 5 % of the range
+        np.testing.assert_allclose(d16.params, d32.params, atol=0.1)
     assert compared >= 3
 
 
@@ -630,7 +631,7 @@ def test_exploration_samples_only_actions_that_pass_the_checks():
     for limit in (12, 3):
         validator = CountingValidator(limit)
         learner = HybridSACLearner(small_config(use_bf16=False), validator, seed=1)
-        for k in range(5):
+        for _ in range(5):
             mask = np.zeros(SMALL, bool)
             mask[2:14, 3:18] = True
             obs = types.SimpleNamespace(heightmap=random_heightmap(rng, SMALL), mask=mask)

@@ -35,7 +35,7 @@ def test_grasp_over_empty_floor_fails(make_env):
     env = make_env("scenes/cube_center.yaml")
     env.reset(0)
     # Floor 8 cm from the cube, where a top-down hand fits between the walls.
-    obs, reward, terminated, truncated, info = env.step(grasp_action(0.08, 0.05, yaw=0.0))
+    _, reward, _, _, info = env.step(grasp_action(0.08, 0.05, yaw=0.0))
     assert info["feasible"], info["reason"]
     assert not info["success"] and reward == 0.0 and info["objects_left"] == 1 and info["failed"]
 
@@ -54,7 +54,7 @@ def test_grasp_into_a_wall_is_rejected_without_moving(make_env):
 
 def test_shift_moves_an_object_away_from_the_wall(make_env):
     env = make_env("scenes/cube_at_wall.yaml")
-    obs, _ = env.reset(0)
+    env.reset(0)
     (cube,) = env.station.active_objects()
     before = env.station.object_pose_in_bin(cube).translation()
     r, c = A.xy_to_pixel(before[0], before[1])

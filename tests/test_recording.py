@@ -62,7 +62,7 @@ def test_run_summary_and_lines(session):
     assert summary["actions"] >= 1 and summary["grasps"] + summary["shifts"] == summary["actions"]
     assert summary["completed"] == (summary["cleared"] == 1)
     # One terminal line per action: index, primitive with parameters, Q, validation, outcome.
-    lines = [l for l in log.splitlines() if re.match(r"^\[\s*\d+\]", l)]
+    lines = [line for line in log.splitlines() if re.match(r"^\[\s*\d+\]", line)]
     assert len(lines) == summary["actions"], log
     assert re.search(r"(grasp|shift) @\(\d+,\d+\) .*Q=.*validation: .*-> ", lines[0]), lines[0]
     # Written atomically: only the final file is left, no temporary part.

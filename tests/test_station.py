@@ -29,7 +29,7 @@ def test_station_ports(stations):
     diagram = stations("random").diagram
     names_in = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
     names_out = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
-    assert PORTS_IN <= names_in and PORTS_OUT <= names_out
+    assert names_in >= PORTS_IN and names_out >= PORTS_OUT
 
 
 @pytest.mark.parametrize("scene", ["random", "close_to_wall", "unseen"])

@@ -4,6 +4,7 @@ and a stopped run resumed from its checkpoint ends in exactly the state of an un
 from __future__ import annotations
 
 import json
+import re
 import time
 
 import pytest
@@ -170,15 +171,15 @@ def test_bad_run_folders_and_checkpoints_are_one_line_errors(tmp_path):
     run = tmp_path / "run"
     run.mkdir()
     (run / "checkpoint.pt").write_bytes(b"")  # empty (a disk filled up)
-    with pytest.raises(TrainingError, match="checkpoint.pt: not a readable training checkpoint"):
+    with pytest.raises(TrainingError, match=re.escape("checkpoint.pt: not a readable training checkpoint")):
         Trainer(_config(2), run, progress=False)
     trainer = Trainer(_config(2), tmp_path / "ok", progress=False)
     trainer.train()
     (tmp_path / "ok" / "replay.npz").write_bytes(b"PK\x03\x04 truncated")
-    with pytest.raises(TrainingError, match="replay.npz"):
+    with pytest.raises(TrainingError, match=re.escape("replay.npz")):
         Trainer(_config(4), tmp_path / "ok", progress=False)
     (tmp_path / "ok" / "replay.npz").unlink()
-    with pytest.raises(TrainingError, match="replay.npz: missing"):
+    with pytest.raises(TrainingError, match=re.escape("replay.npz: missing")):
         Trainer(_config(4), tmp_path / "ok", progress=False)
 
 

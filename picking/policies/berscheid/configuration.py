@@ -110,7 +110,7 @@ class BerscheidConfig:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "BerscheidConfig":
+    def from_dict(cls, data: dict[str, Any]) -> BerscheidConfig:
         return config_from_dict(cls, data)
 
 

@@ -16,10 +16,10 @@ from .processing import augment_batch, draw_rotations, rotate_actions, rotate_he
 from .replay import ReplayMemory
 
 __all__ = [
+    "FCN",
     "POLICY_FORMAT",
     "TRAINING_FORMAT",
     "Decision",
-    "FCN",
     "HybridPolicyNetworks",
     "HybridSAC",
     "HybridSACConfig",

@@ -44,7 +44,7 @@ from picking.action_space import ACTION_DIMS, Primitive
 from picking.perception import MASK_HEIGHT_THRESHOLD
 
 from .configuration import HybridSACConfig
-from .model import PRIMITIVES, FCN, HybridPolicyNetworks, primitive_name, squashed_gaussian
+from .model import FCN, PRIMITIVES, HybridPolicyNetworks, primitive_name, squashed_gaussian
 from .processing import augment_batch
 
 POLICY_FORMAT = "picking.hybrid_sac"
@@ -240,7 +240,8 @@ class HybridSAC:
     def _to_torch(self, batch: dict[str, Any]) -> dict[str, torch.Tensor]:
         out = {}
         for key in ("heightmap", "next_heightmap"):
-            out[key] = torch.as_tensor(np.asarray(batch[key], dtype=np.float32)) if not torch.is_tensor(batch[key]) else batch[key].float()
+            value = batch[key]
+            out[key] = value.float() if torch.is_tensor(value) else torch.as_tensor(np.asarray(value, dtype=np.float32))
         out["primitive"] = torch.as_tensor(np.asarray(batch["primitive"])).long()
         out["pixel"] = torch.as_tensor(np.asarray(batch["pixel"])).long()
         out["params"] = torch.as_tensor(np.asarray(batch["params"], dtype=np.float32))

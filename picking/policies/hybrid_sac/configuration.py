@@ -127,7 +127,7 @@ class HybridSACConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "HybridSACConfig":
+    def from_dict(cls, data: dict[str, Any]) -> HybridSACConfig:
         """From a saved dict; fields a file predates take the value the code had then (``LEGACY``)."""
         return config_from_dict(cls, {**LEGACY, **data})
 

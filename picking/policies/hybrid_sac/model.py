@@ -19,6 +19,7 @@ replay's pixels (:meth:`FCN.critic_at`) without running the 256-channel heads on
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import torch
@@ -202,7 +203,7 @@ class PointwiseMLP(nn.Module):
 
     def __init__(self, channels: tuple[int, ...]):
         super().__init__()
-        self.layers = nn.ModuleList(nn.Conv2d(a, b, 1) for a, b in zip(channels[:-1], channels[1:]))
+        self.layers = nn.ModuleList(nn.Conv2d(a, b, 1) for a, b in itertools.pairwise(channels))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C, H, W) -> (B, C_out, H, W), run as Linear layers on the (B*H*W, C) pixel vectors.
@@ -378,7 +379,7 @@ class FCN(nn.Module):
     @staticmethod
     def gather(embedding: torch.Tensor, pixels: torch.Tensor) -> torch.Tensor:
         """Pixel embeddings at ``pixels``: (B, 2) -> (B, C), or (B, K, 2) -> (B*K, C); pixels are (row, col)."""
-        b, c, h, w = embedding.shape
+        b, c, _, w = embedding.shape
         pixels = pixels.long()
         flat = embedding.flatten(2)  # (B, C, H*W)
         index = pixels[..., 0] * w + pixels[..., 1]  # (B,) or (B, K)

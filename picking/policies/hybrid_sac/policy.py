@@ -86,7 +86,7 @@ class HybridSACPolicy:
         self.reset(seed)
 
     @classmethod
-    def from_checkpoint(cls, checkpoint: dict[str, Any], validator, seed: int = 0) -> "HybridSACPolicy":
+    def from_checkpoint(cls, checkpoint: dict[str, Any], validator, seed: int = 0) -> HybridSACPolicy:
         config = HybridSACConfig.from_dict({**checkpoint["config"], "use_bf16": None, "device": "cpu"})
         agent = HybridSAC(config)
         agent.networks.load_state_dict(checkpoint["networks"])
@@ -94,7 +94,7 @@ class HybridSACPolicy:
         return cls(agent, validator, seed)
 
     @classmethod
-    def from_file(cls, path, validator, seed: int = 0) -> "HybridSACPolicy":
+    def from_file(cls, path, validator, seed: int = 0) -> HybridSACPolicy:
         return cls(load_policy(path), validator, seed)
 
     def reset(self, seed: int) -> None:

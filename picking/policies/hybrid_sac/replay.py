@@ -224,7 +224,7 @@ class ReplayMemory:
         os.replace(tmp, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike, capacity: int | None = None) -> "ReplayMemory":
+    def load(cls, path: str | os.PathLike, capacity: int | None = None) -> ReplayMemory:
         """Reads a file written by :meth:`save`; ``capacity`` may grow the buffer (keeps the newest if smaller)."""
         try:
             with np.load(path, allow_pickle=False) as data:
