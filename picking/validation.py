@@ -131,6 +131,10 @@ class Validator:
         self._body_points = np.vstack(self._body_points)
         self._q_seed = READY_Q.copy()
         self._cache = None
+        # Told of every check, e.g. by a recording that shows what a decision rejected:
+        # listener("exact", action=, result=) and listener("batch", primitive=, params=, pixels=, feasible=,
+        # whole_map=).
+        self.listeners: list = []
         self._arm_joints = [plant.GetJointByName(f"panda_joint{i}", self.models.arm) for i in range(1, 8)]
 
     # ----------------------------------------------------------------- point models
@@ -167,6 +171,7 @@ class Validator:
         rows/cols (default: every cell, with params (H*W, dims)). Checks the pre-pose (all parts) and the
         target (hand and camera; the fingers are meant to reach around or touch the object)."""
         prim = Primitive(primitive)
+        whole_map = pixels is None
         if pixels is None:
             rr, cc = np.meshgrid(np.arange(A.HEIGHTMAP_SHAPE[0]), np.arange(A.HEIGHTMAP_SHAPE[1]), indexing="ij")
             pixels = np.stack([rr.ravel(), cc.ravel()], 1)
@@ -195,6 +200,8 @@ class Validator:
             pts_tgt = np.matmul(R_sel, body.T.astype(np.float32)).transpose(0, 2, 1) + p_target[sel][:, None, :]
             bad = self._points_hit(pts_pre, heightmap).any(1) | self._points_hit(pts_tgt, heightmap).any(1)
             feasible[sel] = ~bad
+        for listener in self.listeners:
+            listener("batch", primitive=prim, params=params, pixels=pixels, feasible=feasible, whole_map=whole_map)
         return feasible
 
     # ----------------------------------------------------------------- exact form
@@ -211,6 +218,7 @@ class Validator:
         key = (int(action.primitive), action.row, action.col, np.asarray(action.params).tobytes(),
                heightmap.tobytes())
         if self._cache is not None and self._cache[0] == key:
+            self._tell(action, self._cache[1])
             return self._cache[1]
         base = plan(action, heightmap, self.X_W_bin)
         reasons = []
@@ -225,7 +233,12 @@ class Validator:
             reason = reasons[0] if reasons[0] == reasons[1] else f"{reasons[0]} (turned 180 deg: {reasons[1]})"
             result = Validation(False, reason, base, None, 1e3 * (time.perf_counter() - start))
         self._cache = (key, result)  # the heuristic and the env often check the same action in a row
+        self._tell(action, result)
         return result
+
+    def _tell(self, action: Action, result: Validation) -> None:
+        for listener in self.listeners:
+            listener("exact", action=action, result=result)
 
     def _check_plan(self, p: Plan, heightmap: np.ndarray) -> list[np.ndarray] | str:
         # Objects (via the heightmap): everything at the pre-pose, hand and camera along the descent.

@@ -124,30 +124,26 @@ def test_file_appears_only_on_close(tmp_path):
         SessionRecorder(None)
 
 
-def test_candidate_log_records_rejections_and_restores_the_validator():
+def test_candidate_log_records_rejections_through_the_validators_listeners(make_env):
     from picking.action_space import Primitive
     from picking.primitives import Action
     from picking.recording import CandidateLog
 
-    class Result:
-        def __init__(self, feasible, reason):
-            self.feasible, self.reason = feasible, reason
-
-    class FakeValidator:
-        def check(self, action, heightmap):
-            return Result(action.row == 0, "ok" if action.row == 0 else "target: out of reach")
-
-        def batch_feasible(self, primitive, params, heightmap, pixels=None):
-            return np.array([True, False])
-
-    v = FakeValidator()
+    env = make_env("scenes/cube_center.yaml")
+    obs, _ = env.reset(0)
+    v = env.validator
+    into_wall = Action(Primitive.GRASP, 30, 79, np.zeros(3))  # the hand's 20 cm side across the +y wall
     with CandidateLog(v) as log:
-        v.check(Action(Primitive.GRASP, 0, 0, np.zeros(3)), None)
-        v.check(Action(Primitive.GRASP, 5, 7, np.zeros(3)), None)
-        v.batch_feasible(Primitive.SHIFT, np.zeros((2, 5)), None, np.array([[1, 2], [3, 4]]))
-    assert [(r["row"], r["col"], r["stage"]) for r in log.rejected] == [(5, 7, "exact"), (3, 4, "batch")]
-    assert log.rejected[0]["reason"] == "target: out of reach"
-    assert "check" not in v.__dict__ and "batch_feasible" not in v.__dict__
+        assert v.listeners == [log._heard]
+        v.check(into_wall, obs.heightmap)
+        v.check(into_wall, obs.heightmap)  # answered from the cache: still heard
+        ok = v.batch_feasible(Primitive.GRASP, np.zeros((2, 3)), obs.heightmap, np.array([[30, 40], [30, 79]]))
+        v.batch_feasible(Primitive.GRASP, np.zeros((60 * 80, 3)), obs.heightmap)  # a whole map: counted only
+    assert list(ok) == [True, False]
+    assert [(r["row"], r["col"], r["stage"]) for r in log.rejected] == [(30, 79, "exact")] * 2 + [(30, 79, "batch")]
+    assert "collide" in log.rejected[0]["reason"] or "hit" in log.rejected[0]["reason"]
+    assert log.exact_checked == 2 and log.batch_checked == 2 + 60 * 80
+    assert v.listeners == []  # nothing left listening after the decision
 
 
 def test_view_rejects_missing_and_invalid_files(tmp_path, capsys):

@@ -1,301 +1,36 @@
-"""Rerun recordings of bin sessions: the cell in 3D as it moves, and every decision the policy takes.
-
-:class:`SessionRecorder` wraps one ``rr.RecordingStream`` (so several can coexist in one process) that
-writes an ``.rrd`` file (to a temporary name, renamed into place by :meth:`SessionRecorder.close`, so a
-reader never sees half a file) and/or streams to a viewer (``spawn`` or ``connect``).
-
-Entity tree::
-
-    world                         right-handed, z up (the station's world = robot base frame)
-      robot/<body>                arm, hand, fingers and the D415: a Transform3D per body, its shapes below
-      cell/<body>                 table, source_bin, place_bin (static)
-      objects/<model>             the session's objects (moving)
-      camera                      X_WC + Pinhole at each capture; camera/rgb, camera/depth images
-      points                      the capture's point cloud (world frame, subsampled)
-      decision/target             chosen TCP pose: Transform3D + axes (+ fingers at the planned opening)
-      decision/plan               pre -> target -> end -> retreat as a line strip
-      decision/rejected           candidates rejected before the choice, labelled with the reason
-    heightmap/rgb|height|mask     the policy's input; heightmap/rgb/{chosen,plan,rejected} overlays
-    q/grasp, q/shift              Q-maps (or, for policies without them, batch-feasibility maps)
-      q/<prim>/chosen, best       chosen pixel (on the chosen primitive), argmax of each map
-    log/actions                   TextLog: one line per decision, rejection and outcome
-    metrics/successes, clearance, objects_left, q_chosen   per decision
-    metrics/hand_width            per control tick
-
-Timelines: ``sim_time`` (simulated seconds) carries everything; ``decision`` (the action index) carries
-the per-decision data and a snapshot of the cell at the capture, so scrubbing ``decision`` shows what the
-policy saw. Motion between captures (every 10 ms control tick) is on ``sim_time`` only.
-"""
+"""The recorder of one bin session (the package docstring describes its entity tree and timelines)."""
 
 from __future__ import annotations
 
 import os
-import re
-import shutil
-import subprocess
 import sys
 import time
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
 
-import cv2
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from picking import action_space as A
 from picking.action_space import Primitive
 
-POINTS_MAX = 20_000
-GREY = (150, 150, 150, 255)
-AXES_LENGTH = 0.08
-MASK_CLASSES = [(0, "background", (30, 30, 30)), (1, "object", (255, 200, 0))]
-REJECTED_BATCH_MAX = 500  # batch checks larger than this (whole maps) are summarized, not drawn
-
-
-def rerun_executable() -> str:
-    """The ``rerun`` binary that ships with the installed rerun-sdk (the viewer and the rrd tools)."""
-    try:
-        import rerun_cli
-
-        binary = Path(rerun_cli.__file__).parent / "rerun"
-        if binary.is_file():
-            return str(binary)
-    except ImportError:
-        pass
-    beside = Path(sys.executable).parent / "rerun"
-    if beside.is_file():
-        return str(beside)
-    found = shutil.which("rerun")
-    if found:
-        return found
-    raise FileNotFoundError("no rerun executable: install rerun-sdk (pip install rerun-sdk)")
-
-
-def check_record_path(path: str | Path) -> None:
-    """Checks that a recording can be written at ``path`` (its folder is made and a file is written and
-    removed there), before anything runs. Raises ValueError naming the path."""
-    import tempfile
-
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path}: is a directory; give a file name such as {path / 'session.rrd'}")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".check"):
-            pass
-    except OSError as e:
-        raise ValueError(f"{path}: cannot write a recording there: {e.strerror or e}") from None
-
-
-def verify_recording(path: str | Path, timeout: float = 120.0) -> tuple[bool, str]:
-    """(ok, message) from ``rerun rrd verify``; checks the file exists and starts like an rrd first."""
-    path = Path(path)
-    if not path.is_file():
-        return False, f"{path}: no such file"
-    with open(path, "rb") as f:
-        magic = f.read(4)
-    if magic[:3] != b"RRF":
-        return False, f"{path}: not a rerun recording (no RRF header)"
-    result = subprocess.run([rerun_executable(), "rrd", "verify", str(path)], capture_output=True, text=True,
-                            timeout=timeout)
-    text = (result.stdout + result.stderr).strip()
-    return result.returncode == 0, text
-
-
-def entity_paths(path: str | Path, timeout: float = 120.0) -> list[str]:
-    """Entity paths in an rrd file, from ``rerun rrd stats`` ("Num chunks per entity")."""
-    result = subprocess.run([rerun_executable(), "rrd", "stats", str(path)], capture_output=True, text=True,
-                            timeout=timeout)
-    if result.returncode != 0:
-        raise RuntimeError(f"rerun rrd stats {path} failed: {result.stderr.strip()[-2000:]}")
-    paths, inside = [], False
-    for line in result.stdout.splitlines():
-        if line.startswith("Num chunks per entity"):
-            inside = True
-            continue
-        if inside:
-            if line.startswith("---"):
-                continue
-            if not line.strip():
-                break
-            m = re.match(r"^(/\S*): \d+", line.strip())
-            if m:
-                paths.append(m.group(1))
-            else:
-                break
-    return paths
-
-
-# --------------------------------------------------------------------------- small converters
-def _quat_xyzw(R) -> list[float]:
-    q = R.ToQuaternion()
-    return [q.x(), q.y(), q.z(), q.w()]
-
-
-def _transform(X, scale: float | None = None) -> rr.Transform3D:
-    return rr.Transform3D(translation=X.translation(), quaternion=_quat_xyzw(X.rotation()), scale=scale)
-
-
-def _sanitize(name: str) -> str:
-    name = name.split("::")[-1]
-    return re.sub(r"[^A-Za-z0-9_\-]", "_", name) or "geometry"
-
-
-def _rgba(props) -> tuple[int, int, int, int]:
-    if props is None or not props.HasProperty("phong", "diffuse"):
-        return GREY
-    c = props.GetProperty("phong", "diffuse")
-    return tuple(int(round(255 * np.clip(v, 0.0, 1.0))) for v in (c.r(), c.g(), c.b(), c.a()))
-
-
-def shape_archetype(shape, color) -> Any | None:
-    """A rerun archetype for a Drake shape in its own frame (None for unsupported shapes)."""
-    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
-
-    if isinstance(shape, Box):
-        return rr.Boxes3D(half_sizes=[[shape.width() / 2, shape.depth() / 2, shape.height() / 2]],
-                          colors=[color], fill_mode="solid")
-    if isinstance(shape, Cylinder):
-        return rr.Cylinders3D(lengths=[shape.length()], radii=[shape.radius()], colors=[color],
-                              fill_mode="solid")
-    if isinstance(shape, Capsule):
-        # rerun's capsule runs from the origin along +z; Drake's is centred.
-        return rr.Capsules3D(lengths=[shape.length()], radii=[shape.radius()],
-                             translations=[[0.0, 0.0, -shape.length() / 2]], colors=[color], fill_mode="solid")
-    if isinstance(shape, Sphere):
-        return rr.Ellipsoids3D(half_sizes=[[shape.radius()] * 3], colors=[color], fill_mode="solid")
-    if isinstance(shape, Ellipsoid):
-        return rr.Ellipsoids3D(half_sizes=[[shape.a(), shape.b(), shape.c()]], colors=[color], fill_mode="solid")
-    return None
-
-
-def colorize(values: np.ndarray, lo: float | None = None, hi: float | None = None,
-             colormap: int = cv2.COLORMAP_VIRIDIS) -> np.ndarray:
-    """(H, W) floats -> (H, W, 3) uint8 RGB; non-finite cells (infeasible) are dark grey."""
-    values = np.asarray(values, dtype=np.float64)
-    finite = np.isfinite(values)
-    out = np.full(values.shape + (3,), 40, np.uint8)
-    if finite.any():
-        lo = float(values[finite].min()) if lo is None else lo
-        hi = float(values[finite].max()) if hi is None else hi
-        scaled = np.clip((np.where(finite, values, lo) - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
-        bgr = cv2.applyColorMap((255 * scaled).astype(np.uint8), colormap)
-        out[finite] = bgr[..., ::-1][finite]
-    return out
-
-
-def _pixel_centre(row: float, col: float) -> list[float]:
-    """Image coordinates (x = column, y = row) of a heightmap cell's centre."""
-    return [col + 0.5, row + 0.5]
-
-
-def world_to_pixel(p_W: np.ndarray, X_W_bin) -> list[float]:
-    """Heightmap image coordinates (x = col, y = row, continuous) of a world point."""
-    p = np.asarray(p_W, float) - X_W_bin.translation()
-    return [(p[1] + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION, (p[0] + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION]
-
-
-def _as_numpy(x) -> np.ndarray:
-    if hasattr(x, "detach"):
-        x = x.detach().cpu().numpy()
-    return np.asarray(x, dtype=np.float64)
-
-
-# --------------------------------------------------------------------------- rejected candidates
-class CandidateLog:
-    """Context manager that watches a :class:`~picking.validation.Validator` while a policy decides and
-    keeps what it rejected: exact checks with their reason, and small batch checks (the heuristic's
-    candidate lists; whole-map checks of learned policies are only counted)."""
-
-    def __init__(self, validator):
-        self.validator = validator
-        self.rejected: list[dict] = []  # {primitive, row, col, params, reason, stage}
-        self.batch_checked = 0
-        self.batch_rejected = 0
-        self.exact_checked = 0
-
-    def __enter__(self) -> CandidateLog:
-        v = self.validator
-        original_check, original_batch = v.check, v.batch_feasible
-
-        def check(action, heightmap):
-            result = original_check(action, heightmap)
-            self.exact_checked += 1
-            if not result.feasible:
-                self.rejected.append({"primitive": Primitive(action.primitive), "row": int(action.row),
-                                      "col": int(action.col), "params": np.asarray(action.params, float),
-                                      "reason": result.reason, "stage": "exact"})
-            return result
-
-        def batch_feasible(primitive, params, heightmap, pixels=None):
-            ok = original_batch(primitive, params, heightmap, pixels)
-            self.batch_checked += len(ok)
-            self.batch_rejected += int((~ok).sum())
-            if pixels is not None and len(ok) <= REJECTED_BATCH_MAX:
-                prm = np.asarray(params, float).reshape(len(ok), -1)
-                for k in np.flatnonzero(~ok):
-                    self.rejected.append({
-                        "primitive": Primitive(primitive), "row": int(pixels[k][0]), "col": int(pixels[k][1]),
-                        "params": prm[k], "stage": "batch",
-                        "reason": "batch check: the gripper would hit the bin or an object (pre-pose or target)"})
-            return ok
-
-        v.check, v.batch_feasible = check, batch_feasible
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for name in ("check", "batch_feasible"):
-            self.validator.__dict__.pop(name, None)
-
-
-def feasibility_maps(env, observation, action) -> dict[Primitive, np.ndarray]:
-    """Stand-in maps for policies without Q-maps: batch feasibility (1/0) at every pixel of the chosen
-    action's parameters (chosen primitive) and of the mid-range parameters (the other one)."""
-    maps = {}
-    for prim in (Primitive.GRASP, Primitive.SHIFT):
-        params = (np.asarray(action.params, float) if prim == action.primitive
-                  else np.zeros(A.ACTION_DIMS[prim]))
-        grid = np.repeat(params[None], A.HEIGHTMAP_SHAPE[0] * A.HEIGHTMAP_SHAPE[1], axis=0)
-        maps[prim] = env.validator.batch_feasible(prim, grid, observation.heightmap).reshape(
-            A.HEIGHTMAP_SHAPE).astype(np.float64)
-    return maps
-
-
-# --------------------------------------------------------------------------- blueprint
-def default_blueprint() -> rrb.Blueprint:
-    """3D cell beside a grid of the 2D views; the action log and the session's plots below."""
-    images = rrb.Grid(
-        rrb.Spatial2DView(origin="world/camera", contents=["$origin", "$origin/rgb"], name="Wrist RGB"),
-        rrb.Spatial2DView(origin="world/camera", contents=["$origin", "$origin/depth"], name="Wrist depth"),
-        rrb.Spatial2DView(origin="heightmap/rgb", name="Heightmap RGB (row = bin x, col = bin y)"),
-        rrb.Spatial2DView(origin="heightmap/height", name="Heightmap height (m above table)"),
-        rrb.Spatial2DView(origin="heightmap/mask", name="Object mask"),
-        rrb.Spatial2DView(origin="q/grasp", name="Q grasp"),
-        rrb.Spatial2DView(origin="q/shift", name="Q shift"),
-        grid_columns=2,
-    )
-    plots = rrb.Grid(
-        rrb.TimeSeriesView(origin="metrics", contents=["$origin/clearance"], name="Clearance %"),
-        rrb.TimeSeriesView(origin="metrics", contents=["$origin/successes", "$origin/objects_left"],
-                           name="Successful grasps, objects left"),
-        rrb.TimeSeriesView(origin="metrics", contents=["$origin/q_chosen"], name="Q of the chosen action"),
-        rrb.TimeSeriesView(origin="metrics", contents=["$origin/hand_width"], name="Hand width (m)"),
-        grid_columns=2,
-    )
-    # The depth image under the camera's pinhole would also be drawn as a second cloud in 3D.
-    cell = rrb.Spatial3DView(origin="world", contents=["+ $origin/**", "- $origin/camera/depth"], name="Cell")
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(cell, images, column_shares=[3, 2]),
-            rrb.Horizontal(rrb.TextLogView(origin="log", name="Actions"), plots, column_shares=[1, 1]),
-            row_shares=[5, 2],
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(timeline="sim_time", state="collapsed"),
-    )
+from .blueprint import default_blueprint
+from .decisions import describe_outcome
+from .geometry import (
+    AXES_LENGTH,
+    MASK_CLASSES,
+    POINTS_MAX,
+    _as_numpy,
+    _pixel_centre,
+    _quat_xyzw,
+    _rgba,
+    _sanitize,
+    _transform,
+    colorize,
+    shape_archetype,
+    world_to_pixel,
+)
+from .tools import _grpc_url, rerun_executable
 
 
 # --------------------------------------------------------------------------- the recorder
@@ -680,26 +415,3 @@ class SessionRecorder:
             # Keep what was recorded up to the error: it is still a valid (shorter) recording.
             pass
         self.close()
-
-
-def describe_outcome(action, info: dict) -> str:
-    if not info.get("feasible"):
-        return f"not executed ({info.get('reason')})"
-    left = info.get("objects_left")
-    if Primitive(action.primitive) == Primitive.GRASP:
-        if info.get("success"):
-            return f"grasped {info.get('held') or 'an object'}, placed in the second bin; {left} left"
-        width = info.get("width")
-        return f"grasp failed (nothing held, width {100 * width:.1f} cm); {left} left" if width is not None \
-            else f"grasp failed; {left} left"
-    return f"shift {'moved objects' if info.get('effective') else 'moved nothing'}; {left} left"
-
-
-def _grpc_url(address: str) -> str:
-    """``host:port``, ``http://host:port`` or a full ``rerun+http://host:port/proxy`` -> the gRPC url."""
-    if address.startswith("rerun"):
-        return address
-    address = address.removeprefix("http://").removeprefix("https://").rstrip("/")
-    if ":" not in address:
-        address = f"{address}:9876"
-    return f"rerun+http://{address}/proxy"
