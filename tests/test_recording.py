@@ -1,5 +1,5 @@
 """The rerun recording of a bin session: `picking-cli run` writes a valid .rrd (checked with the rerun
-CLI's `rrd verify`) holding the entity tree that picking/recording.py documents, on both timelines; and
+CLI's `rrd verify`) holding the entity tree that picking/recording/__init__.py documents, on both timelines; and
 the pieces around it (shape conversion, atomic file writing, candidate logging, `picking-cli view` errors).
 
 One short session (scenes/cube_center.yaml: one cube, heuristic policy, --teleport) is run once for the
