@@ -26,6 +26,19 @@ def write_text(path: str | os.PathLike, text: str) -> None:
     write_bytes(path, text.encode())
 
 
+def savez(path: str | os.PathLike, **arrays: Any) -> None:
+    """``np.savez`` atomically, under exactly ``path`` (no ".npz" appended; load with allow_pickle=False)."""
+    import numpy as np
+
+    path = Path(path)
+    tmp = _temporary(path)
+    with open(tmp, "wb") as f:  # a file object stops np.savez from appending ".npz"
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
 def torch_save(obj: Any, path: str | os.PathLike) -> None:
     """``torch.save`` atomically (load the result with ``torch.load(..., weights_only=True)``)."""
     import torch

@@ -152,7 +152,8 @@ def load_any_policy(path: str | os.PathLike, env, seed: int = 0):
     checkpoint = read_checkpoint(path, POLICY_FORMATS)
     fmt = checkpoint["format"]
     if fmt == BERSCHEID_FORMAT:
-        from picking.policies.berscheid.algorithm import VERSION, BerscheidPolicy
+        from picking.policies.berscheid.decision import VERSION
+        from picking.policies.berscheid.policy import BerscheidPolicy
 
         checkpoint = read_checkpoint_version(path, checkpoint, VERSION)
         with building(path, fmt):

@@ -13,10 +13,10 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from pathlib import Path
 
 import numpy as np
 
+from picking import atomic
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
 
 MAX_ACTION_DIM = max(ACTION_DIMS.values())
@@ -201,13 +201,11 @@ class ReplayMemory:
 
     # ----- persistence -----
     def save(self, path: str | os.PathLike) -> None:
-        """Writes ``path`` (npz, no pickle) atomically: ``path.tmp<pid>`` first, then ``os.replace``.
+        """Writes ``path`` (npz, no pickle) atomically (:func:`picking.atomic.savez`).
 
         Slots are stored as they are (with the write pointer and the sampling RNG's state), so a memory
         loaded with the same capacity samples exactly as this one would.
         """
-        path = Path(path)
-        tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")  # unique per process: two writers never share it
         arrays = {name: getattr(self, name)[: self.size] for name in _ARRAYS}
         meta = {
             "format": FORMAT,
@@ -217,11 +215,7 @@ class ReplayMemory:
             "shape": list(self.shape),
             "rng_state": self.rng.bit_generator.state,
         }
-        with open(tmp, "wb") as f:  # a file object stops np.savez from appending ".npz"
-            np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        atomic.savez(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
     def load(cls, path: str | os.PathLike, capacity: int | None = None) -> ReplayMemory:

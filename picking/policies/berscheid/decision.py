@@ -1,0 +1,226 @@
+"""What the Berscheid learner and its greedy policy share: scoring pixels and classes with the networks,
+feasibility in score order, the grasp-or-shift rule."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+import numpy as np
+import torch
+
+from picking.action_space import HEIGHTMAP_SHAPE, Primitive
+from picking.perception import object_pixels
+from picking.primitives import Action
+
+from .configuration import BerscheidConfig, DiscreteActions
+from .model import BerscheidNetworks
+
+POLICY_FORMAT = "picking.berscheid"
+VERSION = 1
+PRIMITIVES = (Primitive.GRASP, Primitive.SHIFT)
+
+
+def _adam(params, lr: float, weight_decay: float) -> torch.optim.Adam:
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
+
+
+# ---------------------------------------------------------------------- shared decision logic
+def _top_order(values: np.ndarray, n: int) -> np.ndarray:
+    """Indices of the ``n`` largest ``values``, largest first (ties by index)."""
+    if n >= len(values):
+        return np.argsort(-values, kind="stable")
+    top = np.argpartition(-values, n - 1)[:n]
+    return top[np.lexsort((top, -values[top]))]
+
+
+class _Scorer:
+    """Networks + discrete actions + feasibility search; shared by the learner and the greedy policy."""
+
+    def __init__(self, config: BerscheidConfig, validator, seed: int):
+        self.config = cfg = config
+        self.validator = validator
+        self.actions = DiscreteActions(cfg)
+        self.device = torch.device(cfg.device)
+        self.use_bf16 = cfg.resolved_bf16()
+        with torch.random.fork_rng(devices=[]):  # seed the init without touching the global RNG
+            torch.manual_seed(int(seed))
+            self.networks = BerscheidNetworks(cfg)
+        self.networks.to(self.device)
+        if cfg.channels_last:
+            self.networks.to(memory_format=torch.channels_last)
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self.last_q_maps: dict[Primitive, np.ndarray] = {}
+        self.last_decision: dict[str, Any] = {}
+
+    def _autocast(self):
+        if not self.use_bf16:
+            return contextlib.nullcontext()
+        return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
+
+    def _tensor(self, heightmaps: np.ndarray) -> torch.Tensor:
+        x = torch.as_tensor(np.asarray(heightmaps, dtype=np.float32))
+        if x.dim() == 3:
+            x = x.unsqueeze(0)
+        x = x.to(self.device)
+        if self.config.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        return x
+
+    @torch.no_grad()
+    def score_maps(self, heightmap: np.ndarray) -> dict[Primitive, np.ndarray]:
+        """{GRASP: (yaw_bins*widths, H, W) probabilities, SHIFT: (directions, H, W) values}, float32."""
+        self.networks.eval()
+        x = self._tensor(heightmap)
+        with self._autocast():
+            g = self.networks.grasp_probability(x)[0]
+            s = self.networks.shift_value(x)[0]
+        return {Primitive.GRASP: g.float().cpu().numpy(), Primitive.SHIFT: s.float().cpu().numpy()}
+
+    @torch.no_grad()
+    def grasp_maps(self, heightmaps: np.ndarray) -> np.ndarray:
+        self.networks.eval()
+        with self._autocast():
+            return self.networks.grasp_probability(self._tensor(heightmaps)).float().cpu().numpy()
+
+    # ----- candidate search
+    def _batch_ok(self, primitive: Primitive, flat: np.ndarray, heightmap: np.ndarray) -> np.ndarray:
+        """Batch feasibility of flat (class, row, col) indices."""
+        if self.validator is None:
+            return np.ones(len(flat), bool)
+        k, rows, cols = np.unravel_index(flat, (self.config.classes(primitive), *heightmap.shape[-2:]))
+        params = self.actions.params[primitive][k]
+        return np.asarray(self.validator.batch_feasible(primitive, params, heightmap, np.stack([rows, cols], 1)))
+
+    def _exact_ok(self, primitive: Primitive, flat: int, heightmap: np.ndarray) -> bool:
+        if self.validator is None:
+            return True
+        return bool(self.validator.check(self._action(primitive, flat, heightmap.shape[-2:]), heightmap).feasible)
+
+    def _action(self, primitive: Primitive, flat: int, shape, q: float | None = None,
+                source: str = "policy") -> Action:
+        k, row, col = np.unravel_index(int(flat), (self.config.classes(primitive), *shape))
+        return Action(Primitive(primitive), int(row), int(col), self.actions.to_params(primitive, int(k)),
+                      q_value=q, source=source)
+
+    def feasible_in_order(self, primitive: Primitive, order: np.ndarray, heightmap: np.ndarray,
+                          count: int = 1) -> list[int]:
+        """The first ``count`` batch-feasible flat indices of ``order`` (searching at most max_candidates)."""
+        cfg = self.config
+        found: list[int] = []
+        limit = min(len(order), cfg.max_candidates)
+        for start in range(0, limit, cfg.candidate_chunk):
+            chunk = order[start:min(start + cfg.candidate_chunk, limit)]
+            ok = self._batch_ok(primitive, chunk, heightmap)
+            found.extend(int(i) for i in chunk[ok][: count - len(found)])
+            if len(found) >= count:
+                break
+        return found
+
+    def pick(self, primitive: Primitive, order: np.ndarray, heightmap: np.ndarray, count: int = 1) -> int | None:
+        """A feasible flat index from the candidates ``order`` (best first).
+
+        ``count == 1``: the first candidate that passes the batch check and the exact check (the first
+        ``exact_checks`` batch-feasible ones are tried). ``count > 1`` (top-k sampling): the first ``count``
+        batch-feasible candidates, tried in random order. None when nothing passes the batch check; the
+        first batch-feasible one when none passes the exact check (the env then rejects it cheaply).
+        """
+        tries = max(self.config.exact_checks, 1)
+        found = self.feasible_in_order(primitive, order, heightmap, tries if count == 1 else count)
+        if not found:
+            return None
+        if count > 1:
+            found = [found[i] for i in torch.randperm(len(found), generator=self.generator).tolist()]
+        for flat in found[:tries]:
+            if self._exact_ok(primitive, flat, heightmap):
+                return flat
+        return found[0]
+
+    def random_order(self, primitive: Primitive, mask: np.ndarray | None) -> np.ndarray:
+        """All flat candidates in random order, restricted to ``mask`` pixels when it has any."""
+        k = self.config.classes(primitive)
+        h, w = HEIGHTMAP_SHAPE
+        pixels = np.flatnonzero(mask.ravel()) if mask is not None and mask.any() else np.arange(h * w)
+        flat = (np.arange(k)[:, None] * (h * w) + pixels[None, :]).ravel()
+        perm = torch.randperm(len(flat), generator=self.generator).numpy()
+        return flat[perm[: self.config.max_candidates]]
+
+    def decide(self, obs, explore_epsilon: float | None, grasp_only: bool, top_k: int = 1) -> Action:
+        """The decision rule; ``explore_epsilon`` None = greedy."""
+        cfg = self.config
+        heightmap = np.asarray(obs.heightmap, dtype=np.float32)
+        shape = heightmap.shape[-2:]
+        scores = self.score_maps(heightmap)
+        self.last_q_maps = {p: scores[p].max(0) for p in PRIMITIVES}
+        exploring = explore_epsilon is not None
+        uniform = exploring and float(torch.rand((), generator=self.generator)) < explore_epsilon
+        force_shift = (exploring and not grasp_only
+                       and float(torch.rand((), generator=self.generator)) < cfg.explore_shift_probability)
+
+        orders: dict[Primitive, np.ndarray] = {}
+        preferred = object_pixels(getattr(obs, "mask", None), cfg.object_margin_cells) if cfg.act_on_objects else None
+
+        def order(p: Primitive) -> np.ndarray:  # best first, only as far as the search may go
+            if p not in orders:
+                key = scores[p]
+                if preferred is not None:  # scores lie in [-1, 1]: -3 puts every other pixel after them
+                    key = np.where(preferred[None], key, key - 3.0)
+                orders[p] = _top_order(key.ravel(), cfg.max_candidates)
+            return orders[p]
+
+        # The threshold rule reads the best batch-feasible grasp; the exact check is for the chosen action.
+        first = self.feasible_in_order(Primitive.GRASP, order(Primitive.GRASP), heightmap, 1)
+        best_grasp_q = float(scores[Primitive.GRASP].ravel()[first[0]]) if first else 0.0
+        want_shift = not grasp_only and (force_shift or best_grasp_q < cfg.grasp_threshold)
+        primitive = Primitive.SHIFT if want_shift else Primitive.GRASP
+
+        def choose(p: Primitive) -> int | None:
+            if uniform:
+                mask = getattr(obs, "mask", None) if cfg.explore_on_mask else None
+                flat = self.pick(p, self.random_order(p, mask), heightmap)
+                if flat is None and mask is not None and mask.any():  # nothing feasible on the objects
+                    flat = self.pick(p, self.random_order(p, None), heightmap)
+                return flat
+            if exploring and top_k > 1:
+                return self.pick(p, order(p), heightmap, count=top_k)
+            return self.pick(p, order(p), heightmap)
+
+        flat = choose(primitive)
+        if flat is None and primitive == Primitive.SHIFT:  # no feasible shift: grasp after all
+            primitive, flat = Primitive.GRASP, choose(Primitive.GRASP)
+        if flat is None:  # nothing feasible at all: the best-scoring grasp (the env will reject it)
+            primitive, flat = Primitive.GRASP, int(order(Primitive.GRASP)[0])
+        q = float(scores[primitive].ravel()[flat])
+        source = "random" if uniform else "policy"
+        self.last_decision = {"primitive": primitive.name.lower(), "best_grasp_q": best_grasp_q,
+                              "uniform": bool(uniform), "forced_shift": bool(force_shift)}
+        return self._action(primitive, flat, shape, q=q, source=source)
+
+    # ----- shift reward
+    def window_max(self, grasp: np.ndarray, heightmap: np.ndarray, row: int, col: int) -> float:
+        """Max grasp probability within +-shift_window cells of (row, col) (feasible grasps only, if set)."""
+        w = self.config.shift_window
+        h_, w_ = grasp.shape[-2:]
+        r0, r1 = max(row - w, 0), min(row + w + 1, h_)
+        c0, c1 = max(col - w, 0), min(col + w + 1, w_)
+        if r0 >= r1 or c0 >= c1:
+            return 0.0
+        window = np.full(grasp.shape, -np.inf, np.float32)
+        window[:, r0:r1, c0:c1] = grasp[:, r0:r1, c0:c1]
+        if not self.config.shift_reward_feasible_only or self.validator is None:
+            return float(window.max())
+        flat_values = window.ravel()
+        n = (r1 - r0) * (c1 - c0) * grasp.shape[0]
+        found = self.feasible_in_order(Primitive.GRASP, _top_order(flat_values, n), heightmap, 1)
+        return float(flat_values[found[0]]) if found else 0.0
+
+    def shift_reward(self, heightmap: np.ndarray, next_heightmap: np.ndarray, row: int, col: int) -> float:
+        """Change of the max grasp probability near (row, col) from ``heightmap`` to ``next_heightmap``."""
+        maps = self.grasp_maps(np.stack([np.asarray(heightmap, np.float32), np.asarray(next_heightmap, np.float32)]))
+        before = self.window_max(maps[0], np.asarray(heightmap, np.float32), row, col)
+        after = self.window_max(maps[1], np.asarray(next_heightmap, np.float32), row, col)
+        return float(np.clip(after - before, -1.0, 1.0))
