@@ -25,7 +25,7 @@ from picking import action_space as A
 from picking.action_space import ACTION_DIMS, Primitive
 from picking.heuristic import object_regions, principal_axis
 from picking.perception import MASK_HEIGHT_THRESHOLD
-from picking.policies.hybrid_sac.algorithm import load_policy
+from picking.policies.hybrid_sac.files import load_policy
 from picking.policies.hybrid_sac.replay import ReplayMemory
 
 ALIGNED_DEG = 20.0  # a grasp yaw within this of the object's long axis closes the fingers across it

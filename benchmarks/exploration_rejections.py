@@ -28,7 +28,7 @@ def main() -> int:
     args = p.parse_args()
     torch.set_num_threads(1)
     from picking.env import PickingEnv
-    from picking.policies.hybrid_sac.algorithm import load_policy
+    from picking.policies.hybrid_sac.files import load_policy
     from picking.policies.hybrid_sac.learner import HybridSACLearner
 
     env = PickingEnv(args.scene, mode="train")

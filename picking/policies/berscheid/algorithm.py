@@ -38,8 +38,9 @@ from picking import atomic
 from picking.action_space import Primitive
 from picking.primitives import Action
 
+from ..numerics import adam as _adam
 from .configuration import BerscheidConfig
-from .decision import POLICY_FORMAT, PRIMITIVES, VERSION, _adam, _Scorer
+from .decision import POLICY_FORMAT, PRIMITIVES, VERSION, _Scorer
 from .replay import BerscheidReplay
 
 

@@ -21,14 +21,6 @@ VERSION = 1
 PRIMITIVES = (Primitive.GRASP, Primitive.SHIFT)
 
 
-def _adam(params, lr: float, weight_decay: float) -> torch.optim.Adam:
-    params = list(params)
-    try:
-        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
-    except (RuntimeError, TypeError, ValueError):
-        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
-
-
 # ---------------------------------------------------------------------- shared decision logic
 def _top_order(values: np.ndarray, n: int) -> np.ndarray:
     """Indices of the ``n`` largest ``values``, largest first (ties by index)."""

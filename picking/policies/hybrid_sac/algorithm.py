@@ -32,44 +32,24 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
-import os
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from picking import atomic
 from picking.action_space import ACTION_DIMS, Primitive
 from picking.perception import MASK_HEIGHT_THRESHOLD
 
+from ..numerics import adam as _adam
 from .configuration import HybridSACConfig
+from .decision import Decision, decide
 from .model import FCN, PRIMITIVES, HybridPolicyNetworks, primitive_name, squashed_gaussian
 from .processing import augment_batch
 
 POLICY_FORMAT = "picking.hybrid_sac"
 TRAINING_FORMAT = "picking.hybrid_sac.training"
 VERSION = 1
-
-
-class Decision(NamedTuple):
-    """What :meth:`HybridSAC.act` returns (unpacks as a 6-tuple)."""
-
-    primitive: Primitive
-    row: int
-    col: int
-    params: np.ndarray  # normalized [-1, 1], length |a^primitive|; denormalize with action_space.denormalize
-    q_value: float  # Q of (pixel, params): a success probability for the last step network, else a real value
-    q_maps: dict[Primitive, np.ndarray]  # (H, W) greedy Q map per primitive, infeasible pixels = -inf
-
-
-def _adam(params, lr: float) -> torch.optim.Adam:
-    """Adam, fused where this torch build supports it for the device (~3.5x faster step on CPU)."""
-    params = list(params)
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, TypeError, ValueError):
-        return torch.optim.Adam(params, lr=lr)
 
 
 class HybridSAC:
@@ -202,39 +182,7 @@ class HybridSAC:
         ``maps``: this heightmap's ``predict_maps(..., t=t, keep_embedding=True)``, already computed (for
         the feasibility masks), so the networks do not run a second time.
         """
-        x = self._heightmaps(heightmap)
-        if x.shape[0] != 1:
-            raise ValueError(f"act takes one heightmap, got a batch of {x.shape[0]}")
-        shape = tuple(x.shape[-2:])
-        masks = self._masks(feasible_masks, shape)
-        if masks is not None and not bool(masks.any()):
-            masks = None
-        k = self.networks.network_index(t)
-        networks = self.inference_networks(bf16)
-        if maps is None:
-            maps = networks.q_maps(x, k)
-        q_maps = {}
-        best = (-math.inf, None, 0, 0)
-        for p in PRIMITIVES:
-            q = maps[p]["q"][0].float()
-            if masks is not None:
-                q = q.masked_fill(~masks[int(p)], -math.inf)
-            q_maps[p] = q.cpu().numpy()
-            flat = int(torch.argmax(q))
-            value = float(q.flatten()[flat])
-            if best[1] is None or value > best[0]:
-                best = (value, p, flat // shape[1], flat % shape[1])
-        q_value, primitive, row, col = best
-        if greedy:
-            params = maps[primitive]["action"][0, :, row, col].float()
-        else:
-            mean = maps[primitive]["mean"][0, :, row, col]
-            log_std = maps[primitive]["log_std"][0, :, row, col]
-            params, _ = squashed_gaussian(mean, log_std, False, self.act_generator)
-            pixel = torch.tensor([[row, col]], device=self.device)  # the critic needs only this pixel
-            raw = networks.fcn(k, primitive).query(maps[primitive]["embedding"], pixel, params[None].to(self.device))
-            q_value = float(self.networks.q_value(k, raw)[0])
-        return Decision(primitive, int(row), int(col), params.cpu().numpy().astype(np.float64), q_value, q_maps)
+        return decide(self, heightmap, feasible_masks, t, greedy, bf16, maps)
 
     # ------------------------------------------------------------------ learning
     def _to_torch(self, batch: dict[str, Any]) -> dict[str, torch.Tensor]:
@@ -489,71 +437,3 @@ class HybridSAC:
         self.generator.set_state(state["generator"])
         self.act_generator.set_state(state["act_generator"])
         self.num_updates = int(state["num_updates"])
-
-
-# ---------------------------------------------------------------------- files
-def _load_checkpoint(path: str | os.PathLike, fmt: str, required: tuple[str, ...]) -> dict[str, Any]:
-    """The one reader of every policy file (picking/policies/loading.py): weights_only, format, version,
-    required keys, finite weights; a one-line PolicyFileError (a ValueError) naming ``path``."""
-    from picking.policies.loading import read_checkpoint
-
-    return read_checkpoint(path, fmt, required=required, max_version=VERSION)
-
-
-def save_policy(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None,
-                dtype: torch.dtype | None = None) -> None:
-    """Writes the networks (inference only) atomically: {"format", "version", "config", "networks", "metadata"}.
-
-    ``metadata`` must hold only plain values (str, int, float, bool, None, lists, dicts) so that it loads
-    with ``weights_only=True``.
-    """
-    atomic.torch_save(
-        {
-            "format": POLICY_FORMAT,
-            "version": VERSION,
-            "config": agent.config.to_dict(),
-            "networks": {k: (v.to(dtype) if dtype is not None and v.is_floating_point() else v)
-                         for k, v in agent.networks.state_dict().items()},
-            "metadata": dict(metadata or {}),
-        },
-        path,
-    )
-
-
-def load_policy(path: str | os.PathLike, use_bf16: bool | None = None, device: str = "cpu") -> HybridSAC:
-    """A :class:`HybridSAC` with the saved networks, ready for ``act``. Raises ValueError naming ``path``
-    when the file is not a hybrid SAC policy. ``use_bf16`` (None: auto for this machine) and ``device``
-    replace the saved values. The checkpoint's metadata is on ``agent.metadata``."""
-    from picking.policies.loading import building
-
-    data = _load_checkpoint(path, POLICY_FORMAT, ("config", "networks"))
-    with building(path, POLICY_FORMAT):
-        config = HybridSACConfig.from_dict({**data["config"], "use_bf16": use_bf16, "device": device})
-        agent = HybridSAC(config)
-        agent.networks.load_state_dict(data["networks"])
-    if agent.target_networks is not None:
-        agent.target_networks.load_state_dict(agent.networks.state_dict())
-    agent.networks.eval()
-    agent.metadata = data.get("metadata", {})
-    return agent
-
-
-def save_training_state(path: str | os.PathLike, agent: HybridSAC, metadata: dict[str, Any] | None = None) -> None:
-    """Writes ``agent.state_dict()`` (networks, optimizers, alpha, RNGs, counters) atomically for resuming."""
-    atomic.torch_save(
-        {"format": TRAINING_FORMAT, "version": VERSION, "state": agent.state_dict(), "metadata": dict(metadata or {})},
-        path,
-    )
-
-
-def load_training_state(path: str | os.PathLike, agent: HybridSAC | None = None) -> HybridSAC:
-    """Restores a file of :func:`save_training_state` into ``agent`` (or a new learner from its config)."""
-    data = _load_checkpoint(path, TRAINING_FORMAT, ("state",))
-    try:
-        if agent is None:
-            agent = HybridSAC(HybridSACConfig.from_dict(data["state"]["config"]))
-        agent.load_state_dict(data["state"])
-    except (TypeError, ValueError, RuntimeError, KeyError) as exc:
-        raise ValueError(f"{path} holds a {TRAINING_FORMAT} checkpoint that does not fit this learner: {exc}") from exc
-    agent.metadata = data.get("metadata", {})
-    return agent

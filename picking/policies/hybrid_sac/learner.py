@@ -11,8 +11,9 @@ import torch
 
 from picking.primitives import Action
 
-from .algorithm import HybridSAC, save_policy
+from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
+from .files import save_policy
 from .model import squashed_gaussian
 from .policy import HybridSACPolicy, feasibility_masks, preferred_pixels
 from .replay import ReplayMemory

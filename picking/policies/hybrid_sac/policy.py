@@ -18,8 +18,9 @@ from picking.action_space import Primitive
 from picking.perception import object_pixels
 from picking.primitives import Action
 
-from .algorithm import HybridSAC, load_policy
+from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
+from .files import load_policy
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
