@@ -151,7 +151,7 @@ def _apply(X, pts: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------- true object geometry
 def wall_clearances(station, obj) -> dict[str, float]:
     """Gap between the object's surface and each of the four walls (source bin frame, true pose), m."""
-    from picking.station import SOURCE_BIN_INNER
+    from picking.cell import SOURCE_BIN_INNER
 
     X = station.object_pose_in_bin(obj)
     R, p = X.rotation().matrix(), X.translation()

@@ -25,6 +25,8 @@ ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 TCP_FRAME = "tcp"
 CAMERA_FRAME = "depth_optical"
+SOURCE_BIN_INNER = (0.30, 0.40)  # m, inner x/y size of the source bin (models/bin)
+BIN_WALL_HEIGHT = 0.20  # m
 
 
 def pose_to_transform(pose: Pose) -> RigidTransform:

@@ -25,7 +25,8 @@ from picking.primitives import (
     Plan,
     interpolate,
 )
-from picking.station import HAND_OPEN, PickingStation
+from picking.robot import HAND_OPEN
+from picking.station import PickingStation
 
 TICK = 0.01  # s between pose commands (the diff-IK period)
 TRAVEL_SPEED = 0.5  # m/s through free space when not teleporting

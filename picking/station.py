@@ -41,7 +41,6 @@ from pydrake.all import (
     DepthRenderCamera,
     DiagramBuilder,
     DiscreteDerivative,
-    InverseKinematics,
     LeafSystem,
     MakeRenderEngineVtk,
     MultibodyPlant,
@@ -55,20 +54,16 @@ from pydrake.all import (
     RollPitchYaw,
     RotationMatrix,
     Simulator,
-    Solve,
 )
 
-from picking.cell import CAMERA_FRAME, TCP_FRAME, add_cell, make_parser
+from picking.cell import BIN_WALL_HEIGHT, CAMERA_FRAME, SOURCE_BIN_INNER, TCP_FRAME, add_cell, make_parser
 from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, make_diff_ik
 from picking.objects import FAMILIES, ObjectFamily, object_sdf
+from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
 from picking.scenario import Scenario
 
 RENDERER = "vtk"
-SOURCE_BIN_INNER = (0.30, 0.40)  # m, inner x/y size of the source bin (models/bin)
-BIN_WALL_HEIGHT = 0.20  # m
-READY_Q = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])  # Franka's "ready" posture
 PARK_ORIGIN = np.array([20.0, 0.0, -5.0])  # where unused objects wait, locked, out of every query
-HAND_OPEN = 0.08
 
 
 @dataclasses.dataclass
@@ -96,14 +91,6 @@ class FramePose(LeafSystem):
         output.set_value(self.poses_port.Eval(context)[self._body_index] @ self._X_BF)
 
 
-def make_control_plant(scenario: Scenario) -> MultibodyPlant:
-    """Arm + hand (fingers welded open) + camera: the 7-DoF model the drivers and IK use."""
-    plant = MultibodyPlant(0.0)
-    add_cell(plant, scenario, robot_only=True, weld_fingers_at=0.04)
-    plant.Finalize()
-    return plant
-
-
 def camera_cores(scenario: Scenario) -> tuple[ColorRenderCamera, DepthRenderCamera]:
     """D415-like intrinsics from the scene (CameraConfig does the pinhole maths)."""
     cam = scenario.camera
@@ -111,37 +98,6 @@ def camera_cores(scenario: Scenario) -> tuple[ColorRenderCamera, DepthRenderCame
                           clipping_near=0.01, clipping_far=5.0, z_near=cam.depth_range[0],
                           z_far=cam.depth_range[1], renderer_name=RENDERER, rgb=True, depth=True)
     return config.MakeCameras()
-
-
-def observation_camera_pose(X_W_source_bin: RigidTransform, height: float) -> RigidTransform:
-    """Camera straight above the source bin centre, looking down, image width along the bin's 40 cm side
-    (image x towards world -y, image y towards world -x: the orientation of the Panda's ready posture)."""
-    R_WC = RotationMatrix(np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))
-    return RigidTransform(R_WC, X_W_source_bin.translation() + [0.0, 0.0, height])
-
-
-def solve_arm_ik(plant: MultibodyPlant, frame_name: str, X_WF: RigidTransform, q_guess: np.ndarray,
-                 q_nominal: np.ndarray | None = None, limit_margin: float = 0.0,
-                 position_tolerance: float = 1e-4, angle_tolerance: float = 1e-3) -> np.ndarray | None:
-    """Global IK of one frame pose on the 7-DoF control plant; None when it fails.
-
-    The solution stays ``limit_margin`` inside the joint limits (room for differential IK to move on) and
-    as close as it can to ``q_nominal`` (default: the guess), so consecutive waypoints give a continuous
-    joint path."""
-    ik = InverseKinematics(plant, with_joint_limits=False)
-    frame = plant.GetFrameByName(frame_name)
-    p = X_WF.translation()
-    ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p - position_tolerance,
-                             p + position_tolerance)
-    ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), X_WF.rotation(), angle_tolerance)
-    prog = ik.get_mutable_prog()
-    q = ik.q()
-    prog.AddBoundingBoxConstraint(plant.GetPositionLowerLimits() + limit_margin,
-                                  plant.GetPositionUpperLimits() - limit_margin, q)
-    prog.AddQuadraticErrorCost(np.eye(len(q_guess)), q_guess if q_nominal is None else q_nominal, q)
-    prog.SetInitialGuess(q, q_guess)
-    result = Solve(prog)
-    return result.GetSolution(q) if result.is_success() else None
 
 
 class PickingStation:

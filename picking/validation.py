@@ -34,10 +34,10 @@ from pydrake.all import (
 
 from picking import action_space as A
 from picking.action_space import Primitive
-from picking.cell import FINGER_JOINTS, TCP_FRAME, add_cell
+from picking.cell import BIN_WALL_HEIGHT, FINGER_JOINTS, TCP_FRAME, add_cell
 from picking.primitives import Action, Plan, approach_offsets, interpolate, plan
+from picking.robot import READY_Q, make_control_plant, solve_arm_ik
 from picking.scenario import Scenario
-from picking.station import BIN_WALL_HEIGHT, READY_Q, make_control_plant, solve_arm_ik
 
 WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
 HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
