@@ -28,7 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from picking.evaluation import EvaluationError, check_output_dir, evaluate, format_table, report_paths, write_report
+    from picking.evaluation import EvaluationError, evaluate
+    from picking.reports import check_output_dir, format_table, report_paths, write_report
 
     if args.episodes < 1:
         print("picking-cli eval: --episodes must be at least 1", file=sys.stderr)

@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import cv2
 
-    from picking.evaluation import check_output_dir
+    from picking.reports import check_output_dir
     from picking.scenario import load_scenario
     from picking.station import make_station
     from picking.views import depth_to_colormap, overview_image

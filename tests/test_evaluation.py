@@ -155,7 +155,7 @@ def test_cli_eval_table_and_errors(capsys, tmp_path):
 
 
 def test_format_table():
-    from picking.evaluation import format_table
+    from picking.reports import format_table
 
     recs = [record_from_steps(0, 2, [G_OK, G_OK]).to_dict()]
     result = {"policy": "p", "scene": "s", "episodes": 1, "seed": 0, "workers": 1, "wall_s": 1.0,

@@ -290,6 +290,7 @@ def test_eval_report_location_is_checked_before_the_episodes(tmp_path, capsys, m
 
 def test_eval_prints_results_before_writing_the_report(tmp_path, capsys, monkeypatch):
     import picking.evaluation as evaluation
+    import picking.reports as reports
     from cli.main import main
 
     fake = {"policy": "heuristic", "scene": "cube_center", "episodes": 1, "seed": 0, "workers": 1, "wall_s": 1.0,
@@ -300,7 +301,7 @@ def test_eval_prints_results_before_writing_the_report(tmp_path, capsys, monkeyp
         raise PermissionError(13, "Permission denied", str(Path(directory) / "metrics.png"))
 
     monkeypatch.setattr(evaluation, "evaluate", lambda *a, **k: dict(fake))
-    monkeypatch.setattr(evaluation, "write_report", fail_to_write)
+    monkeypatch.setattr(reports, "write_report", fail_to_write)
     report = tmp_path / "report"
     assert main(["eval", "--policy", "heuristic", "--report", str(report), "--json"]) == 1
     captured = capsys.readouterr()
