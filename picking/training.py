@@ -15,21 +15,18 @@ Running the same command again resumes from ``checkpoint.pt``; a SIGKILL loses a
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import os
 import time
 from collections import deque
 from pathlib import Path
-from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from picking import atomic
-from picking.perception import bootstrap_masks
-from picking.primitives import Action
+from picking.workers import EnvWorker, make_learner
 
 CHECKPOINT_FORMAT = "picking.training"
 LOCK_FILE = "train.lock"
@@ -94,120 +91,6 @@ def init_local_ray(num_cpus: int) -> None:
         raise TrainingError(f"a local Ray would listen on all interfaces: ray was imported before {LOCAL_RAY_ENV}=0 "
                             "was set; set it in the environment, or join a cluster with --ray-address")
     ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, dashboard_host="127.0.0.1")
-
-
-class Learner(Protocol):
-    algo: str
-
-    config: Any  # the algorithm's hyperparameters; config.epsilon(env_step) is the exploration schedule
-
-    def act(self, obs, env_step: int, episode_step: int, explore: bool) -> Action: ...
-    def actor_weights(self) -> dict: ...
-    def load_actor_weights(self, weights: dict) -> None: ...
-    def add_transition(self, transition: dict) -> None: ...
-    def update(self) -> dict[str, float]: ...
-    def state_dict(self) -> dict[str, Any]: ...
-    def load_state_dict(self, state: dict[str, Any]) -> None: ...
-    def save_replay(self, path: Path) -> None: ...
-    def load_replay(self, path: Path) -> None: ...
-    def export_policy(self, path: Path, metadata: dict | None = None) -> None: ...
-
-
-def make_learner(algo: str, validator, seed: int, batch_size: int | None = None) -> Learner:
-    overrides = {"seed": seed} | ({"batch_size": batch_size} if batch_size else {})
-    if algo == "hybrid_sac":
-        from picking.policies.hybrid_sac.configuration import HybridSACConfig
-        from picking.policies.hybrid_sac.learner import HybridSACLearner
-
-        return HybridSACLearner(HybridSACConfig(**overrides), validator, seed=seed)
-    if algo == "berscheid":
-        from picking.policies.berscheid import BerscheidConfig, BerscheidLearner
-
-        small = {"batch_size": batch_size, "min_grasps": batch_size, "min_shifts": batch_size} if batch_size else {}
-        return BerscheidLearner(BerscheidConfig(**small), validator, seed)
-    raise ValueError(f"unknown algo {algo!r}; choose hybrid_sac or berscheid")
-
-
-class EnvWorker:
-    """Plays episodes in its own environment; run as a Ray actor (or in-process for tests)."""
-
-    def __init__(self, scene: str, algo: str, worker_id: int, seed: int, heuristic_noise: float,
-                 learner: Learner | None = None, heuristic_random_yaw: float = 0.0,
-                 heuristic_fallback: bool = False):
-        """``learner``: act with this learner itself (in-process training) instead of a copy.
-        ``heuristic_fallback``: see :class:`TrainConfig`."""
-        torch.set_num_threads(1)
-        # Ray starts its workers niced; the simulation is this run's main work, so undo that.
-        with contextlib.suppress(OSError):
-            os.setpriority(os.PRIO_PROCESS, 0, 0)
-        from picking.env import PickingEnv
-        from picking.heuristic import HeuristicPolicy
-
-        self.env = PickingEnv(scene, mode="train")
-        self.learner = learner if learner is not None else make_learner(algo, self.env.validator, seed)
-        self.heuristic = HeuristicPolicy(self.env.validator, seed=seed + 7919 * worker_id, noise=heuristic_noise,
-                                         random_yaw_share=heuristic_random_yaw)
-        self.worker_id = worker_id
-        self.seed = seed
-        self.heuristic_fallback = heuristic_fallback
-        self.rng = np.random.default_rng(seed + 104729 * (worker_id + 1))
-        self.episode = 0
-        self.obs = None
-        self.episode_step = 0
-
-    def set_state(self, episode: int, rng_state: dict | None) -> None:
-        """Resume: continue with the next episode seed and the saved exploration RNG."""
-        self.episode = episode
-        if rng_state is not None:
-            self.rng.bit_generator.state = rng_state
-
-    def get_state(self) -> dict:
-        return {"episode": self.episode, "rng": self.rng.bit_generator.state}
-
-    def _episode_seed(self) -> int:
-        return self.seed * 1_000_003 + self.worker_id * 100_003 + self.episode
-
-    def run(self, weights: dict | None, n_steps: int, env_step: int, finish_episode: bool = False) -> dict:
-        """Plays ``n_steps`` env steps (and on to the end of the episode with ``finish_episode``)."""
-        if weights is not None:
-            self.learner.load_actor_weights(weights)
-        transitions, episodes = [], []
-        k = 0
-        while k < n_steps or (finish_episode and self.obs is not None):
-            if self.obs is None:
-                self.obs, _ = self.env.reset(self._episode_seed())
-                self.heuristic.reset(self._episode_seed())
-                if hasattr(self.learner, "reset_episode"):
-                    self.learner.reset_episode(self._episode_seed())
-                self.episode_step = 0
-            use_heuristic = self.rng.uniform() < self.learner.config.epsilon(env_step + k)
-            learner_rejected = False
-            if use_heuristic:
-                action = self.heuristic.act(self.obs)
-            else:
-                action = self.learner.act(self.obs, env_step + k, self.episode_step, explore=True)
-                # The exact check is cached, so the env's own check of the same action costs nothing.
-                if self.heuristic_fallback and not self.env.validator.check(action, self.obs.heightmap).feasible:
-                    learner_rejected = True
-                    action = self.heuristic.act(self.obs)
-            next_obs, reward, terminated, truncated, info = self.env.step(action)
-            transitions.append({
-                "heightmap": self.obs.heightmap, "primitive": int(action.primitive), "pixel": (action.row, action.col),
-                "params": np.asarray(action.params, np.float32), "reward": reward,
-                "next_heightmap": next_obs.heightmap, "done": bool(terminated), "step": self.episode_step,
-                "source": action.source, "feasible": info["feasible"], "effective": bool(info["effective"]),
-                "next_mask": bootstrap_masks(next_obs.mask),
-                "episode": self.worker_id * 1_000_000 + self.episode, "learner_rejected": learner_rejected,
-            })
-            self.obs = next_obs
-            self.episode_step += 1
-            if terminated or truncated:
-                episodes.append({k2: info[k2] for k2 in ("objects", "objects_left", "actions", "grasps",
-                                                         "successful_grasps", "shifts")} | {"completed": terminated})
-                self.obs = None
-                self.episode += 1
-            k += 1
-        return {"transitions": transitions, "episodes": episodes, "state": self.get_state()}
 
 
 class Trainer:

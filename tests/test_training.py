@@ -216,7 +216,7 @@ def test_a_rejected_learner_action_is_replaced_by_the_heuristic(tmp_path):
     its place, and the learner's rejection still counts."""
     from picking.action_space import Primitive
     from picking.primitives import Action
-    from picking.training import EnvWorker
+    from picking.workers import EnvWorker
 
     trainer = Trainer(_config(4), tmp_path / "run", progress=False)
     worker = EnvWorker(SCENE, "hybrid_sac", 0, 3, 0.0, trainer.learner, heuristic_fallback=True)
