@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from picking.policies.registry import ALGORITHMS
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", default="train", help="training scene (default: train, 1-4 cubes and rods)")
@@ -14,8 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1,
                    help="env workers as Ray actors (default: 1; 0 runs one worker in-process without Ray)")
     p.add_argument("--ray-address", default=None, help="join this Ray cluster instead of starting a local Ray")
-    p.add_argument("--algo", default="hybrid_sac", choices=("hybrid_sac", "berscheid"),
-                   help="hybrid_sac (the paper's method) or berscheid (the baseline)")
+    p.add_argument("--algo", default="hybrid_sac", choices=tuple(ALGORITHMS),
+                   help="; ".join(f"{a.name}: {a.doc}" for a in ALGORITHMS.values()))
     p.add_argument("--max-minutes", type=float, default=None,
                    help="wall-time budget of the whole run, resumes counted: past it, the workers finish their "
                         "episodes and training stops (default: none, --steps alone decides)")

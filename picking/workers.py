@@ -34,18 +34,10 @@ class Learner(Protocol):
 
 
 def make_learner(algo: str, validator, seed: int, batch_size: int | None = None) -> Learner:
-    overrides = {"seed": seed} | ({"batch_size": batch_size} if batch_size else {})
-    if algo == "hybrid_sac":
-        from picking.policies.hybrid_sac.configuration import HybridSACConfig
-        from picking.policies.hybrid_sac.learner import HybridSACLearner
+    """The learner of ``algo`` (a name in :data:`picking.policies.registry.ALGORITHMS`)."""
+    from picking.policies import registry
 
-        return HybridSACLearner(HybridSACConfig(**overrides), validator, seed=seed)
-    if algo == "berscheid":
-        from picking.policies.berscheid import BerscheidConfig, BerscheidLearner
-
-        small = {"batch_size": batch_size, "min_grasps": batch_size, "min_shifts": batch_size} if batch_size else {}
-        return BerscheidLearner(BerscheidConfig(**small), validator, seed)
-    raise ValueError(f"unknown algo {algo!r}; choose hybrid_sac or berscheid")
+    return registry.get(algo).learner(validator, seed, batch_size)
 
 
 class EnvWorker:

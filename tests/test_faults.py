@@ -413,3 +413,22 @@ def test_soak_benchmark_reports_memory_growth(tmp_path):
     assert result["rss_start_mib"] > 100 and result["rss_end_mib"] > 100  # a real simulator in this process
     assert result["growth_percent"] == round(100 * (result["rss_end_mib"] - result["rss_start_mib"])
                                              / result["rss_start_mib"], 2)
+
+
+def test_the_registry_is_the_one_table_of_algorithms():
+    from cli.train import add_arguments
+    from picking.policies import registry
+    from picking.policies.berscheid import POLICY_FORMAT as BERSCHEID_FORMAT
+    from picking.policies.hybrid_sac import POLICY_FORMAT as HYBRID_FORMAT
+
+    assert registry.policy_formats() == (HYBRID_FORMAT, BERSCHEID_FORMAT)
+    for name, algorithm in registry.ALGORITHMS.items():
+        assert registry.by_format(algorithm.files()[0]) is algorithm and registry.get(name) is algorithm
+    with pytest.raises(ValueError, match="choose one of hybrid_sac, berscheid"):
+        registry.get("dqn")
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    (algo,) = [a for a in parser._actions if a.dest == "algo"]
+    assert tuple(algo.choices) == tuple(registry.ALGORITHMS)

@@ -1,7 +1,6 @@
 """Opens any policy file written by training and builds the matching policy, told apart by its "format".
 
-* ``"picking.berscheid"`` -> :class:`picking.policies.berscheid.BerscheidPolicy`;
-* ``"picking.hybrid_sac"`` -> ``picking.policies.hybrid_sac.policy.HybridSACPolicy.from_checkpoint``.
+Which format belongs to which algorithm, and how its policy is built, is :mod:`picking.policies.registry`.
 
 Every policy file is read by :func:`read_checkpoint` (also ``hybrid_sac.load_policy`` and
 ``berscheid.load_berscheid_policy``): once, with ``torch.load(..., weights_only=True)`` (no arbitrary
@@ -21,9 +20,6 @@ from typing import Any
 
 from picking.typed_yaml import ConfigError
 
-BERSCHEID_FORMAT = "picking.berscheid"
-HYBRID_SAC_FORMAT = "picking.hybrid_sac"
-POLICY_FORMATS = (BERSCHEID_FORMAT, HYBRID_SAC_FORMAT)
 PROBLEM_MAX = 300  # characters of a library's message quoted in a PolicyFileError
 
 
@@ -91,15 +87,20 @@ def _non_finite(value: Any, where: str, depth: int = 0) -> str | None:
     return None
 
 
-def read_checkpoint(path: str | os.PathLike, formats: str | tuple[str, ...] = POLICY_FORMATS,
+def read_checkpoint(path: str | os.PathLike, formats: str | tuple[str, ...] | None = None,
                     required: tuple[str, ...] = (), max_version: int | None = None,
                     finite: tuple[str, ...] = ("config", "networks", "state")) -> dict[str, Any]:
-    """The checkpoint dict in ``path``, checked: format marker in ``formats``, version at most
+    """The checkpoint dict in ``path``, checked: format marker in ``formats`` (default: any algorithm's
+    policy file, :mod:`picking.policies.registry`), version at most
     ``max_version``, every key of ``required`` present, and no NaN or infinity in the entries named by
     ``finite`` (weights and settings; the metadata is free). Raises PolicyFileError naming the file."""
     import torch
 
     path = Path(path)
+    if formats is None:
+        from picking.policies import registry
+
+        formats = registry.policy_formats()
     formats = (formats,) if isinstance(formats, str) else tuple(formats)
     if not path.is_file():
         raise PolicyFileMissing(f"{path}: no such policy file")
@@ -148,22 +149,14 @@ def building(path: str | os.PathLike, what: str = "policy") -> Iterator[None]:
 def load_any_policy(path: str | os.PathLike, env, seed: int = 0):
     """The policy stored in ``path``, acting through ``env.validator`` (feasibility masks; None is
     allowed for checking a file)."""
+    from picking.policies import registry
+
     path = Path(path)
-    checkpoint = read_checkpoint(path, POLICY_FORMATS)
-    fmt = checkpoint["format"]
-    if fmt == BERSCHEID_FORMAT:
-        from picking.policies.berscheid.decision import VERSION
-        from picking.policies.berscheid.policy import BerscheidPolicy
-
-        checkpoint = read_checkpoint_version(path, checkpoint, VERSION)
-        with building(path, fmt):
-            return BerscheidPolicy(env.validator, checkpoint, seed)
-    from picking.policies.hybrid_sac.algorithm import VERSION
-    from picking.policies.hybrid_sac.policy import HybridSACPolicy
-
-    checkpoint = read_checkpoint_version(path, checkpoint, VERSION)
-    with building(path, fmt):
-        return HybridSACPolicy.from_checkpoint(checkpoint, env.validator, seed)
+    checkpoint = read_checkpoint(path)
+    algorithm = registry.by_format(checkpoint["format"])
+    checkpoint = read_checkpoint_version(path, checkpoint, algorithm.files()[1])
+    with building(path, checkpoint["format"]):
+        return algorithm.policy(checkpoint, env.validator, seed)
 
 
 def read_checkpoint_version(path: Path, checkpoint: dict[str, Any], max_version: int) -> dict[str, Any]:

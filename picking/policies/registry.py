@@ -1,0 +1,86 @@
+"""Every learned algorithm in one table: its command-line name, the format marker of its files, and how to
+build its learner and its policy. Adding an algorithm is its own package under ``picking/policies/`` and
+one entry here; training (``--algo``), policy loading and the CLI read the table.
+
+The entries import their packages only when used, so reading the names costs nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+
+@dataclasses.dataclass(frozen=True)
+class Algorithm:
+    name: str  # `picking-cli train --algo NAME`
+    doc: str  # one line for the CLI's help
+    files: Callable[[], tuple[str, int]]  # -> (format marker of its policy files, newest version read)
+    learner: Callable[[Any, int, int | None], Any]  # (validator, seed, batch_size) -> a training.Learner
+    policy: Callable[[dict, Any, int], Any]  # (checked checkpoint, validator, seed) -> a Policy
+
+
+def _hybrid_sac_files() -> tuple[str, int]:
+    from picking.policies.hybrid_sac.algorithm import POLICY_FORMAT, VERSION
+
+    return POLICY_FORMAT, VERSION
+
+
+def _hybrid_sac_learner(validator, seed: int, batch_size: int | None):
+    from picking.policies.hybrid_sac.configuration import HybridSACConfig
+    from picking.policies.hybrid_sac.learner import HybridSACLearner
+
+    overrides = {"seed": seed} | ({"batch_size": batch_size} if batch_size else {})
+    return HybridSACLearner(HybridSACConfig(**overrides), validator, seed=seed)
+
+
+def _hybrid_sac_policy(checkpoint: dict, validator, seed: int):
+    from picking.policies.hybrid_sac.policy import HybridSACPolicy
+
+    return HybridSACPolicy.from_checkpoint(checkpoint, validator, seed)
+
+
+def _berscheid_files() -> tuple[str, int]:
+    from picking.policies.berscheid.decision import POLICY_FORMAT, VERSION
+
+    return POLICY_FORMAT, VERSION
+
+
+def _berscheid_learner(validator, seed: int, batch_size: int | None):
+    from picking.policies.berscheid import BerscheidConfig, BerscheidLearner
+
+    # A smaller batch (tests) also lowers how many grasps and shifts the memory needs before updating.
+    small = {"batch_size": batch_size, "min_grasps": batch_size, "min_shifts": batch_size} if batch_size else {}
+    return BerscheidLearner(BerscheidConfig(**small), validator, seed)
+
+
+def _berscheid_policy(checkpoint: dict, validator, seed: int):
+    from picking.policies.berscheid.policy import BerscheidPolicy
+
+    return BerscheidPolicy(validator, checkpoint, seed)
+
+
+ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
+    Algorithm("hybrid_sac", "the paper's hybrid SAC", _hybrid_sac_files, _hybrid_sac_learner, _hybrid_sac_policy),
+    Algorithm("berscheid", "the Berscheid et al. 2019 baseline", _berscheid_files, _berscheid_learner,
+              _berscheid_policy),
+)}
+
+
+def get(name: str) -> Algorithm:
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algo {name!r}; choose one of {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name]
+
+
+def by_format(fmt: str) -> Algorithm:
+    """The algorithm whose policy files carry the format marker ``fmt``."""
+    for algorithm in ALGORITHMS.values():
+        if algorithm.files()[0] == fmt:
+            return algorithm
+    raise ValueError(f"no algorithm writes {fmt!r} files")
+
+
+def policy_formats() -> tuple[str, ...]:
+    return tuple(a.files()[0] for a in ALGORITHMS.values())
