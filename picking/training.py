@@ -70,6 +70,9 @@ class TrainConfig:
     #                                  (it still counts in policy_rejected_100); False: the rejected action is
     #                                  stepped and the step is lost (the code before this option)
     seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
+    learner_threads: int = 1  # torch threads of the learner (it shares the machine with the env workers)
+    policy: dict = dataclasses.field(default_factory=dict)  # fields of the algorithm's config to override, e.g.
+    #                                                          {"alpha_lr": 1e-3} (HybridSACConfig, BerscheidConfig)
     ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
     batch_size: int | None = None  # learner mini-batch; None keeps the algorithm's default (16, paper)
     max_minutes: float | None = None  # wall-time budget of the whole run (resumes count): stop at an episode end past it
@@ -114,7 +117,7 @@ class Trainer:
 
         # The learner needs the cell's geometry (feasibility masks), not a simulator.
         self.learner = make_learner(config.algo, Validator(load_scenario(config.scene)), config.seed,
-                                    config.batch_size)
+                                    config.batch_size, config.policy)
         self.env_steps = 0
         self.updates = 0
         self.episodes: list[dict] = []
@@ -186,7 +189,7 @@ class Trainer:
         cfg = self.config
         if cfg.workers == 0:  # in-process and deterministic: the worker acts with the learner itself
             return [EnvWorker(cfg.scene, cfg.algo, 0, cfg.seed, cfg.heuristic_noise, self.learner,
-                          cfg.heuristic_random_yaw, cfg.heuristic_fallback)], False
+                          cfg.heuristic_random_yaw, cfg.heuristic_fallback, cfg.policy)], False
         import ray
 
         if not ray.is_initialized():
@@ -196,7 +199,7 @@ class Trainer:
                 init_local_ray(max(cfg.workers, 1) + 1)
         remote = ray.remote(num_cpus=1)(EnvWorker)
         return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw,
-                              cfg.heuristic_fallback)
+                              cfg.heuristic_fallback, cfg.policy)
                 for w in range(cfg.workers)], True
 
     def train(self) -> dict:

@@ -33,11 +33,13 @@ class Learner(Protocol):
     def export_policy(self, path: Path, metadata: dict | None = None) -> None: ...
 
 
-def make_learner(algo: str, validator, seed: int, batch_size: int | None = None) -> Learner:
-    """The learner of ``algo`` (a name in :data:`picking.policies.registry.ALGORITHMS`)."""
+def make_learner(algo: str, validator, seed: int, batch_size: int | None = None,
+                 policy: dict | None = None) -> Learner:
+    """The learner of ``algo`` (a name in :data:`picking.policies.registry.ALGORITHMS`); ``policy`` overrides
+    fields of its config (``TrainConfig.policy``)."""
     from picking.policies import registry
 
-    return registry.get(algo).learner(validator, seed, batch_size)
+    return registry.get(algo).learner(validator, seed, batch_size, policy)
 
 
 class EnvWorker:
@@ -45,7 +47,7 @@ class EnvWorker:
 
     def __init__(self, scene: str, algo: str, worker_id: int, seed: int, heuristic_noise: float,
                  learner: Learner | None = None, heuristic_random_yaw: float = 0.0,
-                 heuristic_fallback: bool = False):
+                 heuristic_fallback: bool = False, policy: dict | None = None):
         """``learner``: act with this learner itself (in-process training) instead of a copy.
         ``heuristic_fallback``: see :class:`TrainConfig`."""
         torch.set_num_threads(1)
@@ -56,7 +58,7 @@ class EnvWorker:
         from picking.heuristic import HeuristicPolicy
 
         self.env = PickingEnv(scene, mode="train")
-        self.learner = learner if learner is not None else make_learner(algo, self.env.validator, seed)
+        self.learner = learner if learner is not None else make_learner(algo, self.env.validator, seed, policy=policy)
         self.heuristic = HeuristicPolicy(self.env.validator, seed=seed + 7919 * worker_id, noise=heuristic_noise,
                                          random_yaw_share=heuristic_random_yaw)
         self.worker_id = worker_id

@@ -262,3 +262,42 @@ def test_local_ray_listens_on_loopback_only():
     found = json.loads(out.strip().splitlines()[-1])
     assert found, "no Ray server found listening"
     assert all(ip in ("127.0.0.1", "::1", "::ffff:127.0.0.1") for ip, _ in found), found
+
+
+def test_one_config_path_defaults_file_flags_set(tmp_path, capsys):
+    """picking-cli train resolves TrainConfig's defaults < --config < flags < --set, strictly, and writes it."""
+    from cli.main import main
+
+    config = tmp_path / "run.yaml"
+    config.write_text("steps: 50\nworkers: 0\nseed: 4\npolicy:\n  alpha_lr: 0.002\n  tabu: false\n")
+    assert main(["train", "--out", str(tmp_path / "r"), "--config", str(config), "--steps", "60",
+                 "--set", "seed=5", "--set", "policy.alpha_lr=0.003", "--print-config"]) == 0
+    resolved = json.loads(capsys.readouterr().out)
+    train, policy = resolved["train"], resolved["policy"]
+    assert (train["steps"], train["workers"], train["seed"], train["scene"]) == (60, 0, 5, "train")
+    assert train["policy"] == {"alpha_lr": 0.003, "tabu": False}
+    assert (policy["alpha_lr"], policy["tabu"], policy["seed"], policy["lr"]) == (0.003, False, 5, 1e-4)
+    for bad, where in ((["--set", "policy.nosuch=1"], "policy.nosuch"), (["--set", "stepz=3"], "stepz"),
+                       (["--set", "steps=many"], "steps")):
+        assert main(["train", "--out", str(tmp_path / "r"), "--print-config", *bad]) == 2
+        assert where in capsys.readouterr().err
+
+
+def test_config_files_in_configs_load(tmp_path, capsys):
+    from cli.main import main
+    from picking.policies.hybrid_sac.configuration import PAPER
+
+    assert main(["train", "--out", str(tmp_path / "r"), "--config", "configs/paper.yaml", "--print-config"]) == 0
+    policy = json.loads(capsys.readouterr().out)["policy"]
+    assert {k: policy[k] for k in PAPER} == PAPER  # the file is configuration.PAPER
+    assert main(["train", "--out", str(tmp_path / "r"), "--config", "configs/final.yaml", "--print-config"]) == 0
+    train = json.loads(capsys.readouterr().out)["train"]
+    assert (train["max_minutes"], train["learner_threads"], train["algo"]) == (180, 2, "hybrid_sac")
+
+
+def test_the_run_folder_keeps_the_resolved_config(tmp_path):
+    trainer = Trainer(TrainConfig(scene=SCENE, steps=2, workers=0, learner_threads=2, policy={"alpha_lr": 0.002},
+                                  batch_size=2, warmup_steps=1, seed=3), tmp_path / "run", progress=False)
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert saved["learner_threads"] == 2 and saved["policy"] == {"alpha_lr": 0.002}
+    assert trainer.learner.config.alpha_lr == 0.002

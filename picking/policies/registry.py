@@ -17,8 +17,9 @@ class Algorithm:
     name: str  # `picking-cli train --algo NAME`
     doc: str  # one line for the CLI's help
     files: Callable[[], tuple[str, int]]  # -> (format marker of its policy files, newest version read)
-    learner: Callable[[Any, int, int | None], Any]  # (validator, seed, batch_size) -> a training.Learner
+    learner: Callable[..., Any]  # (validator, seed, batch_size, overrides) -> a workers.Learner
     policy: Callable[[dict, Any, int], Any]  # (checked checkpoint, validator, seed) -> a Policy
+    config: Callable[..., Any]  # (seed, batch_size, overrides, source) -> the learner's config dataclass
 
 
 def _hybrid_sac_files() -> tuple[str, int]:
@@ -27,12 +28,25 @@ def _hybrid_sac_files() -> tuple[str, int]:
     return POLICY_FORMAT, VERSION
 
 
-def _hybrid_sac_learner(validator, seed: int, batch_size: int | None):
-    from picking.policies.hybrid_sac.configuration import HybridSACConfig
+def _hybrid_sac_learner(validator, seed: int, batch_size: int | None, overrides: dict | None = None):
     from picking.policies.hybrid_sac.learner import HybridSACLearner
 
-    overrides = {"seed": seed} | ({"batch_size": batch_size} if batch_size else {})
-    return HybridSACLearner(HybridSACConfig(**overrides), validator, seed=seed)
+    return HybridSACLearner(_hybrid_sac_config(seed, batch_size, overrides), validator, seed=seed)
+
+
+def _hybrid_sac_config(seed: int, batch_size: int | None, overrides: dict | None = None, source: str = "policy"):
+    from picking.policies.hybrid_sac.configuration import HybridSACConfig
+
+    return _config(HybridSACConfig, {"seed": seed} | ({"batch_size": batch_size} if batch_size else {}),
+                   overrides, source)
+
+
+def _config(cls: type, base: dict, overrides: dict | None, source: str):
+    """``cls`` from ``base`` and the user's ``overrides``, strictly: a field that does not exist or a value of
+    the wrong type is a ConfigError naming it (``policy.<field>``)."""
+    from picking.typed_yaml import build
+
+    return build(cls, base | dict(overrides or {}), source, "policy.")
 
 
 def _hybrid_sac_policy(checkpoint: dict, validator, seed: int):
@@ -47,12 +61,18 @@ def _berscheid_files() -> tuple[str, int]:
     return POLICY_FORMAT, VERSION
 
 
-def _berscheid_learner(validator, seed: int, batch_size: int | None):
-    from picking.policies.berscheid import BerscheidConfig, BerscheidLearner
+def _berscheid_learner(validator, seed: int, batch_size: int | None, overrides: dict | None = None):
+    from picking.policies.berscheid import BerscheidLearner
+
+    return BerscheidLearner(_berscheid_config(seed, batch_size, overrides), validator, seed)
+
+
+def _berscheid_config(seed: int, batch_size: int | None, overrides: dict | None = None, source: str = "policy"):
+    from picking.policies.berscheid import BerscheidConfig
 
     # A smaller batch (tests) also lowers how many grasps and shifts the memory needs before updating.
     small = {"batch_size": batch_size, "min_grasps": batch_size, "min_shifts": batch_size} if batch_size else {}
-    return BerscheidLearner(BerscheidConfig(**small), validator, seed)
+    return _config(BerscheidConfig, small, overrides, source)
 
 
 def _berscheid_policy(checkpoint: dict, validator, seed: int):
@@ -62,9 +82,10 @@ def _berscheid_policy(checkpoint: dict, validator, seed: int):
 
 
 ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
-    Algorithm("hybrid_sac", "the paper's hybrid SAC", _hybrid_sac_files, _hybrid_sac_learner, _hybrid_sac_policy),
+    Algorithm("hybrid_sac", "the paper's hybrid SAC", _hybrid_sac_files, _hybrid_sac_learner, _hybrid_sac_policy,
+              _hybrid_sac_config),
     Algorithm("berscheid", "the Berscheid et al. 2019 baseline", _berscheid_files, _berscheid_learner,
-              _berscheid_policy),
+              _berscheid_policy, _berscheid_config),
 )}
 
 
