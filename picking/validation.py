@@ -236,6 +236,10 @@ class Validator:
         self._tell(action, result)
         return result
 
+    def clear_cache(self) -> None:
+        """Forget the last exact check, so the next one is computed (for timing it)."""
+        self._cache = None
+
     def _tell(self, action: Action, result: Validation) -> None:
         for listener in self.listeners:
             listener("exact", action=action, result=result)
