@@ -23,8 +23,8 @@ import torch
 
 from picking import action_space as A
 from picking.action_space import ACTION_DIMS, Primitive
-from picking.heuristic import object_regions, principal_axis
 from picking.perception import MASK_HEIGHT_THRESHOLD
+from picking.policies.heuristic import object_regions, principal_axis
 from picking.policies.hybrid_sac.files import load_policy
 from picking.policies.hybrid_sac.replay import ReplayMemory
 

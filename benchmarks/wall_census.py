@@ -265,7 +265,7 @@ def heuristic_arm(env, obj, args) -> dict:
     noise 0.3, a seed each): its first action (a grasp when one is feasible) and its shift search alone
     (``HeuristicPolicy.propose_shift``), each executed and judged as above."""
     from picking import action_space as A
-    from picking.heuristic import HeuristicPolicy
+    from picking.policies.heuristic import HeuristicPolicy
 
     out = {}
     for kind in ("first action", "shift search"):

@@ -41,7 +41,7 @@ def _render_ms(station) -> float:
 def main(args: argparse.Namespace) -> int:
     from picking.action_space import ACTION_DIMS, Primitive
     from picking.env import PickingEnv
-    from picking.heuristic import HeuristicPolicy
+    from picking.policies.heuristic import HeuristicPolicy
     from picking.primitives import Action
 
     t0 = time.perf_counter()

@@ -41,8 +41,8 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
 
     torch.set_num_threads(1)
     from picking.env import PickingEnv
-    from picking.heuristic import HeuristicPolicy
     from picking.perception import bootstrap_masks
+    from picking.policies.heuristic import HeuristicPolicy
     from picking.policies.hybrid_sac.replay import ReplayMemory
 
     env = PickingEnv(config.scene, mode="train")

@@ -55,7 +55,7 @@ class EnvWorker:
         with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, 0, 0)
         from picking.env import PickingEnv
-        from picking.heuristic import HeuristicPolicy
+        from picking.policies.heuristic import HeuristicPolicy
 
         self.env = PickingEnv(scene, mode="train")
         self.learner = learner if learner is not None else make_learner(algo, self.env.validator, seed, policy=policy)

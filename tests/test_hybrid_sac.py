@@ -717,7 +717,7 @@ def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
 
 
 def test_heuristic_candidates_cover_every_region_and_primitive():
-    from picking.heuristic import HeuristicPolicy
+    from picking.policies.heuristic import HeuristicPolicy
 
     mask = np.zeros(HEIGHTMAP_SHAPE, bool)
     mask[10:18, 10:14] = True  # a rod-like region

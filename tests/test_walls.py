@@ -8,7 +8,7 @@ import pytest
 
 from picking import action_space as A
 from picking.action_space import Primitive
-from picking.heuristic import HeuristicPolicy, _gap_pixels, _wall_gaps
+from picking.policies.heuristic.policy import HeuristicPolicy, _gap_pixels, _wall_gaps
 
 INNER_Y = A.BIN_INNER_SIZE[1] / 2
 INNER_X = A.BIN_INNER_SIZE[0] / 2

@@ -29,7 +29,7 @@ class Policy(Protocol):
 def make_policy(spec: str | Path, env, seed: int = 0) -> Policy:
     """``heuristic``, ``random``, or a policy file written by ``picking-cli train`` (hybrid SAC or the
     Berscheid baseline, told apart by the format marker inside)."""
-    from picking.heuristic import HeuristicPolicy, RandomPolicy
+    from picking.policies.heuristic import HeuristicPolicy, RandomPolicy
 
     if str(spec) == "heuristic":
         return HeuristicPolicy(env.validator, seed=seed)

@@ -81,7 +81,7 @@ class HybridSACPolicy:
         self.last_q_maps: dict[Primitive, np.ndarray] = {}
         self.heuristic = None
         if agent.config.heuristic_candidates and validator is not None:
-            from picking.heuristic import HeuristicPolicy
+            from picking.policies.heuristic import HeuristicPolicy
 
             self.heuristic = HeuristicPolicy(validator, seed=seed)
         self.reset(seed)
