@@ -31,9 +31,12 @@ def rss_mib() -> float:
     return psutil.Process().memory_info().rss / 2**20
 
 
-def soak(scene: str, policy_spec: str, episodes: int, seed: int, every: int, progress: bool = True) -> dict:
+def soak(scene: str, policy_spec: str, episodes: int, seed: int, every: int, progress: bool = True,
+         partial=None) -> dict:
+    """``partial(result)`` is called with the result so far after every memory reading (a run stopped early
+    still leaves its readings)."""
     from picking.env import PickingEnv
-    from picking.evaluation import METRICS, metrics, run_episode
+    from picking.evaluation import run_episode
     from picking.policies import make_policy
 
     start = time.perf_counter()
@@ -48,9 +51,17 @@ def soak(scene: str, policy_spec: str, episodes: int, seed: int, every: int, pro
             if progress:
                 print(f"soak: {i + 1}/{episodes} episodes, RSS {samples[-1]['rss_mib']:.0f} MiB", file=sys.stderr,
                       flush=True)
+            if partial is not None:
+                partial(_result(scene, policy_spec, episodes, seed, records, samples, start))
+    return _result(scene, policy_spec, episodes, seed, records, samples, start)
+
+
+def _result(scene, policy_spec, episodes, seed, records, samples, start) -> dict:
+    from picking.evaluation import METRICS, metrics
+
     first, last = samples[0]["rss_mib"], samples[-1]["rss_mib"]
     summary = metrics(records)
-    return {"scene": scene, "policy": policy_spec, "episodes": episodes, "seed": seed,
+    return {"scene": scene, "policy": policy_spec, "episodes": episodes, "episodes_run": len(records), "seed": seed,
             "rss_start_mib": first, "rss_end_mib": last, "growth_percent": round(100.0 * (last - first) / first, 2),
             "samples": samples, "metrics": {k: round(summary[k], 2) for k in METRICS},
             "wall_s": round(time.perf_counter() - start, 1)}
@@ -75,7 +86,9 @@ def main(argv: list[str] | None = None) -> int:
         check_policy(args.policy)
     except (OSError, ValueError) as exc:
         p.error(f"--policy: {exc}")
-    result = soak(args.scene, args.policy, args.episodes, args.seed, args.every)
+    partial = (lambda r: write_text(args.out, json.dumps(r | {"finished": False}, indent=1) + "\n")) if args.out else None
+    result = soak(args.scene, args.policy, args.episodes, args.seed, args.every, partial=partial)
+    result["finished"] = True
     result["limit_percent"] = args.limit
     result["passed"] = result["growth_percent"] <= args.limit
     text = json.dumps(result, indent=1)
