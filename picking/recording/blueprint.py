@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import numpy as np
 import rerun.blueprint as rrb
 
+# Where the 3D view's eye starts, from the source bin's centre: behind its near (-x, robot-side) wall and above
+# the rim, looking down into the bin, so the objects are not hidden behind the walls.
+EYE_FROM_BIN = (-0.42, -0.10, 0.62)
+LOOK_INTO_BIN = (0.0, 0.0, 0.04)
 
-# --------------------------------------------------------------------------- blueprint
-def default_blueprint() -> rrb.Blueprint:
-    """3D cell beside a grid of the 2D views; the action log and the session's plots below."""
+
+def default_blueprint(source_bin=None) -> rrb.Blueprint:
+    """3D cell beside a grid of the 2D views; the action log and the session's plots below. With
+    ``source_bin`` (the source bin's position in the world) the 3D view opens looking into that bin."""
     images = rrb.Grid(
         rrb.Spatial2DView(origin="world/camera", contents=["$origin", "$origin/rgb"], name="Wrist RGB"),
         rrb.Spatial2DView(origin="world/camera", contents=["$origin", "$origin/depth"], name="Wrist depth"),
@@ -27,7 +33,13 @@ def default_blueprint() -> rrb.Blueprint:
         grid_columns=2,
     )
     # The depth image under the camera's pinhole would also be drawn as a second cloud in 3D.
-    cell = rrb.Spatial3DView(origin="world", contents=["+ $origin/**", "- $origin/camera/depth"], name="Cell")
+    eye = None
+    if source_bin is not None:
+        centre = np.asarray(source_bin, dtype=float)
+        eye = rrb.EyeControls3D(position=centre + EYE_FROM_BIN, look_target=centre + LOOK_INTO_BIN,
+                                eye_up=(0.0, 0.0, 1.0))
+    cell = rrb.Spatial3DView(origin="world", contents=["+ $origin/**", "- $origin/camera/depth"], name="Cell",
+                             eye_controls=eye)
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(cell, images, column_shares=[3, 2]),

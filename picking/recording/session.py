@@ -96,6 +96,8 @@ class SessionRecorder:
         from pydrake.all import BodyIndex, Role
 
         self.station = station
+        # Now that the cell is known, the 3D view opens looking into the source bin.
+        self.stream.send_blueprint(default_blueprint(station.X_W_source_bin.translation()))
         plant, inspector = station.plant, station.scene_graph.model_inspector()
         models = station.models
         robot_models = {models.arm, models.hand, models.camera}
