@@ -26,7 +26,7 @@ from picking.primitives import (
     interpolate,
 )
 from picking.robot import HAND_OPEN
-from picking.station import PickingStation
+from picking.station_interface import SimulatedStation, Station
 
 TICK = 0.01  # s between pose commands (the diff-IK period)
 TRAVEL_SPEED = 0.5  # m/s through free space when not teleporting
@@ -44,8 +44,10 @@ class Outcome:
 class Executor:
     """Drives one primitive at a time; ``observer(station)`` is called every tick (for recordings)."""
 
-    def __init__(self, station: PickingStation, teleport: bool = True,
-                 observer: Callable[[PickingStation], None] | None = None):
+    def __init__(self, station: Station, teleport: bool = True,
+                 observer: Callable[[Station], None] | None = None):
+        if teleport and not isinstance(station, SimulatedStation):
+            raise ValueError("teleport needs a simulated station (a real arm moves through free space)")
         self.station = station
         self.teleport = teleport
         self.observer = observer
@@ -100,7 +102,7 @@ class Executor:
     # ----------------------------------------------------------------- primitives
     def grasp(self, plan: Plan, q_pre: np.ndarray) -> Outcome:
         st = self.station
-        t0 = st.context.get_time()
+        t0 = st.time()
         self.go_to(q_pre, plan.pre, plan.width)
         contact = self.move(plan.pre, plan.target, DESCEND_SPEED, stop_on_contact=True)
         st.command(width=0.0)
@@ -111,11 +113,11 @@ class Executor:
         width = float(st.output("hand.width_measured")[0])
         success = width > GRASP_SUCCESS_WIDTH
         held = self._held_object() if success else None
-        return Outcome(success, width, contact, held, st.context.get_time() - t0)
+        return Outcome(success, width, contact, held, st.time() - t0)
 
     def shift(self, plan: Plan, q_pre: np.ndarray) -> Outcome:
         st = self.station
-        t0 = st.context.get_time()
+        t0 = st.time()
         self.go_to(q_pre, plan.pre, 0.0)
         # No stop on contact: pressing compliantly onto the object lets the push drag it by friction.
         self.move(plan.pre, plan.target, DESCEND_SPEED)
@@ -125,7 +127,7 @@ class Executor:
         here = st.tcp_pose()
         self.move(here, RigidTransform(here.rotation(), plan.retreat.translation()), LIFT_SPEED)
         return Outcome(False, float(st.output("hand.width_measured")[0]), contact, None,
-                       st.context.get_time() - t0)
+                       st.time() - t0)
 
     def place_in_second_bin(self) -> None:
         """Carries the held object over the place bin and opens the hand (a bin session)."""
@@ -136,7 +138,10 @@ class Executor:
         self.hold(0.5)
 
     def _held_object(self) -> str | None:
+        """The simulation's name of the object in the hand (None on a station that cannot tell)."""
         st = self.station
+        if not isinstance(st, SimulatedStation):
+            return None
         tcp = st.tcp_pose().translation()
         best, best_d = None, 0.08
         for obj in st.active_objects():

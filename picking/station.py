@@ -142,6 +142,8 @@ class PickingStation:
             raise RuntimeError("no IK solution for the observation pose; check camera.observation_height "
                                "and camera.extrinsic in " + scenario.source)
         self.q_observation = q_obs
+        self._fk_context = self.control_plant.CreateDefaultContext()  # forward kinematics of measured joints
+        self._tcp_frame = self.control_plant.GetFrameByName(TCP_FRAME)
         ctrl_ctx = self.control_plant.CreateDefaultContext()
         self.control_plant.SetPositions(ctrl_ctx, q_obs)
         self.X_WT_observation = self.control_plant.GetFrameByName(TCP_FRAME).CalcPoseInWorld(ctrl_ctx)
@@ -264,7 +266,13 @@ class PickingStation:
         return bool(abs(p[0]) <= hx and abs(p[1]) <= hy and -0.01 <= p[2] <= BIN_WALL_HEIGHT)
 
     def tcp_pose(self) -> RigidTransform:
-        return self.plant.GetFrameByName(TCP_FRAME, self.models.hand).CalcPoseInWorld(self.plant_context)
+        """The measured TCP pose: forward kinematics of the measured joints through the robot model, as a
+        hardware station computes it (the interface, :class:`picking.station_interface.Station`)."""
+        self.control_plant.SetPositions(self._fk_context, self.arm_positions())
+        return self._tcp_frame.CalcPoseInWorld(self._fk_context)
+
+    def time(self) -> float:
+        return float(self.context.get_time())
 
     def arm_positions(self) -> np.ndarray:
         return self.plant.GetPositions(self.plant_context, self.models.arm)

@@ -82,3 +82,51 @@ def test_arm_holds_the_observation_pose(stations):
     q0 = station.arm_positions()
     station.advance(0.5)
     np.testing.assert_allclose(station.arm_positions(), q0, atol=2e-3)
+
+
+STATION_PORTS = ("X_W_source_bin", "X_W_place_bin", "command", "output", "advance", "time", "tcp_pose",
+                 "arm_positions", "capture")
+
+
+class PortsOnly:
+    """A station seen through the interface only (picking.station_interface.Station): anything else raises."""
+
+    def __init__(self, station):
+        self._station = station
+
+    def __getattr__(self, name):
+        if name not in STATION_PORTS:
+            raise AttributeError(f"{name} is not part of the station interface")
+        return getattr(self._station, name)
+
+
+def test_the_simulated_station_implements_the_interface(stations):
+    from picking.station_interface import SimulatedStation, Station
+
+    station = stations("scenes/cube_center.yaml")
+    assert isinstance(station, Station) and isinstance(station, SimulatedStation)
+    assert isinstance(PortsOnly(station), Station) and not isinstance(PortsOnly(station), SimulatedStation)
+    # The measured TCP pose is forward kinematics of the measured joints; in simulation it is the plant's.
+    truth = station.plant.GetFrameByName("tcp", station.models.hand).CalcPoseInWorld(station.plant_context)
+    np.testing.assert_allclose(station.tcp_pose().GetAsMatrix4(), truth.GetAsMatrix4(), atol=1e-9)
+
+
+def test_a_grasp_runs_through_the_station_interface_alone(make_env):
+    """The executor needs only the ports: a validated grasp of the centred cube, executed on a station that
+    offers nothing else, holds the cube (no teleport: the arm travels to the pre-pose)."""
+    from picking import action_space as A
+    from picking.action_space import Primitive
+    from picking.execution import Executor
+    from picking.primitives import Action
+
+    env = make_env("scenes/cube_center.yaml")
+    obs, _ = env.reset(0)
+    r, c = A.xy_to_pixel(0.0, 0.0)
+    action = Action(Primitive.GRASP, r, c, A.normalize(Primitive.GRASP, [0.0, 0.0, 0.07]))
+    validation = env.validator.check(action, obs.heightmap)
+    assert validation.feasible, validation.reason
+    with pytest.raises(ValueError, match="teleport needs a simulated station"):
+        Executor(PortsOnly(env.station), teleport=True)
+    outcome = Executor(PortsOnly(env.station), teleport=False).run(validation.plan, validation.joint_path[0])
+    assert outcome.success and outcome.held is None  # held: a simulation-only name
+    assert env.station.object_pose(env.station.active_objects()[0]).translation()[2] > 0.15
