@@ -293,6 +293,12 @@ def test_config_files_in_configs_load(tmp_path, capsys):
     assert main(["train", "--out", str(tmp_path / "r"), "--config", "configs/final.yaml", "--print-config"]) == 0
     train = json.loads(capsys.readouterr().out)["train"]
     assert (train["max_minutes"], train["learner_threads"], train["algo"]) == (180, 2, "hybrid_sac")
+    assert main(["train", "--out", str(tmp_path / "r"), "--config", "configs/final-berscheid.yaml",
+                 "--print-config"]) == 0
+    baseline = json.loads(capsys.readouterr().out)["train"]
+    # the same budget and flags as ours, and the fixes that are not specific to our method
+    assert {k: v for k, v in baseline.items() if k != "algo"} == {k: v for k, v in train.items() if k != "algo"}
+    assert baseline["algo"] == "berscheid" and baseline["heuristic_fallback"] and not baseline["store_rejected"]
 
 
 def test_the_run_folder_keeps_the_resolved_config(tmp_path):
