@@ -1,0 +1,133 @@
+"""Hand-eye calibration of the wrist camera with a ChArUco board (eye in hand).
+
+The pieces, each usable on its own and tested on synthetic data with a known answer:
+
+* :class:`BoardSpec`: the board (squares, their size, the ArUco dictionary) and its printable image.
+* :func:`board_pose`: the board's pose in the camera frame from one image (ChArUco corners, then PnP with
+  the camera's intrinsics), with its reprojection error.
+* :func:`solve_hand_eye`: the camera's pose in the hand frame from N pairs (hand pose in the robot base
+  frame from the arm's kinematics, board pose in the camera frame), by ``cv2.calibrateHandEye`` with every
+  method asked for; the one whose board poses in the base frame agree best (the board does not move) is
+  kept, and the spread of those poses is the result's quality.
+* :func:`extrinsic_yaml`: the scene file's ``camera.extrinsic`` block for the result.
+
+The pose convention is the scene's: ``camera.extrinsic`` is the pose of the D415's ``depth_optical`` frame
+(Drake's camera convention: x right, y down, z forward) in the ``panda_hand`` frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+from pydrake.all import RigidTransform, RollPitchYaw, RotationMatrix
+
+METHODS = {"tsai": cv2.CALIB_HAND_EYE_TSAI, "park": cv2.CALIB_HAND_EYE_PARK, "horaud": cv2.CALIB_HAND_EYE_HORAUD,
+           "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS}
+
+
+@dataclasses.dataclass(frozen=True)
+class BoardSpec:
+    squares: tuple[int, int] = (7, 5)  # squares along x and y
+    square: float = 0.03  # m, side of one chessboard square
+    marker: float = 0.022  # m, side of the ArUco marker inside a white square
+    dictionary: str = "DICT_5X5_100"
+
+    def board(self) -> cv2.aruco.CharucoBoard:
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        return cv2.aruco.CharucoBoard(self.squares, self.square, self.marker, dictionary)
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """Printed size (x, y), m."""
+        return self.squares[0] * self.square, self.squares[1] * self.square
+
+    def image(self, pixels_per_m: float = 4000.0) -> np.ndarray:
+        """The board as a greyscale image, exactly the board's size (no margin)."""
+        w, h = (int(round(v * pixels_per_m)) for v in self.size)
+        return self.board().generateImage((w, h), marginSize=0)
+
+
+@dataclasses.dataclass
+class BoardObservation:
+    X_CB: RigidTransform  # the board (its corner-origin frame, z out of the printed face) in the camera frame
+    corners: int  # ChArUco corners used
+    reprojection_px: float  # RMS reprojection error of those corners
+
+
+def board_pose(image: np.ndarray, spec: BoardSpec, K: np.ndarray, dist: np.ndarray | None = None,
+               min_corners: int = 6) -> BoardObservation | None:
+    """The board's pose in the camera from one image (grey or RGB); None when fewer than ``min_corners``
+    corners are found."""
+    grey = image if image.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
+    board = spec.board()
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(grey)
+    if ids is None or len(ids) < min_corners:
+        return None
+    obj, img = board.matchImagePoints(corners, ids)
+    dist = np.zeros(5) if dist is None else np.asarray(dist, float)
+    ok, rvec, tvec = cv2.solvePnP(obj, img, np.asarray(K, float), dist, flags=cv2.SOLVEPNP_ITERATIVE)
+    if not ok:
+        return None
+    projected, _ = cv2.projectPoints(obj, rvec, tvec, np.asarray(K, float), dist)
+    rms = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - img.reshape(-1, 2)) ** 2, axis=1))))
+    R, _ = cv2.Rodrigues(rvec)
+    return BoardObservation(RigidTransform(RotationMatrix(R), tvec.ravel()), len(ids), rms)
+
+
+@dataclasses.dataclass
+class HandEyeResult:
+    X_HC: RigidTransform  # camera (depth_optical) in the hand frame
+    method: str
+    spread_mm: float  # RMS distance of the per-view board positions in the base frame from their mean
+    spread_deg: float  # RMS angle of the per-view board orientations from their mean
+    per_method: dict[str, dict[str, float]]  # every method's spread
+
+
+def _spread(X_BH: list[RigidTransform], X_CB: list[RigidTransform], X_HC: RigidTransform) -> tuple[float, float]:
+    boards = [h @ X_HC @ c for h, c in zip(X_BH, X_CB)]
+    p = np.array([b.translation() for b in boards])
+    mm = 1e3 * float(np.sqrt(np.mean(np.sum((p - p.mean(0)) ** 2, axis=1))))
+    R0 = boards[0].rotation()
+    angles = [RotationMatrix(R0.inverse() @ b.rotation()).ToAngleAxis().angle() for b in boards]
+    mean = np.mean(angles)
+    deg = float(np.degrees(np.sqrt(np.mean((np.array(angles) - mean) ** 2))))
+    return mm, deg
+
+
+def solve_hand_eye(X_BH: list[RigidTransform], X_CB: list[RigidTransform],
+                   methods: tuple[str, ...] = ("tsai", "park")) -> HandEyeResult:
+    """The camera's pose in the hand from N >= 3 views: ``X_BH`` the hand in the robot base frame (the arm's
+    kinematics), ``X_CB`` the board in the camera frame (:func:`board_pose`), the board fixed in the base."""
+    if len(X_BH) != len(X_CB) or len(X_BH) < 3:
+        raise ValueError(f"hand-eye calibration needs >= 3 paired views, got {len(X_BH)} and {len(X_CB)}")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown hand-eye method {unknown[0]!r}; choose from {', '.join(METHODS)}")
+    R_g = [X.rotation().matrix() for X in X_BH]
+    t_g = [X.translation().reshape(3, 1) for X in X_BH]
+    R_t = [X.rotation().matrix() for X in X_CB]
+    t_t = [X.translation().reshape(3, 1) for X in X_CB]
+    best, per_method = None, {}
+    for name in methods:
+        R, t = cv2.calibrateHandEye(R_g, t_g, R_t, t_t, method=METHODS[name])
+        X_HC = RigidTransform(RotationMatrix(_orthonormal(R)), np.asarray(t, float).ravel())
+        mm, deg = _spread(X_BH, X_CB, X_HC)
+        per_method[name] = {"spread_mm": round(mm, 3), "spread_deg": round(deg, 4)}
+        if best is None or mm < best.spread_mm:
+            best = HandEyeResult(X_HC, name, mm, deg, per_method)
+    return best
+
+
+def _orthonormal(R: np.ndarray) -> np.ndarray:
+    u, _, vt = np.linalg.svd(np.asarray(R, float))
+    return u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+
+
+def extrinsic_yaml(X_HC: RigidTransform) -> str:
+    """The ``camera.extrinsic`` block of a scene file for ``X_HC`` (xyz in m, rpy in degrees)."""
+    xyz = X_HC.translation()
+    rpy = np.degrees(RollPitchYaw(X_HC.rotation()).vector())
+    fmt = lambda v: "[" + ", ".join(f"{x:.6f}" for x in v) + "]"
+    return f"camera:\n  extrinsic:\n    xyz: {fmt(xyz)}\n    rpy_deg: {fmt(rpy)}\n"

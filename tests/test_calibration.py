@@ -1,0 +1,79 @@
+"""Hand-eye calibration pieces on synthetic data with a known answer: the solver, board detection on an
+image rendered from a known pose, and the scene block it writes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.all import RigidTransform, RollPitchYaw, RotationMatrix
+
+from picking.calibration import BoardSpec, board_pose, extrinsic_yaml, solve_hand_eye
+
+TRUE_X_HC = RigidTransform(RollPitchYaw(np.radians([1.0, -2.0, 90.0])), [0.065, 0.004, 0.04])  # near the scene's
+X_B_BOARD = RigidTransform(RollPitchYaw(0.0, 0.0, 0.1), [0.42, -0.1, 0.01])  # the board lying in the bin
+
+
+def _views(n: int, rng: np.random.Generator) -> list[RigidTransform]:
+    """Hand poses above the board, the camera looking down at it from different sides and tilts."""
+    views = []
+    for _ in range(n):
+        tilt = RollPitchYaw(np.pi + rng.uniform(-0.35, 0.35), rng.uniform(-0.35, 0.35), rng.uniform(-np.pi, np.pi))
+        p = X_B_BOARD.translation() + [0.1 + rng.uniform(-0.08, 0.08), 0.07 + rng.uniform(-0.08, 0.08),
+                                       rng.uniform(0.35, 0.5)]
+        views.append(RigidTransform(tilt, p))
+    return views
+
+
+def _angle_deg(a: RigidTransform, b: RigidTransform) -> float:
+    return float(np.degrees(RotationMatrix(a.rotation().inverse() @ b.rotation()).ToAngleAxis().angle()))
+
+
+@pytest.mark.parametrize("noise", [0.0, 1.0])
+def test_solver_recovers_a_known_extrinsic(noise):
+    rng = np.random.default_rng(0)
+    X_BH = _views(12, rng)
+    X_CB = []
+    for h in X_BH:
+        x = TRUE_X_HC.inverse() @ h.inverse() @ X_B_BOARD
+        if noise:  # 0.5 mm and 0.1 deg per view, about what PnP on the D415 gives
+            d = RigidTransform(RollPitchYaw(rng.normal(0, np.radians(0.1), 3)), rng.normal(0, 0.0005, 3))
+            x = x @ d
+        X_CB.append(x)
+    result = solve_hand_eye(X_BH, X_CB, ("tsai", "park"))
+    error_mm = 1e3 * np.linalg.norm(result.X_HC.translation() - TRUE_X_HC.translation())
+    assert error_mm < (0.01 if not noise else 2.0) and _angle_deg(result.X_HC, TRUE_X_HC) < (0.01 if not noise else 0.5)
+    assert set(result.per_method) == {"tsai", "park"} and result.method in ("tsai", "park")
+    assert result.spread_mm < (0.01 if not noise else 3.0)
+    with pytest.raises(ValueError, match="needs >= 3"):
+        solve_hand_eye(X_BH[:2], X_CB[:2])
+
+
+def test_board_pose_from_an_image_rendered_at_a_known_pose():
+    import cv2
+
+    spec = BoardSpec()
+    ppm = 4000.0
+    board_image = spec.image(ppm)
+    W, H = 1280, 720
+    K = np.array([[900.0, 0, W / 2], [0, 900.0, H / 2], [0, 0, 1]])
+    X_CB = RigidTransform(RollPitchYaw(np.radians([12.0, -8.0, 5.0])), [-0.09, -0.06, 0.45])
+    # Board point (x, y, 0) is board-image pixel (x, y) * ppm; its camera pixel is K (R [x y 0] + t).
+    R, t = X_CB.rotation().matrix(), X_CB.translation()
+    Hm = K @ np.column_stack([R[:, 0], R[:, 1], t]) @ np.diag([1 / ppm, 1 / ppm, 1.0])
+    image = cv2.warpPerspective(board_image, Hm, (W, H), flags=cv2.INTER_AREA, borderValue=150)
+    found = board_pose(image, spec, K)
+    assert found is not None and found.corners >= 20 and found.reprojection_px < 0.5
+    assert 1e3 * np.linalg.norm(found.X_CB.translation() - t) < 1.0 and _angle_deg(found.X_CB, X_CB) < 0.5
+    assert board_pose(np.full((H, W), 150, np.uint8), spec, K) is None  # no board, no pose
+
+
+def test_the_written_extrinsic_loads_with_the_scene_loader(tmp_path):
+    from picking.cell import pose_to_transform
+    from picking.scenario import load_scenario
+
+    scene = tmp_path / "calibrated.yaml"
+    scene.write_text("name: calibrated\nobjects:\n  placement: random\n  count: [1, 1]\n  families: [cube]\n"
+                     + extrinsic_yaml(TRUE_X_HC))
+    loaded = pose_to_transform(load_scenario(scene).camera.extrinsic)
+    assert np.linalg.norm(loaded.translation() - TRUE_X_HC.translation()) < 1e-6
+    assert _angle_deg(loaded, TRUE_X_HC) < 1e-4
