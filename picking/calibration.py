@@ -10,6 +10,10 @@ The pieces, each usable on its own and tested on synthetic data with a known ans
   method asked for; the one whose board poses in the base frame agree best (the board does not move) is
   kept, and the spread of those poses is the result's quality.
 * :func:`extrinsic_yaml`: the scene file's ``camera.extrinsic`` block for the result.
+* :func:`write_board_mesh`: the board as a textured quad (OBJ + MTL + PNG) that Drake's RenderEngineVtk
+  renders, for a board in the simulated cell. The quad's frame has z out of the printed face and the board
+  (OpenCV's ChArUco frame: origin at the top-left corner, x right, y down the image, z into the face) is
+  ``X_QUAD_BOARD`` in it.
 
 The pose convention is the scene's: ``camera.extrinsic`` is the pose of the D415's ``depth_optical`` frame
 (Drake's camera convention: x right, y down, z forward) in the ``panda_hand`` frame.
@@ -23,6 +27,7 @@ import cv2
 import numpy as np
 from pydrake.all import RigidTransform, RollPitchYaw, RotationMatrix
 
+X_QUAD_BOARD = RigidTransform(RotationMatrix.MakeXRotation(np.pi))  # OpenCV's board frame in the quad's
 METHODS = {"tsai": cv2.CALIB_HAND_EYE_TSAI, "park": cv2.CALIB_HAND_EYE_PARK, "horaud": cv2.CALIB_HAND_EYE_HORAUD,
            "daniilidis": cv2.CALIB_HAND_EYE_DANIILIDIS}
 
@@ -131,3 +136,23 @@ def extrinsic_yaml(X_HC: RigidTransform) -> str:
     rpy = np.degrees(RollPitchYaw(X_HC.rotation()).vector())
     fmt = lambda v: "[" + ", ".join(f"{x:.6f}" for x in v) + "]"
     return f"camera:\n  extrinsic:\n    xyz: {fmt(xyz)}\n    rpy_deg: {fmt(rpy)}\n"
+
+
+def write_board_mesh(folder, spec: BoardSpec, pixels_per_m: float = 3000.0):
+    """Writes ``board.png``, ``board.mtl`` and ``board.obj`` into ``folder`` and returns the OBJ's path: one
+    quad of the board's size in the x-y plane of its frame, the printed face towards +z, the image's
+    top-left corner at the origin and its top edge along +x (so the image's rows run along -y)."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(folder / "board.png"), spec.image(pixels_per_m))
+    (folder / "board.mtl").write_text("newmtl board\nKa 1 1 1\nKd 1 1 1\nmap_Kd board.png\n")
+    w, h = spec.size
+    # Counter-clockwise seen from +z (the front face); texture v = 1 is the image's top row.
+    (folder / "board.obj").write_text(
+        "mtllib board.mtl\n"
+        f"v 0 0 0\nv {w} 0 0\nv {w} {-h} 0\nv 0 {-h} 0\n"
+        "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\nvn 0 0 1\nusemtl board\n"
+        "f 1/1/1 4/4/1 3/3/1 2/2/1\n")
+    return folder / "board.obj"

@@ -77,3 +77,46 @@ def test_the_written_extrinsic_loads_with_the_scene_loader(tmp_path):
     loaded = pose_to_transform(load_scenario(scene).camera.extrinsic)
     assert np.linalg.norm(loaded.translation() - TRUE_X_HC.translation()) < 1e-6
     assert _angle_deg(loaded, TRUE_X_HC) < 1e-4
+
+
+def test_board_pose_on_a_drake_render_of_the_board_mesh(tmp_path):
+    """The textured board as the simulated cell will show it, rendered by Drake's RenderEngineVtk from a known
+    camera pose, detected to better than 1 mm and 0.3 degrees."""
+    from pydrake.all import (
+        AddMultibodyPlantSceneGraph,
+        CameraConfig,
+        DiagramBuilder,
+        MakeRenderEngineVtk,
+        Parser,
+        RenderEngineVtkParams,
+        RgbdSensor,
+    )
+
+    from picking.calibration import X_QUAD_BOARD, write_board_mesh
+
+    spec = BoardSpec()
+    obj = write_board_mesh(tmp_path, spec)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    sdf = (f'<?xml version="1.0"?><sdf version="1.9"><model name="board"><link name="board"><visual name="face">'
+           f"<geometry><mesh><uri>file://{obj}</uri></mesh></geometry></visual></link></model></sdf>")
+    (model,) = Parser(plant).AddModelsFromString(sdf, "sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("board", model), RigidTransform())
+    plant.Finalize()
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    color, depth = CameraConfig(width=1280, height=720, focal=CameraConfig.FovDegrees(y=40),
+                                renderer_name="vtk").MakeCameras()
+    w, h = spec.size
+    down = RotationMatrix(np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]]))  # camera z towards world -z
+    X_WC = RigidTransform(down @ RotationMatrix(RollPitchYaw(0.15, -0.1, 0.3)), [w / 2, -h / 2, 0.45])
+    sensor = builder.AddSystem(RgbdSensor(plant.GetBodyFrameIdOrThrow(plant.world_body().index()), X_WC, color,
+                                          depth))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    rgb = sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(context)).data[:, :, :3].copy()
+    found = board_pose(rgb, spec, color.core().intrinsics().intrinsic_matrix())
+    truth = X_WC.inverse() @ X_QUAD_BOARD  # the quad sits at the world origin
+    assert found is not None and found.corners == 24 and found.reprojection_px < 0.3
+    assert 1e3 * np.linalg.norm(found.X_CB.translation() - truth.translation()) < 1.0
+    assert _angle_deg(found.X_CB, truth) < 0.3
