@@ -15,6 +15,7 @@ COMMANDS = {
     "collect": ("cli.collect", "collect a fixed dataset of heuristic transitions for offline benchmarks"),
     "eval": ("cli.eval", "evaluate a policy over seeded episodes"),
     "view": ("cli.view", "open a rerun recording (native or web viewer)"),
+    "calibrate": ("cli.calibrate", "hand-eye calibration of the wrist camera with a ChArUco board"),
 }
 
 

@@ -156,3 +156,140 @@ def write_board_mesh(folder, spec: BoardSpec, pixels_per_m: float = 3000.0):
         "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\nvn 0 0 1\nusemtl board\n"
         "f 1/1/1 4/4/1 3/3/1 2/2/1\n")
     return folder / "board.obj"
+
+
+# ---------------------------------------------------------------------------- the board in the simulated cell
+BOARD_LIFT = 0.001  # m above the bin floor (no z-fighting with the floor's face)
+
+
+def board_spec(board) -> BoardSpec:
+    """The :class:`BoardSpec` of a scene's ``board`` section (:class:`picking.scenario.Board`)."""
+    return BoardSpec(tuple(int(v) for v in board.squares), float(board.square), float(board.marker))
+
+
+def X_bin_quad(board) -> RigidTransform:
+    """The board mesh's frame in the source bin frame: its centre at ``board.xy``, turned by ``board.yaw_deg``."""
+    w, h = board_spec(board).size
+    centre = RigidTransform(RotationMatrix.MakeZRotation(np.radians(board.yaw_deg)),
+                            [board.xy[0], board.xy[1], BOARD_LIFT])
+    return centre @ RigidTransform([-w / 2, h / 2, 0.0])
+
+
+def X_bin_board(board) -> RigidTransform:
+    """OpenCV's board frame (what :func:`board_pose` measures) in the source bin frame."""
+    return X_bin_quad(board) @ X_QUAD_BOARD
+
+
+def add_board(plant, parser, bin_frame, board) -> None:
+    """Adds the scene's board to ``plant`` (visual only: nothing collides with a printed sheet), welded to
+    the source bin's frame. Its mesh files are written once per board into the temp folder."""
+    import contextlib
+    import hashlib
+    import os
+    import tempfile
+    from pathlib import Path
+
+    spec = board_spec(board)
+    key = hashlib.sha256(repr(spec).encode()).hexdigest()[:12]
+    folder = Path(tempfile.gettempdir()) / "picking-boards" / key
+    if not (folder / "board.obj").is_file():
+        staging = Path(tempfile.mkdtemp(prefix=f"{key}.", dir=folder.parent if folder.parent.is_dir() else None))
+        write_board_mesh(staging, spec)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.suppress(OSError):  # another process may have won the race: its copy is the same
+            os.replace(staging, folder)
+    sdf = ('<?xml version="1.0"?><sdf version="1.9"><model name="calibration_board"><link name="board">'
+           f'<visual name="face"><geometry><mesh><uri>file://{folder / "board.obj"}</uri></mesh></geometry>'
+           "</visual></link></model></sdf>")
+    (model,) = parser.AddModelsFromString(sdf, "sdf")
+    plant.WeldFrames(bin_frame, plant.GetFrameByName("board", model), X_bin_quad(board))
+
+
+# ---------------------------------------------------------------------------- calibrating the cell
+HAND_FRAME = "panda_hand"
+
+
+def viewpoints(X_W_target: np.ndarray, n: int, rng: np.random.Generator, X_WC_reference: RigidTransform,
+               heights=(0.35, 0.55), offset: float = 0.1, roll: float = 0.6) -> list[RigidTransform]:
+    """``n`` camera poses looking at the point ``X_W_target`` (m, world) from ``heights`` above it, up to
+    ``offset`` to the side and turned by up to ``roll`` rad about the viewing axis from the reference
+    (the observation pose's) image orientation."""
+    target = np.asarray(X_W_target, float)
+    poses = []
+    for _ in range(n):
+        p = target + [rng.uniform(-offset, offset), rng.uniform(-offset, offset), rng.uniform(*heights)]
+        z = (target - p) / np.linalg.norm(target - p)
+        x_ref = X_WC_reference.rotation().matrix()[:, 0]
+        x = x_ref - z * (x_ref @ z)
+        x /= np.linalg.norm(x)
+        R = RotationMatrix(np.column_stack([x, np.cross(z, x), z])) @ RotationMatrix.MakeZRotation(rng.uniform(-roll, roll))
+        poses.append(RigidTransform(R, p))
+    return poses
+
+
+def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = ("tsai", "park"),
+              max_tries: int = 60, image_noise: float = 0.0) -> dict:
+    """Hand-eye calibration in the simulated cell: the arm visits up to ``poses`` collision-checked viewpoints
+    over the scene's board, the board is detected in each colour image, and the camera's pose in the hand
+    is solved. Returns the result, the per-view figures and, as the simulator knows it, the error against
+    the scene's own ``camera.extrinsic``. ``image_noise``: Gaussian noise (grey levels, 0-255) added to every
+    colour image, the renderer's images being noise-free."""
+    from picking.cell import CAMERA_FRAME, pose_to_transform
+    from picking.robot import HAND_OPEN, solve_arm_ik
+    from picking.scenario import load_scenario
+    from picking.station import camera_cores, make_station
+    from picking.validation import Validator
+
+    scenario = load_scenario(scene) if not hasattr(scene, "board") else scene
+    if not scenario.board.enabled:
+        raise ValueError(f"{scenario.source}: field 'board.enabled' is false; calibration needs the board")
+    station = make_station(scenario)
+    validator = Validator(scenario)
+    spec = board_spec(scenario.board)
+    K = camera_cores(scenario)[0].core().intrinsics().intrinsic_matrix()
+    plant = station.control_plant
+    fk = plant.CreateDefaultContext()
+    hand = plant.GetFrameByName(HAND_FRAME)
+    board_centre = (station.X_W_source_bin @ X_bin_board(scenario.board) @ RigidTransform(
+        [spec.size[0] / 2, spec.size[1] / 2, 0.0])).translation()
+    rng = np.random.default_rng(seed)
+    X_BH, X_CB, views, skipped = [], [], [], {"no IK": 0, "collision": 0, "board not found": 0}
+    for X_WC in viewpoints(board_centre, max_tries, rng, station.X_WC_observation):
+        if len(X_CB) == poses:
+            break
+        q = solve_arm_ik(plant, CAMERA_FRAME, X_WC, station.q_observation, station.q_observation, 0.1)
+        if q is None:
+            skipped["no IK"] += 1
+            continue
+        if validator.arm_collides(q, HAND_OPEN):
+            skipped["collision"] += 1
+            continue
+        station.set_arm(q, width=HAND_OPEN)
+        rgb = station.capture()["rgb"]
+        if image_noise > 0:
+            rgb = np.clip(rgb + rng.normal(0.0, image_noise, rgb.shape), 0, 255).astype(np.uint8)
+        found = board_pose(rgb, spec, K)
+        if found is None:
+            skipped["board not found"] += 1
+            continue
+        plant.SetPositions(fk, station.arm_positions())  # the measured joints, as on the real arm
+        X_BH.append(hand.CalcPoseInWorld(fk))
+        X_CB.append(found.X_CB)
+        views.append({"corners": found.corners, "reprojection_px": round(found.reprojection_px, 3),
+                      "camera_height_m": round(float(X_WC.translation()[2]), 3)})
+    if len(X_CB) < 3:
+        raise RuntimeError(f"only {len(X_CB)} usable viewpoints of {max_tries} tried ({skipped})")
+    result = solve_hand_eye(X_BH, X_CB, methods)
+    truth = pose_to_transform(scenario.camera.extrinsic)
+    angle = RotationMatrix(truth.rotation().inverse() @ result.X_HC.rotation()).ToAngleAxis().angle()
+    return {
+        "scene": str(scenario.source), "poses": len(X_CB), "seed": seed, "image_noise": image_noise,
+        "method": result.method,
+        "per_method": result.per_method, "spread_mm": round(result.spread_mm, 3),
+        "spread_deg": round(result.spread_deg, 4),
+        "extrinsic": {"xyz": [round(float(v), 6) for v in result.X_HC.translation()],
+                      "rpy_deg": [round(float(v), 4) for v in np.degrees(RollPitchYaw(result.X_HC.rotation()).vector())]},
+        "error_vs_scene_mm": round(1e3 * float(np.linalg.norm(result.X_HC.translation() - truth.translation())), 3),
+        "error_vs_scene_deg": round(float(np.degrees(angle)), 4),
+        "views": views, "skipped": skipped, "X_HC": result.X_HC,
+    }

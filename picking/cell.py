@@ -63,6 +63,10 @@ def add_cell(plant: MultibodyPlant, scenario: Scenario, *, robot_only: bool = Fa
             if (d.add_model and d.add_model.name in keep) or (d.add_weld and d.add_weld.child.split("::")[0] in keep)
         ]
     added = {m.model_name: m.model_instance for m in ProcessModelDirectives(directives, plant, parser)}
+    if scenario.board.enabled and not robot_only and "source_bin" in added:
+        from picking.calibration import add_board
+
+        add_board(plant, parser, plant.GetFrameByName("bin", added["source_bin"]), scenario.board)
     (camera,) = parser.AddModels(str(MODELS_DIR / "d415" / "d415.sdf"))
     hand = added["panda_hand"]
     plant.WeldFrames(plant.GetFrameByName("panda_hand", hand), plant.GetFrameByName(CAMERA_FRAME, camera),

@@ -141,6 +141,23 @@ class Episode:
 
 
 @dataclasses.dataclass
+class Board:
+    enabled: bool = spec(False, "lay a ChArUco calibration board on the source bin's floor (picking-cli calibrate)")
+    squares: list[int] = spec(default_factory=lambda: [7, 5], doc="chessboard squares along the board's x and y",
+                              low=3, high=20, length=2)
+    square: float = spec(0.035, "side of one square, m", low=0.005, high=0.1)
+    marker: float = spec(0.026, "side of the ArUco marker in a white square, m", low=0.003, high=0.09)
+    xy: list[float] = spec(default_factory=lambda: [0.0, 0.0], doc="board centre in the source bin frame, m",
+                           low=-0.2, high=0.2, length=2)
+    yaw_deg: float = spec(90.0, "board x axis from the bin's x axis, degrees (90: its long side along the bin's)",
+                          low=-180.0, high=180.0)
+
+    def validate(self) -> None:
+        if self.marker >= self.square:
+            raise ConfigError("field 'board.marker': must be smaller than board.square")
+
+
+@dataclasses.dataclass
 class Scenario:
     name: str = spec("random", "a short name for logs")
     physics: Physics = spec(default_factory=Physics, doc="physics settings")
@@ -149,6 +166,7 @@ class Scenario:
     settle: Settle = spec(default_factory=Settle, doc="settling after spawn")
     hand: Hand = spec(default_factory=Hand, doc="the Franka Hand")
     episode: Episode = spec(default_factory=Episode, doc="episode limits")
+    board: Board = spec(default_factory=Board, doc="a calibration board in the source bin (off by default)")
     source: str = spec("<defaults>", "where this scenario came from (set by the loader)")
 
 

@@ -205,6 +205,10 @@ class Validator:
         return feasible
 
     # ----------------------------------------------------------------- exact form
+    def arm_collides(self, q: np.ndarray, finger_opening: float = 0.0) -> bool:
+        """Whether the arm, hand or camera at joint positions ``q`` would touch the cell (bins, table)."""
+        return self._in_collision(np.asarray(q, float), finger_opening)
+
     def _in_collision(self, q: np.ndarray, finger_opening: float) -> bool:
         plant, ctx = self.plant, self.plant_context
         plant.SetPositions(ctx, self.models.arm, q)

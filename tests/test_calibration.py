@@ -120,3 +120,25 @@ def test_board_pose_on_a_drake_render_of_the_board_mesh(tmp_path):
     assert found is not None and found.corners == 24 and found.reprojection_px < 0.3
     assert 1e3 * np.linalg.norm(found.X_CB.translation() - truth.translation()) < 1.0
     assert _angle_deg(found.X_CB, truth) < 0.3
+
+
+def test_picking_cli_calibrate_in_the_simulated_cell(tmp_path, capsys):
+    """End to end: viewpoints, renders, detection and the solver recover the scene's own extrinsic."""
+    import json
+
+    from cli.main import main
+    from picking.cell import pose_to_transform
+    from picking.scenario import load_scenario
+
+    out = tmp_path / "extrinsic.yaml"
+    assert main(["calibrate", "--poses", "4", "--image-noise", "4", "--out", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["poses"] == 4 and report["error_vs_scene_mm"] < 2.0 and report["error_vs_scene_deg"] < 0.5
+    scene = tmp_path / "calibrated.yaml"
+    scene.write_text("name: calibrated\n" + out.read_text())
+    X = pose_to_transform(load_scenario(scene).camera.extrinsic)
+    truth = pose_to_transform(load_scenario("scenes/calibration.yaml").camera.extrinsic)
+    assert 1e3 * np.linalg.norm(X.translation() - truth.translation()) < 2.0
+    assert main(["calibrate", "--check", "--poses", "4"]) == 0  # the scene's extrinsic is still right
+    assert main(["calibrate", "--scene", "cube_center", "--poses", "4"]) == 2  # no board there
+    assert "board.enabled" in capsys.readouterr().err
