@@ -110,6 +110,8 @@ class Camera:
     extrinsic: Pose = spec(default_factory=lambda: Pose(xyz=[0.065, 0.0, 0.04], rpy_deg=[0.0, 0.0, 90.0]),
                            doc="pose of the D415 (its depth_optical frame) in the panda_hand frame: the hand-eye "
                            "calibration")
+    calibration_error: Pose = spec(default_factory=Pose, doc="simulation only: the cell believes the camera at "
+                                   "extrinsic * this pose (a miscalibration, to measure its cost); identity by default")
     observation_height: float = spec(0.55, "camera height above the source bin floor when capturing, m",
                                      low=0.3, high=0.8)
     noise: DepthNoise = spec(default_factory=DepthNoise, doc="depth noise model")

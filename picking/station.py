@@ -56,7 +56,7 @@ from pydrake.all import (
     Simulator,
 )
 
-from picking.cell import BIN_WALL_HEIGHT, CAMERA_FRAME, SOURCE_BIN_INNER, TCP_FRAME, add_cell, make_parser
+from picking.cell import BIN_WALL_HEIGHT, CAMERA_FRAME, SOURCE_BIN_INNER, TCP_FRAME, add_cell, make_parser, pose_to_transform
 from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, make_diff_ik
 from picking.objects import FAMILIES, ObjectFamily, object_sdf
 from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
@@ -178,7 +178,10 @@ class PickingStation:
             color_camera, depth_camera))
         sensor.set_name("wrist_camera")
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-        camera_pose = builder.AddSystem(FramePose(camera_body.index(), camera_frame.GetFixedPoseInBodyFrame()))
+        # camera.pose is what the cell believes: the mount's true pose, times a calibration error when the
+        # scene asks for one (to measure what a wrong extrinsic costs; identity by default).
+        believed = camera_frame.GetFixedPoseInBodyFrame() @ pose_to_transform(scenario.camera.calibration_error)
+        camera_pose = builder.AddSystem(FramePose(camera_body.index(), believed))
         builder.Connect(plant.get_body_poses_output_port(), camera_pose.poses_port)
         self.depth_camera = depth_camera
 
