@@ -7,8 +7,8 @@ The pieces, each usable on its own and tested on synthetic data with a known ans
   the camera's intrinsics), with its reprojection error.
 * :func:`solve_hand_eye`: the camera's pose in the hand frame from N pairs (hand pose in the robot base
   frame from the arm's kinematics, board pose in the camera frame), by ``cv2.calibrateHandEye`` with every
-  method asked for; the one whose board poses in the base frame agree best (the board does not move) is
-  kept, and the spread of those poses is the result's quality.
+  method asked for; the one with the lowest reprojection error of every view's corners (the board fixed
+  in the base) is kept, and the spread of the per-view board poses is reported beside it.
 * :func:`extrinsic_yaml`: the scene file's ``camera.extrinsic`` block for the result.
 * :func:`write_board_mesh`: the board as a textured quad (OBJ + MTL + PNG) that Drake's RenderEngineVtk
   renders, for a board in the simulated cell. The quad's frame has z out of the printed face and the board
@@ -59,6 +59,8 @@ class BoardObservation:
     X_CB: RigidTransform  # the board (its corner-origin frame, z out of the printed face) in the camera frame
     corners: int  # ChArUco corners used
     reprojection_px: float  # RMS reprojection error of those corners
+    object_points: np.ndarray | None = None  # (N, 3) the corners in the board frame
+    image_points: np.ndarray | None = None  # (N, 2) where they were found, px
 
 
 def board_pose(image: np.ndarray, spec: BoardSpec, K: np.ndarray, dist: np.ndarray | None = None,
@@ -78,7 +80,8 @@ def board_pose(image: np.ndarray, spec: BoardSpec, K: np.ndarray, dist: np.ndarr
     projected, _ = cv2.projectPoints(obj, rvec, tvec, np.asarray(K, float), dist)
     rms = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - img.reshape(-1, 2)) ** 2, axis=1))))
     R, _ = cv2.Rodrigues(rvec)
-    return BoardObservation(RigidTransform(RotationMatrix(R), tvec.ravel()), len(ids), rms)
+    return BoardObservation(RigidTransform(RotationMatrix(R), tvec.ravel()), len(ids), rms,
+                            obj.reshape(-1, 3), img.reshape(-1, 2))
 
 
 @dataclasses.dataclass
@@ -87,7 +90,8 @@ class HandEyeResult:
     method: str
     spread_mm: float  # RMS distance of the per-view board positions in the base frame from their mean
     spread_deg: float  # RMS angle of the per-view board orientations from their mean
-    per_method: dict[str, dict[str, float]]  # every method's spread
+    per_method: dict[str, dict[str, float]]  # every method's spread (and reprojection error, when given)
+    reprojection_px: float | None = None  # RMS of every view's corners reprojected through the solution
 
 
 def _spread(X_BH: list[RigidTransform], X_CB: list[RigidTransform], X_HC: RigidTransform) -> tuple[float, float]:
@@ -101,10 +105,28 @@ def _spread(X_BH: list[RigidTransform], X_CB: list[RigidTransform], X_HC: RigidT
     return mm, deg
 
 
+def _reprojection(X_BH, X_HC, observations, K) -> float:
+    """RMS pixel error of every view's corners when the board is where the solution puts it on average (one
+    board pose in the base for all views) and each view's camera where the solution and the arm put it."""
+    boards = [h @ X_HC @ o.X_CB for h, o in zip(X_BH, observations)]
+    R = RotationMatrix(_orthonormal(sum(b.rotation().matrix() for b in boards)))
+    X_B_board = RigidTransform(R, np.mean([b.translation() for b in boards], axis=0))
+    errors = []
+    for h, o in zip(X_BH, observations):
+        X_CB = X_HC.inverse() @ h.inverse() @ X_B_board
+        rvec, _ = cv2.Rodrigues(X_CB.rotation().matrix())
+        projected, _ = cv2.projectPoints(o.object_points, rvec, X_CB.translation(), np.asarray(K, float), np.zeros(5))
+        errors.append(np.sum((projected.reshape(-1, 2) - o.image_points) ** 2, axis=1))
+    return float(np.sqrt(np.mean(np.concatenate(errors))))
+
+
 def solve_hand_eye(X_BH: list[RigidTransform], X_CB: list[RigidTransform],
-                   methods: tuple[str, ...] = ("tsai", "park")) -> HandEyeResult:
+                   methods: tuple[str, ...] = ("tsai", "park"), observations: list | None = None,
+                   K: np.ndarray | None = None) -> HandEyeResult:
     """The camera's pose in the hand from N >= 3 views: ``X_BH`` the hand in the robot base frame (the arm's
-    kinematics), ``X_CB`` the board in the camera frame (:func:`board_pose`), the board fixed in the base."""
+    kinematics), ``X_CB`` the board in the camera frame (:func:`board_pose`), the board fixed in the base.
+    With the views' ``observations`` (their corners) and the intrinsics ``K`` the method kept is the one with
+    the lowest reprojection error; without, the one whose board poses agree best."""
     if len(X_BH) != len(X_CB) or len(X_BH) < 3:
         raise ValueError(f"hand-eye calibration needs >= 3 paired views, got {len(X_BH)} and {len(X_CB)}")
     unknown = [m for m in methods if m not in METHODS]
@@ -114,14 +136,19 @@ def solve_hand_eye(X_BH: list[RigidTransform], X_CB: list[RigidTransform],
     t_g = [X.translation().reshape(3, 1) for X in X_BH]
     R_t = [X.rotation().matrix() for X in X_CB]
     t_t = [X.translation().reshape(3, 1) for X in X_CB]
-    best, per_method = None, {}
+    best, best_score, per_method = None, float("inf"), {}
     for name in methods:
         R, t = cv2.calibrateHandEye(R_g, t_g, R_t, t_t, method=METHODS[name])
         X_HC = RigidTransform(RotationMatrix(_orthonormal(R)), np.asarray(t, float).ravel())
         mm, deg = _spread(X_BH, X_CB, X_HC)
         per_method[name] = {"spread_mm": round(mm, 3), "spread_deg": round(deg, 4)}
-        if best is None or mm < best.spread_mm:
-            best = HandEyeResult(X_HC, name, mm, deg, per_method)
+        px = None
+        if observations is not None and K is not None:
+            px = _reprojection(X_BH, X_HC, observations, K)
+            per_method[name]["reprojection_px"] = round(px, 3)
+        score = px if px is not None else mm
+        if score < best_score:
+            best, best_score = HandEyeResult(X_HC, name, mm, deg, per_method, px), score
     return best
 
 
@@ -253,7 +280,7 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
     board_centre = (station.X_W_source_bin @ X_bin_board(scenario.board) @ RigidTransform(
         [spec.size[0] / 2, spec.size[1] / 2, 0.0])).translation()
     rng = np.random.default_rng(seed)
-    X_BH, X_CB, views, skipped = [], [], [], {"no IK": 0, "collision": 0, "board not found": 0}
+    X_BH, X_CB, seen, views, skipped = [], [], [], [], {"no IK": 0, "collision": 0, "board not found": 0}
     for X_WC in viewpoints(board_centre, max_tries, rng, station.X_WC_observation):
         if len(X_CB) == poses:
             break
@@ -275,17 +302,19 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
         plant.SetPositions(fk, station.arm_positions())  # the measured joints, as on the real arm
         X_BH.append(hand.CalcPoseInWorld(fk))
         X_CB.append(found.X_CB)
+        seen.append(found)
         views.append({"corners": found.corners, "reprojection_px": round(found.reprojection_px, 3),
                       "camera_height_m": round(float(X_WC.translation()[2]), 3)})
     if len(X_CB) < 3:
         raise RuntimeError(f"only {len(X_CB)} usable viewpoints of {max_tries} tried ({skipped})")
-    result = solve_hand_eye(X_BH, X_CB, methods)
+    result = solve_hand_eye(X_BH, X_CB, methods, seen, K)
     truth = pose_to_transform(scenario.camera.extrinsic)
     angle = RotationMatrix(truth.rotation().inverse() @ result.X_HC.rotation()).ToAngleAxis().angle()
     return {
         "scene": str(scenario.source), "poses": len(X_CB), "seed": seed, "image_noise": image_noise,
         "method": result.method,
         "per_method": result.per_method, "spread_mm": round(result.spread_mm, 3),
+        "reprojection_px": round(result.reprojection_px, 3),
         "spread_deg": round(result.spread_deg, 4),
         "extrinsic": {"xyz": [round(float(v), 6) for v in result.X_HC.translation()],
                       "rpy_deg": [round(float(v), 4) for v in np.degrees(RollPitchYaw(result.X_HC.rotation()).vector())]},
