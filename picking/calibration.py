@@ -105,12 +105,17 @@ def _spread(X_BH: list[RigidTransform], X_CB: list[RigidTransform], X_HC: RigidT
     return mm, deg
 
 
+def board_in_base(X_BH: list[RigidTransform], X_CB: list[RigidTransform], X_HC: RigidTransform) -> RigidTransform:
+    """The board's pose in the robot base frame that the solution gives, averaged over the views."""
+    boards = [h @ X_HC @ c for h, c in zip(X_BH, X_CB)]
+    R = RotationMatrix(_orthonormal(sum(b.rotation().matrix() for b in boards)))
+    return RigidTransform(R, np.mean([b.translation() for b in boards], axis=0))
+
+
 def _reprojection(X_BH, X_HC, observations, K) -> float:
     """RMS pixel error of every view's corners when the board is where the solution puts it on average (one
     board pose in the base for all views) and each view's camera where the solution and the arm put it."""
-    boards = [h @ X_HC @ o.X_CB for h, o in zip(X_BH, observations)]
-    R = RotationMatrix(_orthonormal(sum(b.rotation().matrix() for b in boards)))
-    X_B_board = RigidTransform(R, np.mean([b.translation() for b in boards], axis=0))
+    X_B_board = board_in_base(X_BH, [o.X_CB for o in observations], X_HC)
     errors = []
     for h, o in zip(X_BH, observations):
         X_CB = X_HC.inverse() @ h.inverse() @ X_B_board
@@ -318,6 +323,12 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
         "spread_deg": round(result.spread_deg, 4),
         "extrinsic": {"xyz": [round(float(v), 6) for v in result.X_HC.translation()],
                       "rpy_deg": [round(float(v), 4) for v in np.degrees(RollPitchYaw(result.X_HC.rotation()).vector())]},
+        "board_in_base": {"xyz": [round(float(v), 5) for v in board_in_base(X_BH, X_CB, result.X_HC).translation()],
+                          "rpy_deg": [round(float(v), 3) for v in np.degrees(RollPitchYaw(
+                              board_in_base(X_BH, X_CB, result.X_HC).rotation()).vector())]},
+        "board_in_base_error_mm": round(1e3 * float(np.linalg.norm(
+            board_in_base(X_BH, X_CB, result.X_HC).translation()
+            - (station.X_W_source_bin @ X_bin_board(scenario.board)).translation())), 3),
         "error_vs_scene_mm": round(1e3 * float(np.linalg.norm(result.X_HC.translation() - truth.translation())), 3),
         "error_vs_scene_deg": round(float(np.degrees(angle)), 4),
         "views": views, "skipped": skipped, "X_HC": result.X_HC,
