@@ -15,6 +15,8 @@ validation; a straight push towards the bin centre from the object's far side is
 
 from __future__ import annotations
 
+import itertools
+
 import cv2
 import numpy as np
 
@@ -76,7 +78,6 @@ class HeuristicPolicy:
         self.noise = noise
         self.random_yaw_share = float(random_yaw_share)
         self._noise, self._stuck, self._last = noise, 0, None
-        self._shift_fallback: Action | None = None
 
     def reset(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
@@ -100,9 +101,10 @@ class HeuristicPolicy:
         if grasp_only:
             return (self._sampled(Primitive.GRASP, regions, obs.heightmap)
                     or self._grasp_region(regions[order[0]], obs.heightmap, require_feasible=False))
+        shift, unchecked = self._shift_nearest_wall(regions, obs.heightmap, obs.mask)
         # A sampled grasp rarely holds, but it beats an action that validation rejects (nothing moves then).
-        return (self.propose_shift(obs, regions) or self._sampled(Primitive.GRASP, regions, obs.heightmap)
-                or self._shift_fallback)
+        return (shift or self._sampled(Primitive.SHIFT, regions, obs.heightmap)
+                or self._sampled(Primitive.GRASP, regions, obs.heightmap) or unchecked)
 
     def propose_shift(self, obs: Observation, regions: list[np.ndarray] | None = None) -> Action | None:
         """The shift the heuristic makes when no grasp is feasible: the targeted search, then sampled
@@ -110,7 +112,7 @@ class HeuristicPolicy:
         regions = object_regions(obs.mask) if regions is None else regions
         if not regions:
             return None
-        return (self._shift_nearest_wall(regions, obs.heightmap, obs.mask)
+        return (self._shift_nearest_wall(regions, obs.heightmap, obs.mask)[0]
                 or self._sampled(Primitive.SHIFT, regions, obs.heightmap))
 
     def _random(self, primitive: Primitive) -> Action:
@@ -139,10 +141,8 @@ class HeuristicPolicy:
             out.append((Primitive.GRASP, *self._grasp_candidates(region)))
             if not grasp_only:
                 params, pixels = self._shift_candidates(region, obs.mask)
-                if len(params) > max_shifts:  # the preferred ones first, then a spread of the rest
-                    head = max_shifts // 2
-                    keep = np.concatenate([np.arange(head), self.rng.choice(np.arange(head, len(params)),
-                                                                            max_shifts - head, replace=False)])
+                if len(params) > max_shifts:
+                    keep = self._head_and_spread(np.arange(len(params)), max_shifts)
                     params, pixels = params[keep], pixels[keep]
                 out.append((Primitive.SHIFT, params, pixels))
         return out
@@ -182,10 +182,7 @@ class HeuristicPolicy:
         """The first candidate that passes the batch check and then the exact check (arm included)."""
         ok = np.flatnonzero(self.validator.batch_feasible(primitive, candidates, heightmap, pixels))
         if len(ok) > max_checks:
-            # Half the exact checks in the order given (the preferred candidates), half spread at random over
-            # the rest: neighbours in the order share a pose and mostly fail the same way.
-            head = max_checks // 2
-            ok = np.concatenate([ok[:head], self.rng.choice(ok[head:], max_checks - head, replace=False)])
+            ok = self._head_and_spread(ok, max_checks)
         for k in ok:
             action = Action(primitive, int(pixels[k][0]), int(pixels[k][1]), candidates[k], source="heuristic")
             if self.validator.check(action, heightmap).feasible:
@@ -195,22 +192,28 @@ class HeuristicPolicy:
         k = int(ok[0]) if len(ok) else 0
         return Action(primitive, int(pixels[k][0]), int(pixels[k][1]), candidates[k], source="heuristic")
 
+    def _head_and_spread(self, items: np.ndarray, n: int) -> np.ndarray:
+        """``n`` of ``items``: the first half in the order given (the preferred ones), the rest drawn at random
+        from what follows; neighbours in a candidate order share a pose and mostly fail the same way."""
+        head = n // 2
+        return np.concatenate([items[:head], self.rng.choice(items[head:], n - head, replace=False)])
+
     def _shift_nearest_wall(self, regions: list[np.ndarray], heightmap: np.ndarray,
-                            mask: np.ndarray) -> Action | None:
-        """A feasible shift of the region nearest a wall, away from the walls it is near; the regions are
-        tried nearest-wall first. None when no candidate is feasible; ``_shift_fallback`` then holds the
-        first unvalidated one (what the heuristic returns when nothing at all is feasible)."""
-        self._shift_fallback = None
+                            mask: np.ndarray) -> tuple[Action | None, Action]:
+        """A feasible shift of the region nearest a wall, away from the walls it is near (the regions are
+        tried nearest-wall first) or None, and the first candidate unchecked (what the heuristic returns
+        when nothing at all is feasible)."""
+        unchecked = None
         for region in sorted(regions, key=lambda r: _wall_gaps(r).min()):
             candidates, pixels = self._shift_candidates(region, mask)
             action = self._first_feasible(Primitive.SHIFT, candidates, pixels, heightmap, require_feasible=True,
                                           max_checks=MAX_SHIFT_EXACT_CHECKS)
             if action is not None:
-                return action
-            if self._shift_fallback is None:
-                self._shift_fallback = Action(Primitive.SHIFT, int(pixels[0][0]), int(pixels[0][1]), candidates[0],
-                                              source="heuristic")
-        return None
+                return action, unchecked
+            if unchecked is None:
+                unchecked = Action(Primitive.SHIFT, int(pixels[0][0]), int(pixels[0][1]), candidates[0],
+                                   source="heuristic")
+        return None, unchecked
 
     def _sampled(self, primitive: Primitive, regions: list[np.ndarray], heightmap: np.ndarray) -> Action | None:
         """Last resort before an infeasible action (ours): uniformly sampled parameters at object pixels,
@@ -231,20 +234,25 @@ class HeuristicPolicy:
         # Inward normals (row, col) of the walls near the object: -x, +x, -y, +y walls.
         normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
         near = (gaps < WALL_NEAR) & (gaps <= gaps.min() + CORNER)
-        if near.any():
-            away = normals[near].sum(0)
-            directions = [float(np.arctan2(away[1], away[0]))]
-            if near.sum() > 1:  # a corner: along each wall's normal too
-                directions += [float(np.arctan2(n[1], n[0])) for n in normals[near]]
+        # Angles of the near walls' inward normals: a push away from a wall, and the yaw that puts the housing's
+        # long side along it (a yaw is the same for the housing's two ends).
+        wall_angles = [float(np.arctan2(n[1], n[0])) for n in normals[near]]
         centre = np.array([(rows - 1) / 2, (cols - 1) / 2])
         to_centre = float(np.arctan2(*(centre - c)[::-1]))
         if not near.any():  # nothing at a wall: towards the bin centre, as before
             directions = [to_centre]
-        elif min(abs(A.wrap_angle(to_centre - d)) for d in directions) > 0.3:
-            directions.append(to_centre)  # near the end of a wall, diagonally out of the corner zone
-        # The housing's long side parallel to a near wall fits at any push direction (a push out of a wall's
-        # end zone runs along the housing); a yaw is the same for the housing's two ends.
-        wall_yaws = [float(np.arctan2(n[1], n[0])) for n in normals[near]]
+        else:
+            away = normals[near].sum(0)
+            directions = [float(np.arctan2(away[1], away[0]))]
+            if near.sum() > 1:  # a corner: along each wall's normal too
+                directions += wall_angles
+            if min(abs(A.wrap_angle(to_centre - d)) for d in directions) > 0.3:
+                directions.append(to_centre)  # near the end of a wall, diagonally out of the corner zone
+        # Once there is a gap between the object and its wall wide enough for the fingers, start in the gap
+        # and push the object's side: a push moves it the whole distance, a drag on its top only part of it
+        # (a rod rolls under the hand).
+        gap_starts = _gap_pixels(region, normals[near], occupied)
+        tilts = [(pitch_deg, sign) for pitch_deg in SHIFT_PITCH_DEG for sign in ((1, -1) if pitch_deg else (1,))]
         jitter = self.rng.normal(0, 0.5 * self._noise)
         candidates, cand_pixels = [], []
         for base in directions:
@@ -253,28 +261,19 @@ class HeuristicPolicy:
             # to its middle; one of each quantile of the projection on the push direction.
             along = (region - c) @ np.array([np.cos(base), np.sin(base)])
             order = np.argsort(-along)
-            starts = list(region[order[np.unique((np.array([0.1, 0.25, 0.4, 0.6]) * (len(order) - 1)).astype(int))]])
-            # Once there is a gap between the object and its wall wide enough for the fingers, start in the
-            # gap and push the object's side: a push moves it the whole distance, a drag on its top only
-            # part of it (a rod rolls under the hand).
-            starts = _gap_pixels(region, normals[near], occupied) + starts
-            for distance in SHIFT_DISTANCES:
-                for pitch_deg in SHIFT_PITCH_DEG:
-                    for sign in ((1, -1) if pitch_deg else (1,)):
-                        for roll_deg in SHIFT_ROLL_DEG:
-                            for turn in SHIFT_TURNS:
-                                direction = A.wrap_angle(base + turn)
-                                # yaw = push direction: the housing's long side faces the push (and runs
-                                # along the wall it is leaving); or parallel to a near wall.
-                                yaws = [direction] + [w for w in wall_yaws
-                                                      if abs(np.sin(w - direction)) > 0.3 and turn == 0.0]
-                                for yaw_choice in yaws:
-                                    yaw, roll, pitch = A.wrap_yaw(yaw_choice, np.radians(roll_deg),
-                                                                  sign * np.radians(pitch_deg))
-                                    params = A.normalize(Primitive.SHIFT, [roll, pitch, yaw, distance, direction])
-                                    for start in starts:
-                                        candidates.append(params)
-                                        cand_pixels.append(start)
+            starts = gap_starts + list(region[order[np.unique((np.array([0.1, 0.25, 0.4, 0.6])
+                                                                * (len(order) - 1)).astype(int))]])
+            for distance, (pitch_deg, sign), roll_deg, turn in itertools.product(
+                    SHIFT_DISTANCES, tilts, SHIFT_ROLL_DEG, SHIFT_TURNS):
+                direction = A.wrap_angle(base + turn)
+                # yaw = push direction: the housing's long side faces the push (and runs along the wall it is
+                # leaving); or, for the straight push, parallel to a near wall.
+                yaws = [direction] + [w for w in wall_angles if abs(np.sin(w - direction)) > 0.3 and turn == 0.0]
+                for yaw_choice in yaws:
+                    yaw, roll, pitch = A.wrap_yaw(yaw_choice, np.radians(roll_deg), sign * np.radians(pitch_deg))
+                    params = A.normalize(Primitive.SHIFT, [roll, pitch, yaw, distance, direction])
+                    candidates += [params] * len(starts)
+                    cand_pixels += starts
         return np.array(candidates), np.array(cand_pixels)
 
 
