@@ -108,12 +108,12 @@ class PartPoints:
         # The validator stacks hand bodies, then camera bodies; check that before relying on it.
         if n == 0 or n > len(body) or not np.allclose(body[len(body) - n:], camera, atol=1e-9):
             raise RuntimeError("the validator's point sets changed: camera points not found at the end")
-        self.hand, self.camera, self.n_body = body[: len(body) - n], camera, len(body)
+        self.hand, self.camera = body[: len(body) - n], camera
 
     def parts(self, width: float, fingers: bool) -> dict[str, np.ndarray]:
         out = {"hand": self.hand, "camera": self.camera}
         if fingers:
-            out["fingers"] = self.validator.gripper_points(width, with_fingers=True)[self.n_body:]
+            out["fingers"] = self.validator.finger_points(width)
         return out
 
     def hits(self, plan, stage: int, heightmap: np.ndarray) -> set[str]:
@@ -126,7 +126,7 @@ class PartPoints:
             poses, parts = [plan.pre], self.parts(plan.width, fingers=True)
         else:
             body = v.gripper_points(plan.width, with_fingers=False)
-            fingers = v.gripper_points(plan.width, with_fingers=True)[len(body):]
+            fingers = v.finger_points(plan.width)
             poses = [interpolate(plan.pre, plan.target, s) for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]]
             poses = [X for X in poses if v._points_hit(_apply(X, body), heightmap).any()
                      or v._points_hit(_apply(X, fingers), None, floor=False).any()][:1]

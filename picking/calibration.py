@@ -314,6 +314,7 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
         raise RuntimeError(f"only {len(X_CB)} usable viewpoints of {max_tries} tried ({skipped})")
     result = solve_hand_eye(X_BH, X_CB, methods, seen, K)
     truth = pose_to_transform(scenario.camera.extrinsic)
+    board = board_in_base(X_BH, X_CB, result.X_HC)
     angle = RotationMatrix(truth.rotation().inverse() @ result.X_HC.rotation()).ToAngleAxis().angle()
     return {
         "scene": str(scenario.source), "poses": len(X_CB), "seed": seed, "image_noise": image_noise,
@@ -323,12 +324,10 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
         "spread_deg": round(result.spread_deg, 4),
         "extrinsic": {"xyz": [round(float(v), 6) for v in result.X_HC.translation()],
                       "rpy_deg": [round(float(v), 4) for v in np.degrees(RollPitchYaw(result.X_HC.rotation()).vector())]},
-        "board_in_base": {"xyz": [round(float(v), 5) for v in board_in_base(X_BH, X_CB, result.X_HC).translation()],
-                          "rpy_deg": [round(float(v), 3) for v in np.degrees(RollPitchYaw(
-                              board_in_base(X_BH, X_CB, result.X_HC).rotation()).vector())]},
+        "board_in_base": {"xyz": [round(float(v), 5) for v in board.translation()],
+                          "rpy_deg": [round(float(v), 3) for v in np.degrees(RollPitchYaw(board.rotation()).vector())]},
         "board_in_base_error_mm": round(1e3 * float(np.linalg.norm(
-            board_in_base(X_BH, X_CB, result.X_HC).translation()
-            - (station.X_W_source_bin @ X_bin_board(scenario.board)).translation())), 3),
+            board.translation() - (station.X_W_source_bin @ X_bin_board(scenario.board)).translation())), 3),
         "error_vs_scene_mm": round(1e3 * float(np.linalg.norm(result.X_HC.translation() - truth.translation())), 3),
         "error_vs_scene_deg": round(float(np.degrees(angle)), 4),
         "views": views, "skipped": skipped, "X_HC": result.X_HC,

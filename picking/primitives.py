@@ -79,19 +79,18 @@ def target_height(heightmap: np.ndarray, row: int, col: int, depth: float, floor
     return max(top - depth, floor)
 
 
-def approach_offsets(R: np.ndarray, approach: str | None = None) -> np.ndarray:
-    """Pre-pose minus target position (..., 3) for gripper rotations ``R`` (..., 3, 3); ``approach``
-    defaults to the module's :data:`APPROACH`, read at call time."""
-    approach = APPROACH if approach is None else approach
-    if approach not in APPROACHES:
-        raise ValueError(f"approach must be one of {APPROACHES}, got {approach!r}")
+def approach_offsets(R: np.ndarray) -> np.ndarray:
+    """Pre-pose minus target position (..., 3) for gripper rotations ``R`` (..., 3, 3), by the module's
+    :data:`APPROACH` (read at call time, so the plan and both checks always agree)."""
+    if APPROACH not in APPROACHES:
+        raise ValueError(f"primitives.APPROACH must be one of {APPROACHES}, got {APPROACH!r}")
     R = np.asarray(R, dtype=np.float64)
-    if approach == "vertical":
+    if APPROACH == "vertical":
         return np.broadcast_to(np.array([0.0, 0.0, APPROACH_DISTANCE]), R.shape[:-1]).copy()
     return -APPROACH_DISTANCE * R[..., :, 2]  # back along tool z, the approach direction
 
 
-def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform, approach: str | None = None) -> Plan:
+def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan:
     """Turns an action into TCP poses in the world frame (z read from the heightmap)."""
     prim = Primitive(action.primitive)
     values = A.denormalize(prim, action.params)
@@ -106,7 +105,7 @@ def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform, approac
     p_target = X_W_bin @ np.array([x, y, 0.0])
     p_target[2] = z  # heights are above the table, which is world z = 0
     target = RigidTransform(R, p_target)
-    pre = RigidTransform(R, p_target + approach_offsets(R.matrix(), approach))
+    pre = RigidTransform(R, p_target + approach_offsets(R.matrix()))
     if prim == Primitive.GRASP:
         end = RigidTransform(R, p_target + [0.0, 0.0, LIFT_HEIGHT])
         retreat = end

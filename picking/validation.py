@@ -140,10 +140,11 @@ class Validator:
     # ----------------------------------------------------------------- point models
     def gripper_points(self, width: float, with_fingers: bool = True) -> np.ndarray:
         """Sample points of hand, camera and (optionally) fingers at an opening, in the TCP frame."""
-        parts = [self._body_points]
-        if with_fingers:
-            parts += [p + a * (width / 2) for p, a in zip(self._finger_points, self._finger_axes)]
-        return np.vstack(parts)
+        return np.vstack([self._body_points, self.finger_points(width)]) if with_fingers else self._body_points.copy()
+
+    def finger_points(self, width: float) -> np.ndarray:
+        """Sample points of the two fingers at an opening, in the TCP frame (the tail of gripper_points)."""
+        return np.vstack([p + a * (width / 2) for p, a in zip(self._finger_points, self._finger_axes)])
 
     def _points_hit(self, points_W: np.ndarray, heightmap: np.ndarray | None, floor: bool = True) -> np.ndarray:
         """Per point: would it hit a wall, the floor (unless ``floor`` is False), the table, or what the
@@ -254,7 +255,7 @@ class Validator:
         body = self.gripper_points(p.width, with_fingers=False)
         if self._points_hit(_transform(p.pre, full), heightmap).any():
             return "pre-pose collides with the bin or the objects"
-        fingers = full[len(body):]
+        fingers = self.finger_points(p.width)
         for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]:
             X = interpolate(p.pre, p.target, s)
             if self._points_hit(_transform(X, body), heightmap).any():

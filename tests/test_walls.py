@@ -122,8 +122,7 @@ def test_no_accepted_descent_puts_a_finger_into_a_wall(make_env, monkeypatch, pr
             finger_rejections += "a finger would hit a wall" in result.reason
             continue
         accepted += 1
-        body = v.gripper_points(result.plan.width, with_fingers=False)
-        fingers = v.gripper_points(result.plan.width, with_fingers=True)[len(body):]
+        fingers = v.finger_points(result.plan.width)
         for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]:
             X = interpolate(result.plan.pre, result.plan.target, s)
             assert not v._points_hit(_transform(X, fingers), None, floor=False).any()
@@ -142,8 +141,7 @@ def test_min_tcp_height_matches_the_finger_model(make_env):
         roll, pitch, yaw = rng.uniform(-0.5, 0.5), rng.uniform(-0.7, 0.7), rng.uniform(-np.pi / 2, np.pi / 2)
         width = rng.uniform(0.0, 0.08)
         R = A.gripper_rotation(roll, pitch, yaw)
-        body = v.gripper_points(width, with_fingers=False)
-        fingers = v.gripper_points(width, with_fingers=True)[len(body):]
+        fingers = v.finger_points(width)
         lowest = (fingers @ R.T)[:, 2].min()  # relative to the TCP
         expected = max(A.FLOOR_CLEARANCE - lowest, A.MIN_TCP_HEIGHT)
         assert abs(float(A.min_tcp_height(R, width)) - expected) < 1e-6
