@@ -190,6 +190,8 @@ class Trainer:
         if cfg.workers == 0:  # in-process and deterministic: the worker acts with the learner itself
             return [EnvWorker(cfg.scene, cfg.algo, 0, cfg.seed, cfg.heuristic_noise, self.learner,
                           cfg.heuristic_random_yaw, cfg.heuristic_fallback, cfg.policy)], False
+        if not cfg.ray_address:
+            os.environ.setdefault(LOCAL_RAY_ENV, "0")  # before the first import of ray, which reads it
         import ray
 
         if not ray.is_initialized():

@@ -237,9 +237,9 @@ def test_a_rejected_learner_action_is_replaced_by_the_heuristic(tmp_path):
 
 
 LISTENERS = r"""
-import json, psutil
-from picking.training import init_local_ray
-init_local_ray(1)  # imports ray, as the CLI does
+import json, types, psutil
+from picking.training import Trainer, TrainConfig
+Trainer._workers(types.SimpleNamespace(config=TrainConfig(workers=1)))  # the path picking-cli train takes
 import ray
 ray.get(ray.remote(lambda: 1).remote())  # a worker process up as well
 me = psutil.Process()
