@@ -9,12 +9,16 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.all import RigidTransform, RotationMatrix
 
 from picking import action_space as A
 from picking.action_space import Primitive
+
+if TYPE_CHECKING:
+    from picking.validation import Validation
 
 APPROACH_DISTANCE = 0.10  # m between the pre-pose and the target
 # How the hand reaches the target (paper: "moved to a point above the target position ... then lowered"):
@@ -42,6 +46,9 @@ class Action:
     params: np.ndarray  # normalized, length ACTION_DIMS[primitive]
     q_value: float | None = None  # the policy's Q for this action, when it has one
     source: str = "policy"  # who chose it: policy, heuristic, random, script
+    # The exact check's answer (picking.validation.Validator.check sets it), valid while the action's values and
+    # the heightmap it was checked against are the same; the env then runs the plan without checking again.
+    validation: Validation | None = dataclasses.field(default=None, repr=False, compare=False)
 
     def physical(self) -> dict[str, float]:
         values = A.denormalize(self.primitive, self.params)

@@ -53,6 +53,16 @@ class Validation:
     plan: Plan | None = None
     joint_path: list[np.ndarray] | None = None  # IK solution per waypoint
     ms: float = 0.0
+    # What it answers for: the action's values and the heightmap (by identity) it was checked against.
+    checked: tuple | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    def answers(self, action: Action, heightmap: np.ndarray) -> bool:
+        """Whether this is the check of ``action`` as it is now, against this very heightmap."""
+        return self.checked is not None and self.checked[1] is heightmap and self.checked[0] == _key(action)
+
+
+def _key(action: Action) -> tuple:
+    return int(action.primitive), action.row, action.col, np.asarray(action.params).tobytes()
 
 
 def _shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndarray:
@@ -130,7 +140,6 @@ class Validator:
                 self._body_points.append(pts_T)
         self._body_points = np.vstack(self._body_points)
         self._q_seed = READY_Q.copy()
-        self._cache = None
         # Told of every check, e.g. by a recording that shows what a decision rejected:
         # listener("exact", action=, result=) and listener("batch", primitive=, params=, pixels=, feasible=,
         # whole_map=).
@@ -220,11 +229,9 @@ class Validator:
     def check(self, action: Action, heightmap: np.ndarray) -> Validation:
         """The full check of one action; the returned plan uses the yaw branch that passed."""
         start = time.perf_counter()
-        key = (int(action.primitive), action.row, action.col, np.asarray(action.params).tobytes(),
-               heightmap.tobytes())
-        if self._cache is not None and self._cache[0] == key:
-            self._tell(action, self._cache[1])
-            return self._cache[1]
+        if action.validation is not None and action.validation.answers(action, heightmap):
+            self._tell(action, action.validation)  # a policy checked it; the env asks again
+            return action.validation
         base = plan(action, heightmap, self.X_W_bin)
         reasons = []
         result = None
@@ -237,13 +244,10 @@ class Validator:
         if result is None:
             reason = reasons[0] if reasons[0] == reasons[1] else f"{reasons[0]} (turned 180 deg: {reasons[1]})"
             result = Validation(False, reason, base, None, 1e3 * (time.perf_counter() - start))
-        self._cache = (key, result)  # the heuristic and the env often check the same action in a row
+        result.checked = (_key(action), heightmap)
+        action.validation = result  # carried to the env, which then does not check it again
         self._tell(action, result)
         return result
-
-    def clear_cache(self) -> None:
-        """Forget the last exact check, so the next one is computed (for timing it)."""
-        self._cache = None
 
     def _tell(self, action: Action, result: Validation) -> None:
         for listener in self.listeners:

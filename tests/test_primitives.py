@@ -146,3 +146,26 @@ def test_batch_check_agrees_with_the_exact_check_on_hand_collisions(make_env):
     assert list(feasible) == [False, True]
     full = env.feasible_mask(Primitive.GRASP, np.tile(centre.params[:, None, None], (1, 60, 80)))
     assert full.shape == (60, 80) and 0.05 < full.mean() < 0.95
+
+
+def test_an_action_carries_its_check_while_it_and_the_heightmap_are_the_same(make_env):
+    """The env runs a policy's checked action without checking it again; any change means a new check."""
+    env = make_env("scenes/cube_center.yaml")
+    env.reset(0)
+    heightmap = env.observation.heightmap
+    told = []
+    env.validator.listeners.append(lambda kind, **kw: told.append(kw["result"]) if kind == "exact" else None)
+    try:
+        action = grasp_action(0.0, 0.0)
+        first = env.validator.check(action, heightmap)
+        assert action.validation is first and first.feasible
+        assert env.validator.check(action, heightmap) is first  # carried: not computed again, still told
+        assert env.validator.check(action, heightmap.copy()) is not first  # another heightmap: checked again
+        moved = grasp_action(0.0, 0.0)
+        moved.validation = action.validation
+        moved.params = moved.params.copy()
+        moved.params[1] = 0.5  # another yaw with the old answer attached
+        assert env.validator.check(moved, heightmap) is not first
+        assert len(told) == 4
+    finally:
+        env.validator.listeners.pop()
