@@ -50,14 +50,15 @@ class PickingEnv:
         st.set_arm(st.q_observation, width=HAND_OPEN)
         for obj in st.objects:
             st.park(obj)
-        return self.capture(reference=None).heightmap
+        return self.capture(against_empty_bin=False).heightmap
 
-    def capture(self, reference: np.ndarray | None = "default") -> Observation:
-        """Renders the wrist camera at the current state and builds the heightmap and mask."""
+    def capture(self, against_empty_bin: bool = True) -> Observation:
+        """Renders the wrist camera at the current state and builds the heightmap and its object mask (the
+        change against the empty bin's heightmap; without it, before that heightmap exists, no mask)."""
         raw = self.station.capture()
         raw["depth"] = add_depth_noise(raw["depth"], self.scenario.camera.noise, self._noise_rng)
-        ref = self.reference if isinstance(reference, str) else reference
-        return make_observation(raw, self.intrinsics, self.station.X_W_source_bin, ref)
+        reference = self.reference if against_empty_bin else None
+        return make_observation(raw, self.intrinsics, self.station.X_W_source_bin, reference)
 
     # ----------------------------------------------------------------- episode bookkeeping
     def objects_left(self) -> int:

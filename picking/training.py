@@ -208,7 +208,11 @@ class Trainer:
         cfg = self.config
         workers, is_ray = self._workers()
         call = (lambda w, m, *a: getattr(w, m).remote(*a)) if is_ray else (lambda w, m, *a: getattr(w, m)(*a))
-        get = __import__("ray").get if is_ray else (lambda x: x)
+        get = lambda x: x
+        if is_ray:
+            import ray  # only Ray workers need it; _workers has set up its environment
+
+            get = ray.get
         for w, state in zip(workers, self.worker_states):
             if state is not None:
                 get(call(w, "set_state", state["episode"], state["rng"]))
