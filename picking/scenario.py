@@ -12,6 +12,7 @@ import dataclasses
 from pathlib import Path
 
 from picking import typed_yaml
+from picking.hardware.config import D415_MODES, HardwareConfig
 from picking.objects import FAMILIES, TRAINING_FAMILIES
 from picking.typed_yaml import ConfigError, spec
 
@@ -169,7 +170,14 @@ class Scenario:
     hand: Hand = spec(default_factory=Hand, doc="the Franka Hand")
     episode: Episode = spec(default_factory=Episode, doc="episode limits")
     board: Board = spec(default_factory=Board, doc="a calibration board in the source bin (off by default)")
+    hardware: HardwareConfig | None = spec(None, "the real cell this scene drives (absent: simulated); see docs/hardware.md")
     source: str = spec("<defaults>", "where this scenario came from (set by the loader)")
+
+    def validate(self) -> None:
+        mode = (self.camera.width, self.camera.height)
+        if self.hardware is not None and mode not in D415_MODES:
+            raise ConfigError(f"field 'camera.width'/'camera.height': {mode[0]}x{mode[1]} is not a D415 mode; "
+                              f"with a hardware section choose one of {', '.join(f'{w}x{h}' for w, h in D415_MODES)}")
 
 
 def scene_names() -> list[str]:

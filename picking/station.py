@@ -21,9 +21,8 @@ port                       kind    carries
 ``query_object``           output  SceneGraph's QueryObject (simulation only)
 =========================  ======  =========================================================
 
-A hardware station keeps the same ports: the Panda behind Drake's LCM interface (torque mode) with the
-same drivers, and a D415 driver publishing images and the camera pose from the arm's forward kinematics.
-Nothing downstream of the ports changes. :class:`PickingStation` adds what only a simulator can do:
+The hardware station (:mod:`picking.hardware.station`) keeps the same ports over LCM and pyrealsense2;
+nothing downstream of the ports changes. :class:`PickingStation` adds what only a simulator can do:
 spawning objects, settling them and reading their true poses.
 """
 
@@ -103,10 +102,8 @@ def camera_cores(scenario: Scenario) -> tuple[ColorRenderCamera, DepthRenderCame
 class PickingStation:
     """The simulated cell built once from a scenario; :meth:`reset` spawns a new episode in place.
 
-    ``self.diagram`` has the station ports listed in the module docstring. This class also holds a
-    Simulator and the root context, plus the simulation-only operations (spawning, true object poses,
-    teleporting the arm through free space).
-    """
+    ``self.diagram`` has the ports of the module docstring; the class also holds the Simulator, the root
+    context and the simulation-only operations (spawning, true object poses, teleporting the arm)."""
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
@@ -127,6 +124,7 @@ class PickingStation:
             # force limit of a Franka Hand grasp.
             actuator.set_controller_gains(PdControllerGains(p=3000.0, d=30.0))
             actuator.set_effort_limit(scenario.hand.grasp_force)
+        self._configure_arm(plant)
         plant.Finalize()
 
         self.control_plant = make_control_plant(scenario)
@@ -148,26 +146,7 @@ class PickingStation:
         self.control_plant.SetPositions(ctrl_ctx, q_obs)
         self.X_WT_observation = self.control_plant.GetFrameByName(TCP_FRAME).CalcPoseInWorld(ctrl_ctx)
 
-        # Arm driver: commanded pose -> diff IK -> impedance torques.
-        diff_ik = builder.AddSystem(make_diff_ik(self.control_plant, TCP_FRAME, 2 * physics.time_step, q_obs))
-        diff_ik.set_name("diff_ik")
-        impedance = builder.AddSystem(CartesianImpedanceController(
-            self.control_plant, TCP_FRAME, ImpedanceGains(), self.torque_limits))
-        impedance.set_name("impedance")
-        builder.Connect(diff_ik.GetOutputPort("joint_positions"), impedance.q_ref_port)
-        v_ref = builder.AddSystem(DiscreteDerivative(7, 2 * physics.time_step))
-        v_ref.set_name("v_ref")
-        builder.Connect(diff_ik.GetOutputPort("joint_positions"), v_ref.get_input_port())
-        builder.Connect(v_ref.get_output_port(), impedance.v_ref_port)
-        self.v_ref = v_ref
-        builder.Connect(plant.get_state_output_port(self.models.arm), impedance.state_port)
-        builder.Connect(impedance.GetOutputPort("torque"), plant.get_actuation_input_port(self.models.arm))
-        self.diff_ik = diff_ik
-
-        hand = builder.AddSystem(HandDriver())
-        hand.set_name("hand_driver")
-        builder.Connect(plant.get_state_output_port(self.models.hand), hand.state_port)
-        builder.Connect(hand.GetOutputPort("desired_state"), plant.get_desired_state_input_port(self.models.hand))
+        driver_inputs, driver_outputs = self._add_drivers(builder, physics.time_step)
 
         # Wrist camera on the D415's depth_optical frame.
         color_camera, depth_camera = camera_cores(scenario)
@@ -185,15 +164,14 @@ class PickingStation:
         builder.Connect(plant.get_body_poses_output_port(), camera_pose.poses_port)
         self.depth_camera = depth_camera
 
-        builder.ExportInput(diff_ik.GetInputPort("X_AE_desired"), "arm.pose_commanded")
-        builder.ExportInput(hand.width_port, "hand.width_commanded")
+        for name, port in driver_inputs.items():
+            builder.ExportInput(port, name)
+        for name, port in driver_outputs.items():
+            builder.ExportOutput(port, name)
         arm_state = builder.AddSystem(_StateSplitter(7))
         builder.Connect(plant.get_state_output_port(self.models.arm), arm_state.GetInputPort("state"))
         builder.ExportOutput(arm_state.GetOutputPort("position"), "arm.position_measured")
         builder.ExportOutput(arm_state.GetOutputPort("velocity"), "arm.velocity_measured")
-        builder.ExportOutput(diff_ik.GetOutputPort("joint_positions"), "arm.position_commanded")
-        builder.ExportOutput(impedance.GetOutputPort("torque"), "arm.torque_commanded")
-        builder.ExportOutput(hand.GetOutputPort("width_measured"), "hand.width_measured")
         builder.ExportOutput(sensor.color_image_output_port(), "camera.rgb_image")
         builder.ExportOutput(sensor.depth_image_32F_output_port(), "camera.depth_image")
         builder.ExportOutput(camera_pose.GetOutputPort("pose"), "camera.pose")
@@ -205,12 +183,42 @@ class PickingStation:
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
         self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
-        self._pose_input = self.diagram.GetInputPort("arm.pose_commanded")
-        self._width_input = self.diagram.GetInputPort("hand.width_commanded")
+        # A station whose drivers listen elsewhere (LCM: picking.hardware.robot_side) has no command inputs.
+        self._pose_input = self.diagram.GetInputPort("arm.pose_commanded") if driver_inputs else None
+        self._width_input = self.diagram.GetInputPort("hand.width_commanded") if driver_inputs else None
         self.rng = np.random.default_rng(0)
         self.last_reset_stats: dict = {}
 
     # ----------------------------------------------------------------- construction helpers
+    def _configure_arm(self, plant: MultibodyPlant) -> None:
+        """Before Finalize: the arm's actuators take torques only (a robot-side driver may add PD gains)."""
+
+    def _add_drivers(self, builder: DiagramBuilder, time_step: float) -> tuple[dict, dict]:
+        """The arm driver (commanded pose -> diff IK -> impedance torques) and the hand driver; returns the
+        ports to export (inputs, outputs) by station port name."""
+        plant = self.plant
+        diff_ik = builder.AddSystem(make_diff_ik(self.control_plant, TCP_FRAME, 2 * time_step, self.q_observation))
+        diff_ik.set_name("diff_ik")
+        impedance = builder.AddSystem(CartesianImpedanceController(
+            self.control_plant, TCP_FRAME, ImpedanceGains(), self.torque_limits))
+        impedance.set_name("impedance")
+        builder.Connect(diff_ik.GetOutputPort("joint_positions"), impedance.q_ref_port)
+        v_ref = builder.AddSystem(DiscreteDerivative(7, 2 * time_step))
+        v_ref.set_name("v_ref")
+        builder.Connect(diff_ik.GetOutputPort("joint_positions"), v_ref.get_input_port())
+        builder.Connect(v_ref.get_output_port(), impedance.v_ref_port)
+        builder.Connect(plant.get_state_output_port(self.models.arm), impedance.state_port)
+        builder.Connect(impedance.GetOutputPort("torque"), plant.get_actuation_input_port(self.models.arm))
+        self.diff_ik, self.v_ref = diff_ik, v_ref
+        hand = builder.AddSystem(HandDriver())
+        hand.set_name("hand_driver")
+        builder.Connect(plant.get_state_output_port(self.models.hand), hand.state_port)
+        builder.Connect(hand.GetOutputPort("desired_state"), plant.get_desired_state_input_port(self.models.hand))
+        return ({"arm.pose_commanded": diff_ik.GetInputPort("X_AE_desired"), "hand.width_commanded": hand.width_port},
+                {"arm.position_commanded": diff_ik.GetOutputPort("joint_positions"),
+                 "arm.torque_commanded": impedance.GetOutputPort("torque"),
+                 "hand.width_measured": hand.GetOutputPort("width_measured")})
+
     def _add_object_pool(self, plant: MultibodyPlant) -> list[SpawnedObject]:
         """Bodies for every object an episode may use; unused ones stay parked and locked."""
         spec = self.scenario.objects

@@ -234,6 +234,12 @@ def describe_fields(cls: type, prefix: str = "", instance: Any = None) -> list[s
         tp = hints[f.name]
         m = f.metadata
         default = getattr(instance, f.name)
+        optional = [a for a in typing.get_args(tp) if a is not type(None)]
+        if default is None and len(optional) == 1 and dataclasses.is_dataclass(optional[0]):
+            # An optional section (absent by default): its own line, then its fields with their defaults.
+            lines.append(f"- `{prefix}{f.name}` (optional, absent by default): {m.get('doc', '')}")
+            lines += describe_fields(optional[0], prefix + f.name + ".")
+            continue
         if dataclasses.is_dataclass(tp):
             lines.append(f"- `{prefix}{f.name}`: {m.get('doc', '')}")
             lines += describe_fields(tp, prefix + f.name + ".", default)
