@@ -91,8 +91,9 @@ class CartesianImpedanceController(LeafSystem):
 
 
 def make_diff_ik(control_plant: MultibodyPlant, tcp_frame_name: str, time_step: float,
-                 nominal_q: np.ndarray) -> DifferentialInverseKinematicsIntegrator:
-    """Differential IK from commanded TCP pose (in world) to joint positions within the Panda's limits."""
+                 nominal_q: np.ndarray, max_speed: float = 1.0) -> DifferentialInverseKinematicsIntegrator:
+    """Differential IK from commanded TCP pose (in world) to joint positions within the Panda's limits and
+    a TCP speed limit (m/s)."""
     n = control_plant.num_positions()
     params = DifferentialInverseKinematicsParameters(n, n)
     params.set_time_step(time_step)
@@ -102,7 +103,7 @@ def make_diff_ik(control_plant: MultibodyPlant, tcp_frame_name: str, time_step: 
     params.set_joint_velocity_limits((-v_max, v_max))
     params.set_nominal_joint_position(nominal_q)
     params.set_joint_centering_gain(0.5 * np.eye(n))
-    params.set_end_effector_translational_velocity_limits([-1.0] * 3, [1.0] * 3)
+    params.set_end_effector_translational_velocity_limits([-max_speed] * 3, [max_speed] * 3)
     return DifferentialInverseKinematicsIntegrator(
         control_plant, control_plant.world_frame(), control_plant.GetFrameByName(tcp_frame_name),
         time_step, params)
