@@ -1,0 +1,145 @@
+"""The hardware station against Drake's own robot-side systems (picking.hardware.robot_side): the Panda
+played by PandaCommandReceiver + PandaStatusSender and the hand by the WSG receiver/sender on our simulated
+cell, over one in-process LCM (memq://, no network). No robot needed; each test takes seconds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake.manipulation")
+
+from pydrake.all import RigidTransform  # noqa: E402
+from pydrake.lcm import DrakeLcm  # noqa: E402
+
+from picking.hardware.config import HardwareConfig  # noqa: E402
+from picking.hardware.robot_side import LcmRobotStation, RobotClock  # noqa: E402
+from picking.hardware.safety import OperatorAbort, OutsideWorkspace, SafetyStop  # noqa: E402
+from picking.hardware.station import HardwareStation  # noqa: E402
+from picking.scenario import load_scenario  # noqa: E402
+
+# In impedance mode (our controller, its torques over LCM) the TCP path through the hardware station stays
+# within this of the simulation station's, tick by tick (observed: 3.7 mm grasp, 4.7 mm shift; one plant
+# step of link latency). Position mode is a different controller (the driver's stiff joint loop does not
+# yield on contact as the impedance does), so there only the outcome is compared.
+PATH_TOLERANCE = 0.006  # m
+
+
+def _scenario(mode: str = "position", **hw):
+    scenario = load_scenario("scenes/cube_center.yaml")
+    scenario.hardware = HardwareConfig(lcm_url="memq://", control_mode=mode, **hw)
+    return scenario
+
+
+def _cell(mode: str = "position", confirm=lambda question: True, **hw):
+    scenario = _scenario(mode, **hw)
+    lcm = DrakeLcm("memq://")
+    robot = LcmRobotStation(scenario, lcm)
+    robot.reset(0)
+    clock = RobotClock(robot)
+    station = HardwareStation(scenario, lcm=lcm, clock=clock, confirm=confirm)
+    messages = {"arm": [], "hand": []}
+    lcm.Subscribe(scenario.hardware.channels.arm_command, messages["arm"].append)
+    lcm.Subscribe(scenario.hardware.channels.hand_command, messages["hand"].append)
+    return robot, clock, station, messages
+
+
+def _plans(env):
+    """A grasp of the centred cube and a shift of it, validated on the simulation's first observation."""
+    from picking import action_space as A
+    from picking.action_space import Primitive
+    from picking.primitives import Action
+
+    obs, _ = env.reset(0)
+    r, c = A.xy_to_pixel(0.0, 0.0)
+    out = {}
+    for name, action in (("grasp", Action(Primitive.GRASP, r, c, A.normalize(Primitive.GRASP, [0.0, 0.0, 0.07]))),
+                         ("shift", Action(Primitive.SHIFT, r, c, A.normalize(Primitive.SHIFT, [0.0, 0.0, 0.0, 0.05, np.pi / 2])))):
+        validation = env.validator.check(action, obs.heightmap)
+        assert validation.feasible, (name, validation.reason)
+        out[name] = (validation.plan, validation.joint_path[0])
+    return out
+
+
+def _run(station, plan, q_pre):
+    from picking.execution import Executor
+
+    path = []
+    outcome = Executor(station, teleport=False, observer=lambda st: path.append(st.tcp_pose().translation())).run(
+        plan, q_pre)
+    return outcome, np.array(path)
+
+
+@pytest.mark.parametrize("mode", ["impedance", "position"])
+@pytest.mark.parametrize("primitive", ["grasp", "shift"])
+def test_the_hardware_station_follows_the_simulated_path(make_env, mode, primitive):
+    env = make_env("scenes/cube_center.yaml")
+    plan, q_pre = _plans(env)[primitive]
+    sim_outcome, sim_path = _run(env.station, plan, q_pre)
+    robot, _, station, messages = _cell(mode)
+    hw_outcome, hw_path = _run(station, plan, q_pre)
+    n = min(len(hw_path), len(sim_path))
+    error = np.linalg.norm(hw_path[:n] - sim_path[:n], axis=1)
+    print(f"{primitive} {mode}: {len(hw_path)} vs {len(sim_path)} ticks, max TCP path error "
+          f"{1e3 * error.max():.2f} mm, final {1e3 * np.linalg.norm(hw_path[-1] - sim_path[-1]):.2f} mm")
+    if mode == "impedance":
+        assert len(hw_path) == len(sim_path) and error.max() < PATH_TOLERANCE
+    assert hw_outcome.success == sim_outcome.success
+    assert len(messages["arm"]) == station.sent["arm"] >= len(hw_path)  # one message per command cycle
+    cube = robot.active_objects()[0]
+    if primitive == "grasp":
+        assert hw_outcome.success and robot.object_pose(cube).translation()[2] > 0.15  # lifted on the robot side
+        assert len(messages["hand"]) == 2  # open to the plan's width, then close: only changes are sent
+
+
+def test_stale_status_holds_the_arm():
+    robot, clock, station, messages = _cell("position", status_timeout=0.03)
+    X = station.tcp_pose()
+    station.command(X_WT=RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, -0.05]))
+    station.advance(0.1)
+    robot.mute_status = True  # the link dies
+    t_mute = clock.now()
+    with pytest.raises(SafetyStop, match="status is .* ms old"):
+        station.advance(0.2)
+    assert station.held is not None and clock.now() - t_mute < 0.03 + 0.02  # within a cycle of the timeout
+    q_held = station.arm_positions()  # the newest measurement
+    np.testing.assert_allclose(station.output("arm.position_commanded"), q_held)  # the hold
+    clock.sleep_until(clock.now() + 0.02)  # the robot side receives it
+    np.testing.assert_allclose(robot.output("arm.position_commanded"), q_held)
+    sent = station.sent["arm"]
+    with pytest.raises(SafetyStop):
+        station.command(X_WT=X)
+    with pytest.raises(SafetyStop):
+        station.advance(0.05)
+    assert station.sent["arm"] == sent
+
+
+def test_a_pose_outside_the_workspace_is_refused_before_anything_is_sent():
+    robot, _, station, messages = _cell("position")
+    X = station.tcp_pose()
+    low = RigidTransform(X.rotation(), [X.translation()[0], X.translation()[1], -0.02])  # below the bin floor
+    with pytest.raises(OutsideWorkspace, match="outside the workspace"):
+        station.command(X_WT=low, width=0.0)
+    assert messages == {"arm": [], "hand": []} and station.sent == {"arm": 0, "hand": 0}
+    station.advance(0.05)  # the refused pose never became the command: the arm stays where it is
+    np.testing.assert_allclose(station.tcp_pose().translation(), X.translation(), atol=2e-3)
+
+
+def test_ctrl_c_in_a_cycle_ends_in_a_hold():
+    robot, clock, station, messages = _cell("position")
+    X = station.tcp_pose()
+    station.command(X_WT=RigidTransform(X.rotation(), X.translation() + [0.1, 0.0, 0.0]))
+    clock.fail_at = clock.now() + 0.1
+    with pytest.raises(KeyboardInterrupt):
+        station.advance(0.5)
+    assert station.held == "KeyboardInterrupt during a command cycle"
+    np.testing.assert_allclose(station.output("arm.position_commanded"), station.arm_positions())
+
+
+def test_the_first_motion_waits_for_the_operator():
+    questions = []
+    robot, _, station, messages = _cell("position", confirm=lambda q: questions.append(q) or False,
+                                        confirm_first_motion=True)
+    with pytest.raises(OperatorAbort):
+        station.advance(0.05)
+    assert questions and "cell clear" in questions[0] and messages["arm"] == []
