@@ -58,6 +58,7 @@ from pydrake.all import (
 from picking.cell import BIN_WALL_HEIGHT, CAMERA_FRAME, SOURCE_BIN_INNER, TCP_FRAME, add_cell, make_parser, pose_to_transform
 from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, make_diff_ik
 from picking.objects import FAMILIES, ObjectFamily, object_sdf
+from picking.perception import Intrinsics
 from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
 from picking.scenario import Scenario
 
@@ -437,6 +438,9 @@ class PickingStation:
         rgb = np.array(self.output("camera.rgb_image").data, copy=True)[:, :, :3]
         depth = np.array(self.output("camera.depth_image").data, copy=True)[:, :, 0]
         return {"rgb": rgb, "depth": depth, "X_WC": self.output("camera.pose")}
+
+    def intrinsics(self) -> Intrinsics:
+        return Intrinsics.from_depth_camera(self.depth_camera)
 
 
 class _StateSplitter(LeafSystem):

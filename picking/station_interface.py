@@ -45,6 +45,9 @@ class Station(Protocol):
     def capture(self) -> dict:
         """One wrist camera frame: ``rgb``, ``depth`` and the camera pose ``X_WC``."""
 
+    def intrinsics(self):
+        """The wrist camera's pinhole model (:class:`picking.perception.Intrinsics`)."""
+
 
 @runtime_checkable
 class SimulatedStation(Station, Protocol):

@@ -6,17 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydrake.all import RigidTransform
+from pydrake.lcm import DrakeLcm
 
-pytest.importorskip("pydrake.manipulation")
-
-from pydrake.all import RigidTransform  # noqa: E402
-from pydrake.lcm import DrakeLcm  # noqa: E402
-
-from picking.hardware.config import HardwareConfig  # noqa: E402
-from picking.hardware.robot_side import LcmRobotStation, RobotClock  # noqa: E402
-from picking.hardware.safety import OperatorAbort, OutsideWorkspace, SafetyStop  # noqa: E402
-from picking.hardware.station import HardwareStation  # noqa: E402
-from picking.scenario import load_scenario  # noqa: E402
+from picking.hardware.config import HardwareConfig
+from picking.hardware.robot_side import LcmRobotStation, RobotClock
+from picking.hardware.safety import OperatorAbort, OutsideWorkspace, SafetyStop
+from picking.hardware.station import HardwareStation
+from picking.scenario import load_scenario
 
 # In impedance mode (our controller, its torques over LCM) the TCP path through the hardware station stays
 # within this of the simulation station's, tick by tick (observed: 3.7 mm grasp, 4.7 mm shift; one plant
@@ -53,8 +50,10 @@ def _plans(env):
     obs, _ = env.reset(0)
     r, c = A.xy_to_pixel(0.0, 0.0)
     out = {}
-    for name, action in (("grasp", Action(Primitive.GRASP, r, c, A.normalize(Primitive.GRASP, [0.0, 0.0, 0.07]))),
-                         ("shift", Action(Primitive.SHIFT, r, c, A.normalize(Primitive.SHIFT, [0.0, 0.0, 0.0, 0.05, np.pi / 2])))):
+    grasp = [0.0, 0.0, 0.07]
+    shift = [0.0, 0.0, 0.0, 0.05, np.pi / 2]  # push 5 cm towards +y
+    for name, action in (("grasp", Action(Primitive.GRASP, r, c, A.normalize(Primitive.GRASP, grasp))),
+                         ("shift", Action(Primitive.SHIFT, r, c, A.normalize(Primitive.SHIFT, shift)))):
         validation = env.validator.check(action, obs.heightmap)
         assert validation.feasible, (name, validation.reason)
         out[name] = (validation.plan, validation.joint_path[0])
@@ -93,13 +92,13 @@ def test_the_hardware_station_follows_the_simulated_path(make_env, mode, primiti
 
 
 def test_stale_status_holds_the_arm():
-    robot, clock, station, messages = _cell("position", status_timeout=0.03)
+    robot, clock, station, _messages = _cell("position", status_timeout=0.03)
     X = station.tcp_pose()
     station.command(X_WT=RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, -0.05]))
     station.advance(0.1)
     robot.mute_status = True  # the link dies
     t_mute = clock.now()
-    with pytest.raises(SafetyStop, match="status is .* ms old"):
+    with pytest.raises(SafetyStop, match=r"status is .* ms old"):
         station.advance(0.2)
     assert station.held is not None and clock.now() - t_mute < 0.03 + 0.02  # within a cycle of the timeout
     q_held = station.arm_positions()  # the newest measurement
@@ -115,7 +114,7 @@ def test_stale_status_holds_the_arm():
 
 
 def test_a_pose_outside_the_workspace_is_refused_before_anything_is_sent():
-    robot, _, station, messages = _cell("position")
+    _robot, _, station, messages = _cell("position")
     X = station.tcp_pose()
     low = RigidTransform(X.rotation(), [X.translation()[0], X.translation()[1], -0.02])  # below the bin floor
     with pytest.raises(OutsideWorkspace, match="outside the workspace"):
@@ -126,7 +125,7 @@ def test_a_pose_outside_the_workspace_is_refused_before_anything_is_sent():
 
 
 def test_ctrl_c_in_a_cycle_ends_in_a_hold():
-    robot, clock, station, messages = _cell("position")
+    _robot, clock, station, _messages = _cell("position")
     X = station.tcp_pose()
     station.command(X_WT=RigidTransform(X.rotation(), X.translation() + [0.1, 0.0, 0.0]))
     clock.fail_at = clock.now() + 0.1
@@ -138,8 +137,28 @@ def test_ctrl_c_in_a_cycle_ends_in_a_hold():
 
 def test_the_first_motion_waits_for_the_operator():
     questions = []
-    robot, _, station, messages = _cell("position", confirm=lambda q: questions.append(q) or False,
+    _robot, _, station, messages = _cell("position", confirm=lambda q: questions.append(q) or False,
                                         confirm_first_motion=True)
     with pytest.raises(OperatorAbort):
         station.advance(0.05)
     assert questions and "cell clear" in questions[0] and messages["arm"] == []
+
+
+def test_the_hardware_station_implements_the_interface():
+    from picking.station_interface import SimulatedStation, Station
+
+    _, _, station, _ = _cell("position")
+    assert isinstance(station, Station) and not isinstance(station, SimulatedStation)
+
+
+def test_executor_validator_and_recorder_import_nothing_simulation_only():
+    """What runs on both stations must not pull in the simulated station (picking.station) or the robot
+    side (picking.hardware.robot_side): checked in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    code = ("import sys, picking.execution, picking.validation, picking.recording, picking.hardware.station; "
+            "bad = sorted(m for m in sys.modules if m in ('picking.station', 'picking.env', 'picking.collect', "
+            "'picking.hardware.robot_side', 'picking.training')); print(bad); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -85,7 +85,7 @@ def test_arm_holds_the_observation_pose(stations):
 
 
 STATION_PORTS = ("X_W_source_bin", "X_W_place_bin", "command", "output", "advance", "time", "tcp_pose",
-                 "arm_positions", "capture")
+                 "arm_positions", "capture", "intrinsics")
 
 
 class PortsOnly:

@@ -229,6 +229,11 @@ class HardwareStation:
         frame = self.camera.capture()
         return {**frame, "X_WC": self._forward(self.arm_positions(), CAMERA_FRAME)}
 
+    def intrinsics(self):
+        if self.camera is None:
+            raise RuntimeError("no camera on this hardware station")
+        return self.camera.intrinsics
+
     def advance(self, duration: float) -> None:
         """Runs command cycles for ``duration`` s of the clock; any exception on the way holds the arm."""
         if self.held is not None:

@@ -33,6 +33,13 @@ from .geometry import (
 from .tools import _grpc_url, rerun_executable
 
 
+def _simulated(station) -> bool:
+    """The cell's geometry and body poses are a simulator's to give (picking.station_interface)."""
+    from picking.station_interface import SimulatedStation
+
+    return isinstance(station, SimulatedStation) and hasattr(station, "plant")
+
+
 # --------------------------------------------------------------------------- the recorder
 class SessionRecorder:
     """Records bin sessions to an ``.rrd`` file and/or a viewer.
@@ -81,7 +88,7 @@ class SessionRecorder:
     # ------------------------------------------------------------------ time
     def _time(self, decision: int | None = None) -> None:
         self.stream.reset_time()
-        self.stream.set_time("sim_time", duration=float(self.station.context.get_time()))
+        self.stream.set_time("sim_time", duration=float(self.station.time()))  # the station's clock
         if decision is not None:
             self.stream.set_time("decision", sequence=int(decision))
 
@@ -98,6 +105,9 @@ class SessionRecorder:
         self.station = station
         # Now that the cell is known, the 3D view opens looking into the source bin.
         self.stream.send_blueprint(default_blueprint(station.X_W_source_bin.translation()))
+        if not _simulated(station):  # a real cell: only what its ports measure (the TCP, the hand) is logged
+            self.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            return
         plant, inspector = station.plant, station.scene_graph.model_inspector()
         models = station.models
         robot_models = {models.arm, models.hand, models.camera}
@@ -150,7 +160,7 @@ class SessionRecorder:
         """After ``env.reset``: shows this session's objects (hides the parked ones) and a snapshot."""
         self.attach(env.station)
         st = self.station
-        active = {int(st.object_body(o).index()) for o in st.active_objects()}
+        active = {int(st.object_body(o).index()) for o in st.active_objects()} if _simulated(st) else set()
         self._objects_at_start = int((info or {}).get("objects", len(active)))
         self._successes = 0
         self._time()
@@ -172,7 +182,7 @@ class SessionRecorder:
     def _moving_paths(self) -> dict[int, str]:
         st = self.station
         paths = dict(self._bodies)
-        for o in st.active_objects():
+        for o in (st.active_objects() if _simulated(st) else ()):
             i = int(st.object_body(o).index())
             if i in self._object_paths:
                 paths[i] = self._object_paths[i]
@@ -183,23 +193,27 @@ class SessionRecorder:
         self.flush_motion()
         st = self.station
         self._time(decision)
-        poses = st.plant.get_body_poses_output_port().Eval(st.plant_context)
-        for i, path in self._moving_paths().items():
-            self.log(path, _transform(poses[i], 1.0))
+        for path, X in self._poses(st).items():
+            self.log(path, _transform(X, 1.0))
         self.log("metrics/hand_width", rr.Scalars(float(st.output("hand.width_measured")[0])))
 
     def on_tick(self, station) -> None:
         """The env's observer: buffers every moving body's pose and the hand width at this tick."""
         if self.station is None:
             self.attach(station)
-        t = float(station.context.get_time())
-        poses = station.plant.get_body_poses_output_port().Eval(station.plant_context)
-        for i, path in self._moving_paths().items():
-            X = poses[i]
+        t = float(station.time())
+        for path, X in self._poses(station).items():
             self._motion.setdefault(path, []).append((t, *X.translation(), *_quat_xyzw(X.rotation())))
         self._width.append((t, float(station.output("hand.width_measured")[0])))
 
     __call__ = on_tick
+
+    def _poses(self, station) -> dict:
+        """Entity path -> pose of what moves: every body in simulation; the measured TCP on a real cell."""
+        if not _simulated(station):
+            return {"world/robot/tcp": station.tcp_pose()}
+        poses = station.plant.get_body_poses_output_port().Eval(station.plant_context)
+        return {path: poses[i] for i, path in self._moving_paths().items()}
 
     def flush_motion(self) -> None:
         """Sends the buffered ticks as columns (one chunk per body)."""
@@ -230,9 +244,9 @@ class SessionRecorder:
 
         # The wrist camera and the cloud.
         h, w = obs.depth.shape
-        k = st.depth_camera.core().intrinsics()
+        k = st.intrinsics()  # the camera's pinhole (both stations, picking.perception.Intrinsics)
         self.log("world/camera", _transform(obs.X_WC), rr.Pinhole(
-            image_from_camera=[[k.focal_x(), 0, k.center_x()], [0, k.focal_y(), k.center_y()], [0, 0, 1]],
+            image_from_camera=[[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]],
             resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.08))
         self.log("world/camera/rgb", rr.Image(obs.rgb).compress(jpeg_quality=90))
         self.log("world/camera/depth", rr.DepthImage(obs.depth.astype(np.float32), meter=1.0,
