@@ -5,6 +5,10 @@ One line per action on the terminal; ``--json`` prints a summary object at the e
 lines then go to stderr). Without ``--record`` the recording goes to ``runs/sessions/session-<seed>.rrd``.
 Ctrl-C and SIGTERM stop the session and finish the recording (exit status 130 / 143); a run that fails
 before its session starts leaves an earlier recording at the same path as it was.
+
+A scene with a ``hardware:`` section runs on the real cell (docs/hardware.md): ``--dry-run`` perceives,
+decides and validates one action and records the plan without commanding any motion; ``--step`` asks
+before each action. A safety stop (the arm held) or a refused first motion ends the session (exit status 3).
 """
 
 from __future__ import annotations
@@ -38,6 +42,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
     p.add_argument("--teleport", action="store_true",
                    help="skip free-space travel (set the arm at each pre-pose); faster, less to watch")
+    p.add_argument("--dry-run", action="store_true",
+                   help="hardware scenes: perceive, decide, validate and record the plan; command no motion")
+    p.add_argument("--step", action="store_true", help="hardware scenes: ask before each action")
+    p.add_argument("--reference", metavar="FILE.npy", default=None,
+                   help="hardware scenes: the empty source bin's heightmap (4, 60, 80) for the object mask "
+                        "(default: the simulated empty bin; a dry run with --save-reference records one)")
+    p.add_argument("--save-reference", metavar="FILE.npy", default=None,
+                   help="hardware scenes, with --dry-run: save the captured heightmap (capture the empty bin)")
 
 
 def _resolve_policy(spec: str | None, err) -> str:
@@ -85,6 +97,10 @@ def _main(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     out = sys.stderr if args.json else sys.stdout  # keep stdout pure JSON with --json
     scenario = load_scenario(args.scene)
+    problem = _hardware_arguments_problem(args, scenario)
+    if problem:
+        print(f"picking-cli run: {problem}", file=sys.stderr)
+        return 2
     policy_spec = _resolve_policy(args.policy, sys.stderr)
     record = None if args.no_record else Path(args.record or DEFAULT_RECORD_DIR / f"session-{args.seed}.rrd")
     if record is None and not (args.spawn or args.connect):
@@ -99,8 +115,21 @@ def _main(args: argparse.Namespace) -> int:
     # The recording is opened only once the session can start (the policy loaded): a failed run must not
     # replace the recording of an earlier one at the same path.
     recorder = None
-    env = PickingEnv(scenario, mode="session", teleport=args.teleport,
-                     observer=lambda station: recorder.on_tick(station) if recorder is not None else None)
+
+    def observer(station):
+        if recorder is not None:
+            recorder.on_tick(station)
+
+    if scenario.hardware is None:
+        env = PickingEnv(scenario, mode="session", teleport=args.teleport, observer=observer)
+    else:
+        from picking.hardware.safety import SafetyStop
+
+        try:
+            env = _hardware_session(args, scenario, observer, out)
+        except (SafetyStop, RuntimeError, OSError, ValueError) as e:
+            print(f"picking-cli run: cannot start the real cell: {e}", file=sys.stderr)
+            return 3
     try:
         policy = make_policy(policy_spec, env, seed=args.seed)
     except (FileNotFoundError, ValueError) as e:
@@ -112,6 +141,7 @@ def _main(args: argparse.Namespace) -> int:
                                    recording_name=f"{scenario.name or Path(scenario.source).stem} seed {args.seed}")
     began = False
     interrupted: KeyboardInterrupt | None = None
+    stopped: Exception | None = None
     objects = 0
     step_info: dict = {}
     index = 0
@@ -146,6 +176,9 @@ def _main(args: argparse.Namespace) -> int:
                 print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
                       f"({time.perf_counter() - t0:.1f} s)", file=out, flush=True)
                 index += 1
+                if truncated and getattr(env, "dry_run", False):
+                    print("dry run: one decision validated and recorded; no motion was commanded", file=out)
+                    break
                 if truncated:
                     print(f"session truncated after {index} actions "
                           f"({step_info['consecutive_failures']} failures in a row)", file=out)
@@ -154,12 +187,19 @@ def _main(args: argparse.Namespace) -> int:
             if not began:
                 raise
             interrupted = e
+        except _hardware_stops(scenario) as e:  # the arm held, a refused pose or motion, the operator's stop
+            stopped = e
+            print(f"picking-cli run: session stopped: {type(e).__name__}: {e}", file=sys.stderr)
         summary = _summary(args, scenario, policy_name, objects, step_info, record, t_start)
+        if stopped is not None:
+            summary["stopped"] = f"{type(stopped).__name__}: {stopped}"
         if interrupted is not None:
             summary["interrupted"] = "SIGTERM" if isinstance(interrupted, _Terminated) else "SIGINT"
         if recorder:
             recorder.end_session(summary)
     finally:
+        if scenario.hardware is not None:
+            env.station.close()  # the arm ends held, whatever happened
         if recorder:
             if began:
                 recorder.close()
@@ -177,7 +217,61 @@ def _main(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     if interrupted is not None:
         return 143 if isinstance(interrupted, _Terminated) else 130
-    return 0
+    return 3 if stopped is not None else 0
+
+
+def _hardware_arguments_problem(args, scenario) -> str | None:
+    hardware = scenario.hardware is not None
+    if not hardware and (args.dry_run or args.step or args.reference or args.save_reference):
+        return f"--dry-run, --step and --reference need a scene with a hardware: section ({scenario.source} is simulated)"
+    if hardware and args.teleport:
+        return "--teleport is simulation only (a real arm moves through free space)"
+    if args.save_reference and not args.dry_run:
+        return "--save-reference needs --dry-run (capture the empty bin without moving)"
+    return None
+
+
+def _hardware_stops(scenario) -> tuple:
+    if scenario.hardware is None:
+        return ()
+    from picking.hardware.safety import OperatorAbort, OutsideWorkspace, SafetyStop
+    from picking.hardware.session import StopSession
+
+    return (SafetyStop, OperatorAbort, OutsideWorkspace, StopSession)
+
+
+def _hardware_session(args, scenario, observer, out):
+    """The real cell behind the environment's interface (picking.hardware.session)."""
+    import dataclasses
+
+    import numpy as np
+
+    from picking.hardware.session import HardwareSession, StopSession
+    from picking.hardware.station import make_hardware_station
+
+    if args.reference:
+        reference = np.load(args.reference)
+        if reference.shape != (4, 60, 80):
+            raise ValueError(f"{args.reference}: expected a (4, 60, 80) heightmap, got {reference.shape}")
+    else:
+        from picking.env import PickingEnv
+
+        print("no --reference: the object mask compares against the simulated empty bin", file=out)
+        reference = PickingEnv(dataclasses.replace(scenario, hardware=None)).reference
+
+    def ask(question: str) -> bool:
+        answer = input(f"{question} [y/N/q] ").strip().lower()
+        if answer in ("q", "quit"):
+            raise StopSession("the operator ended the session")
+        return answer in ("y", "yes")
+
+    station = make_hardware_station(scenario)
+    session = HardwareSession(scenario, station, reference, dry_run=args.dry_run, ask=ask if args.step else None,
+                              observer=observer, log=lambda text: print(text, file=out))
+    if args.save_reference:
+        np.save(args.save_reference, session.capture().heightmap)
+        print(f"reference heightmap: {args.save_reference}", file=out)
+    return session
 
 
 def _summary(args, scenario, policy_name: str, objects: int, step_info: dict, record, t_start: float) -> dict:

@@ -19,13 +19,11 @@ import numpy as np
 from picking.action_space import HEIGHTMAP_SHAPE, Primitive
 from picking.execution import Executor
 from picking.perception import Intrinsics, Observation, add_depth_noise, make_observation
-from picking.primitives import Action
+from picking.primitives import SHIFT_MOVED_CELLS, Action
 from picking.robot import HAND_OPEN
 from picking.scenario import Scenario, load_scenario
 from picking.station import PickingStation, make_station
 from picking.validation import Validator
-
-SHIFT_MOVED_CELLS = 8  # a shift counts as effective when at least this many mask cells changed
 
 
 class PickingEnv:

@@ -29,6 +29,7 @@ DESCEND_SPEED = 0.40  # m/s, peak (minimum-jerk profiles)
 PUSH_SPEED = 0.25  # m/s, peak
 LIFT_SPEED = 0.80  # m/s, peak
 CLOSE_TIME = 0.30  # s the hand gets to close on an object
+SHIFT_MOVED_CELLS = 8  # a shift counts as effective when at least this many mask cells changed
 CONTACT_ERROR = 0.008  # m of TCP lag behind a stalled reference that counts as contact (stop descending)
 
 

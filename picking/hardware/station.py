@@ -333,8 +333,9 @@ class HardwareStation:
         self._send_arm(q, tau)
 
     def close(self) -> None:
-        """Holds the arm (end of a session)."""
-        if self.held is None:
+        """Holds the arm at the end of a session, if it was ever commanded (the driver holds its own
+        start posture until the first command; a dry run sends nothing at all)."""
+        if self.held is None and self.sent["arm"]:
             self.hold("session closed")
 
     def __enter__(self) -> HardwareStation:

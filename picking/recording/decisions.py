@@ -69,7 +69,7 @@ def feasibility_maps(env, observation, action) -> dict[Primitive, np.ndarray]:
 
 
 def describe_outcome(action, info: dict) -> str:
-    if not info.get("feasible"):
+    if not info.get("feasible") or info.get("executed") is False:  # rejected; or validated, not run (real cell)
         return f"not executed ({info.get('reason')})"
     left = info.get("objects_left")
     if Primitive(action.primitive) == Primitive.GRASP:

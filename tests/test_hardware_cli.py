@@ -1,0 +1,125 @@
+"""`picking-cli run --scene FILE_WITH_HARDWARE`: the real-cell session, with the robot played by Drake's
+robot-side systems (picking.hardware.robot_side) and the D415 by a pyrealsense2 software device that shows
+what the robot side's camera renders. Only the station factory is replaced; the CLI is the real one."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyrealsense2")
+
+from test_realsense import SoftwareD415  # tests/ is on sys.path under pytest
+
+SCENE = """# cube_center on the real cell (tests)
+name: cube_center_hardware
+objects:
+  placement: listed
+  listed:
+    - {family: cube, size: [0.04], position: [0.0, 0.0, 0.021], rpy_deg: [0, 0, 0]}
+hardware:
+  lcm_url: "memq://"
+  confirm_first_motion: false
+"""
+
+
+class RenderedD415(SoftwareD415):
+    """Each frame is what the simulated wrist camera of the robot side sees now."""
+
+    def __init__(self, robot):
+        from picking.perception import Intrinsics
+
+        super().__init__(Intrinsics.from_depth_camera(robot.depth_camera))
+        self.robot = robot
+
+    def wait_for_frames(self, timeout_ms: int):
+        frame = self.robot.capture()
+        self.show(frame["rgb"], frame["depth"])
+        return super().wait_for_frames(timeout_ms)
+
+
+@pytest.fixture
+def cell(monkeypatch, tmp_path):
+    """Replaces the hardware station factory by one on the simulated robot side; yields what it built."""
+    from pydrake.lcm import DrakeLcm
+
+    import picking.hardware.station as hw_station
+    from picking.hardware.realsense import RealSenseCamera
+    from picking.hardware.robot_side import LcmRobotStation, RobotClock
+
+    built = {}
+
+    def make(scenario, **_):
+        lcm = DrakeLcm("memq://")
+        robot = LcmRobotStation(scenario, lcm)
+        robot.reset(0)
+        station = hw_station.HardwareStation(scenario, lcm=lcm, clock=RobotClock(robot),
+                                             camera=RealSenseCamera(scenario, source=RenderedD415(robot)))
+        built.update(robot=robot, station=station)
+        return station
+
+    monkeypatch.setattr(hw_station, "make_hardware_station", make)
+    scene = tmp_path / "hardware_scene.yaml"
+    scene.write_text(SCENE)
+    built["scene"] = str(scene)
+    return built
+
+
+def _run(*args) -> int:
+    from cli.main import main
+
+    return main(["run", "--policy", "heuristic", "--json", *args])
+
+
+def test_a_dry_run_decides_and_records_without_commanding_motion(cell, tmp_path, capsys):
+    from picking.recording import entity_paths, verify_recording
+
+    record = tmp_path / "dry.rrd"
+    reference = tmp_path / "reference.npy"
+    rc = _run("--scene", cell["scene"], "--dry-run", "--record", str(record), "--save-reference", str(reference))
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    summary = json.loads(out.out)
+    assert summary["actions"] == 1 and summary["grasps"] == 0 and summary["objects"] == 1
+    assert "dry run" in out.err and "not executed (dry run" in out.err
+    assert cell["station"].sent == {"arm": 0, "hand": 0}  # not one message to the arm or the hand
+    assert np.load(reference).shape == (4, 60, 80)
+    assert verify_recording(record)[0]
+    assert {"/world/decision/plan", "/heightmap/height", "/world/camera/depth"} <= set(entity_paths(record))
+
+
+def _answering(monkeypatch, answers):
+    questions, answers = [], iter(answers)
+    monkeypatch.setattr("builtins.input", lambda q: questions.append(q) or next(answers))
+    return questions
+
+
+def test_step_asks_before_each_action(cell, monkeypatch, capsys):
+    questions = _answering(monkeypatch, ["n", "y"])
+    rc = _run("--scene", cell["scene"], "--step", "--no-record")
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    summary = json.loads(out.out)
+    assert len(questions) == 2 and all(q.startswith("execute ") for q in questions)
+    assert "not executed (skipped by the operator)" in out.err  # the "n"
+    assert summary["actions"] == 2 and summary["successful_grasps"] == 1 and summary["cleared"] == 1  # the "y"
+    robot, station = cell["robot"], cell["station"]
+    assert not robot.in_source_bin(robot.active_objects()[0])  # the cube went to the place bin, on the robot side
+    assert station.held == "session closed"  # and the session ended with a hold
+
+
+def test_the_operator_can_end_a_step_session(cell, monkeypatch, capsys):
+    _answering(monkeypatch, ["q"])
+    rc = _run("--scene", cell["scene"], "--step", "--no-record")
+    out = capsys.readouterr()
+    assert rc == 3, out.err
+    assert "StopSession" in json.loads(out.out)["stopped"]
+    robot = cell["robot"]
+    assert robot.in_source_bin(robot.active_objects()[0])
+
+
+def test_hardware_options_need_a_hardware_scene(capsys):
+    assert _run("--scene", "scenes/cube_center.yaml", "--dry-run", "--no-record") == 2
+    assert "need a scene with a hardware: section" in capsys.readouterr().err
