@@ -128,3 +128,14 @@ class HandDriver(LeafSystem):
     def _calc_width(self, context: Context, output: BasicVector) -> None:
         q = self.state_port.Eval(context)
         output.SetFromVector([q[0] + q[1]])
+
+
+class StateSplitter(LeafSystem):
+    """Splits a [q; v] state vector into position and velocity outputs."""
+
+    def __init__(self, n: int):
+        super().__init__()
+        self._n = n
+        port = self.DeclareVectorInputPort("state", 2 * n)
+        self.DeclareVectorOutputPort("position", n, lambda c, o: o.SetFromVector(port.Eval(c)[:n]))
+        self.DeclareVectorOutputPort("velocity", n, lambda c, o: o.SetFromVector(port.Eval(c)[n:]))

@@ -56,7 +56,7 @@ from pydrake.all import (
 )
 
 from picking.cell import BIN_WALL_HEIGHT, CAMERA_FRAME, SOURCE_BIN_INNER, TCP_FRAME, add_cell, make_parser, pose_to_transform
-from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, make_diff_ik
+from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, StateSplitter, make_diff_ik
 from picking.objects import FAMILIES, ObjectFamily, object_sdf
 from picking.perception import Intrinsics
 from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
@@ -169,7 +169,7 @@ class PickingStation:
             builder.ExportInput(port, name)
         for name, port in driver_outputs.items():
             builder.ExportOutput(port, name)
-        arm_state = builder.AddSystem(_StateSplitter(7))
+        arm_state = builder.AddSystem(StateSplitter(7))
         builder.Connect(plant.get_state_output_port(self.models.arm), arm_state.GetInputPort("state"))
         builder.ExportOutput(arm_state.GetOutputPort("position"), "arm.position_measured")
         builder.ExportOutput(arm_state.GetOutputPort("velocity"), "arm.velocity_measured")
@@ -441,17 +441,6 @@ class PickingStation:
 
     def intrinsics(self) -> Intrinsics:
         return Intrinsics.from_depth_camera(self.depth_camera)
-
-
-class _StateSplitter(LeafSystem):
-    """Splits a [q; v] state vector into position and velocity outputs."""
-
-    def __init__(self, n: int):
-        super().__init__()
-        self._n = n
-        port = self.DeclareVectorInputPort("state", 2 * n)
-        self.DeclareVectorOutputPort("position", n, lambda c, o: o.SetFromVector(port.Eval(c)[:n]))
-        self.DeclareVectorOutputPort("velocity", n, lambda c, o: o.SetFromVector(port.Eval(c)[n:]))
 
 
 def make_station(scenario: Scenario) -> PickingStation:

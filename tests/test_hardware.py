@@ -157,7 +157,8 @@ def test_executor_validator_and_recorder_import_nothing_simulation_only():
     import subprocess
     import sys
 
-    code = ("import sys, picking.execution, picking.validation, picking.recording, picking.hardware.station; "
+    code = ("import sys, picking.execution, picking.validation, picking.recording, picking.hardware.station, "
+            "picking.hardware.session, picking.hardware.realsense; "
             "bad = sorted(m for m in sys.modules if m in ('picking.station', 'picking.env', 'picking.collect', "
             "'picking.hardware.robot_side', 'picking.training')); print(bad); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -39,6 +39,15 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("objects:\n  placement: listed\n", "objects.listed", "no objects are listed"),
     ("objects:\n  placement: listed\n  listed:\n    - {family: cube, size: [0.2]}\n", "size", "allowed [0.03, 0.05]"),
     ("hand:\n  grasp_force: true\n", "hand.grasp_force", "expected a number"),
+    ("hardware:\n  control_mode: torque\n", "hardware.control_mode", "position, impedance"),
+    ("hardware:\n  status_timeout: 5\n", "hardware.status_timeout", "allowed [0.002, 1.0]"),
+    ("hardware:\n  joint_torque_limits: [87, 87]\n", "hardware.joint_torque_limits", "exactly 7"),
+    ("hardware:\n  max_speed: 3\n", "hardware.max_speed", "allowed [0.01, 1.7]"),
+    ("hardware:\n  workspace: {low: [0, 0, 1], high: [1, 1, 0.5]}\n", "hardware.workspace", "must be below high"),
+    ("hardware:\n  channels: {arm_status: PANDA_COMMAND}\n", "hardware.channels", "four distinct"),
+    ("hardware:\n  camera: {fps: 25}\n", "hardware.camera.fps", "6, 15, 30, 60, 90"),
+    ("camera:\n  width: 500\nhardware: {}\n", "camera.width", "424x240"),
+    ("hardware:\n  lcm: memq://\n", "hardware.lcm", "allowed fields"),
 ])
 def test_bad_scene_names_file_field_and_allowed(tmp_path, text, field, allowed):
     path = _write(tmp_path, text)

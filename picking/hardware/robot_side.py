@@ -39,10 +39,10 @@ from pydrake.manipulation import (
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 from picking.cell import ARM_JOINTS
-from picking.control import HandDriver
+from picking.control import HandDriver, StateSplitter
 from picking.robot import HAND_OPEN
 from picking.scenario import Scenario
-from picking.station import PickingStation, _StateSplitter
+from picking.station import PickingStation
 
 # Joint stiffness and damping of the position loop (drake-franka-driver's torque-for-position gains); the
 # plant applies them implicitly, so they are stable at the scene's time step.
@@ -119,7 +119,7 @@ class LcmRobotStation(PickingStation):
         receiver = builder.AddSystem(PandaCommandReceiver(7, mode))
         self.arm_receiver = receiver
         builder.Connect(command_sub.get_output_port(), receiver.get_message_input_port())
-        split = builder.AddSystem(_StateSplitter(7))
+        split = builder.AddSystem(StateSplitter(7))
         builder.Connect(arm_state, split.GetInputPort("state"))
         builder.Connect(split.GetOutputPort("position"), receiver.get_position_measured_input_port())
         gravity = builder.AddSystem(GravityCompensation(self.control_plant))
