@@ -17,9 +17,12 @@ from picking.scenario import load_scenario
 
 # In impedance mode (our controller, its torques over LCM) the TCP path through the hardware station stays
 # within this of the simulation station's, tick by tick (observed: 3.7 mm grasp, 4.7 mm shift; one plant
-# step of link latency). Position mode is a different controller (the driver's stiff joint loop does not
-# yield on contact as the impedance does), so there only the outcome is compared.
+# step of link latency).
 PATH_TOLERANCE = 0.006  # m
+# Position mode is another controller: the driver's stiff joint loop follows the diff-IK reference, where the
+# simulation's impedance lags it by up to ~4.5 cm in the fast lift; the paths differ by that much (observed
+# 41 mm grasp, 36 mm shift), so the bound only catches gross errors and the outcome must match.
+POSITION_PATH_TOLERANCE = 0.05  # m
 
 
 def _scenario(mode: str = "position", **hw):
@@ -83,6 +86,8 @@ def test_the_hardware_station_follows_the_simulated_path(make_env, mode, primiti
           f"{1e3 * error.max():.2f} mm, final {1e3 * np.linalg.norm(hw_path[-1] - sim_path[-1]):.2f} mm")
     if mode == "impedance":
         assert len(hw_path) == len(sim_path) and error.max() < PATH_TOLERANCE
+    else:
+        assert abs(len(hw_path) - len(sim_path)) <= 10 and error.max() < POSITION_PATH_TOLERANCE
     assert hw_outcome.success == sim_outcome.success
     assert len(messages["arm"]) == station.sent["arm"] >= len(hw_path)  # one message per command cycle
     cube = robot.active_objects()[0]
@@ -122,6 +127,30 @@ def test_a_pose_outside_the_workspace_is_refused_before_anything_is_sent():
     assert messages == {"arm": [], "hand": []} and station.sent == {"arm": 0, "hand": 0}
     station.advance(0.05)  # the refused pose never became the command: the arm stays where it is
     np.testing.assert_allclose(station.tcp_pose().translation(), X.translation(), atol=2e-3)
+
+
+def test_a_joint_torque_over_its_limit_holds_the_arm():
+    limits = [87.0, 5.0, 87.0, 87.0, 12.0, 12.0, 12.0]  # joint 2 carries ~15 N m of gravity at this posture
+    _robot, _, station, _messages = _cell("position", joint_torque_limits=limits)
+    with pytest.raises(SafetyStop, match="joint 2 torque"):
+        station.advance(0.05)
+    assert station.sent["arm"] == 1  # the hold, and nothing before it
+
+
+def test_the_reference_keeps_the_speed_limit():
+    """A 10 cm jump of the commanded pose: diff IK moves the reference at most max_speed, so the arm gets
+    there in about distance / speed and never trips the measured-speed check."""
+    _robot, _, station, _messages = _cell("position", max_speed=0.1)
+    X = station.tcp_pose()
+    target = X.translation() + [0.0, 0.0, -0.1]
+    station.command(X_WT=RigidTransform(X.rotation(), target))
+    heights = []
+    for _ in range(150):
+        station.advance(0.01)
+        heights.append(station.tcp_pose().translation()[2])
+    speeds = np.abs(np.diff(heights)) / 0.01
+    assert station.held is None and speeds.max() < 1.5 * 0.1
+    assert 0.8 < np.argmax(np.abs(np.array(heights) - target[2]) < 0.005) * 0.01 < 1.5  # ~1 s for 10 cm
 
 
 def test_ctrl_c_in_a_cycle_ends_in_a_hold():
