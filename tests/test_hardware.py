@@ -4,6 +4,8 @@ cell, over one in-process LCM (memq://, no network). No robot needed; each test 
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from pydrake.all import RigidTransform
@@ -90,10 +92,24 @@ def test_the_hardware_station_follows_the_simulated_path(make_env, mode, primiti
         assert abs(len(hw_path) - len(sim_path)) <= 10 and error.max() < POSITION_PATH_TOLERANCE
     assert hw_outcome.success == sim_outcome.success
     assert len(messages["arm"]) == station.sent["arm"] >= len(hw_path)  # one message per command cycle
+    # One control mode per message, stamped with the wall clock (the driver's expiry check), not station time.
+    from drake import lcmt_panda_command, lcmt_panda_status, lcmt_schunk_wsg_command
+
+    last = lcmt_panda_command.decode(messages["arm"][-1])
+    if mode == "position":
+        assert last.control_mode_expected == lcmt_panda_status.CONTROL_MODE_POSITION
+        assert (last.num_joint_position, last.num_joint_velocity, last.num_joint_torque) == (7, 0, 0)
+    else:
+        assert last.control_mode_expected == lcmt_panda_status.CONTROL_MODE_TORQUE
+        assert (last.num_joint_position, last.num_joint_velocity, last.num_joint_torque) == (0, 0, 7)
+    assert abs(last.utime / 1e6 - time.time()) < 60.0
     cube = robot.active_objects()[0]
     if primitive == "grasp":
         assert hw_outcome.success and robot.object_pose(cube).translation()[2] > 0.15  # lifted on the robot side
-        assert len(messages["hand"]) == 2  # open to the plan's width, then close: only changes are sent
+        # Open to the plan's width, then close: only changes are sent, in mm and N.
+        hand = [lcmt_schunk_wsg_command.decode(m) for m in messages["hand"]]
+        assert [round(h.target_position_mm, 3) for h in hand] == [round(1e3 * plan.width, 3), 0.0]
+        assert all(h.force == robot.scenario.hand.grasp_force for h in hand)
 
 
 def test_stale_status_holds_the_arm():
