@@ -145,6 +145,18 @@ def test_a_pose_outside_the_workspace_is_refused_before_anything_is_sent():
     np.testing.assert_allclose(station.tcp_pose().translation(), X.translation(), atol=2e-3)
 
 
+def test_each_cycle_drains_the_queue_and_uses_the_newest_status():
+    robot, clock, station, _messages = _cell("position")
+    X = station.tcp_pose()
+    station.command(X_WT=RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, -0.1]))
+    station.advance(0.1)
+    clock.sleep_until(clock.now() + 0.05)  # the robot moves on and publishes ten statuses the host has not read
+    q_now = robot.arm_positions()
+    assert np.linalg.norm(station.arm_positions() - q_now) > 1e-4  # the host is behind
+    station.advance(0.01)  # one cycle: it drains all ten first
+    np.testing.assert_allclose(station.arm_positions(), q_now, atol=1e-12)
+
+
 def test_a_joint_torque_over_its_limit_holds_the_arm():
     limits = [87.0, 5.0, 87.0, 87.0, 12.0, 12.0, 12.0]  # joint 2 carries ~15 N m of gravity at this posture
     _robot, _, station, _messages = _cell("position", joint_torque_limits=limits)
