@@ -142,6 +142,7 @@ def _main(args: argparse.Namespace) -> int:
     began = False
     interrupted: KeyboardInterrupt | None = None
     stopped: Exception | None = None
+    ended = "interrupted"
     objects = 0
     step_info: dict = {}
     index = 0
@@ -176,13 +177,13 @@ def _main(args: argparse.Namespace) -> int:
                 print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
                       f"({time.perf_counter() - t0:.1f} s)", file=out, flush=True)
                 index += 1
-                if truncated and getattr(env, "dry_run", False):
-                    print("dry run: one decision validated and recorded; no motion was commanded", file=out)
-                    break
                 if truncated:
-                    print(f"session truncated after {index} actions "
-                          f"({step_info['consecutive_failures']} failures in a row)", file=out)
                     break
+            if getattr(env, "dry_run", False):
+                ended = "dry run: one decision validated and recorded; no motion was commanded"
+            else:
+                ended = _why_it_ended(step_info, scenario, terminated, index)
+            print(ended, file=out)
         except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: stop here and finish the recording
             if not began:
                 raise
@@ -191,6 +192,7 @@ def _main(args: argparse.Namespace) -> int:
             stopped = e
             print(f"picking-cli run: session stopped: {type(e).__name__}: {e}", file=sys.stderr)
         summary = _summary(args, scenario, policy_name, objects, step_info, record, t_start)
+        summary["ended"] = ended
         if stopped is not None:
             summary["stopped"] = f"{type(stopped).__name__}: {stopped}"
         if interrupted is not None:
@@ -229,6 +231,20 @@ def _hardware_arguments_problem(args, scenario) -> str | None:
     if args.save_reference and not args.dry_run:
         return "--save-reference needs --dry-run (capture the empty bin without moving)"
     return None
+
+
+def _why_it_ended(step_info: dict, scenario, emptied: bool, actions: int) -> str:
+    """One line for the person watching: the bin is empty, or which of the episode's limits stopped it."""
+    if emptied:
+        return f"the source bin is empty after {actions} actions"
+    failures, limit = step_info.get("consecutive_failures", 0), scenario.episode.max_consecutive_failures
+    if failures >= limit:
+        return (f"stopped after {actions} actions: {failures} failed actions in a row "
+                f"(episode.max_consecutive_failures = {limit}); {step_info.get('objects_left', '?')} objects left")
+    if "action_cap" in step_info and actions >= step_info["action_cap"]:
+        return (f"stopped at the action cap, {step_info['action_cap']} actions "
+                f"({scenario.episode.max_actions_per_object} per object); {step_info['objects_left']} objects left")
+    return f"stopped after {actions} actions"
 
 
 def _hardware_stops(scenario) -> tuple:

@@ -61,6 +61,8 @@ def test_run_summary_and_lines(session):
     assert summary["objects"] == 1 and summary["recording"] == str(path)
     assert summary["actions"] >= 1 and summary["grasps"] + summary["shifts"] == summary["actions"]
     assert summary["completed"] == (summary["cleared"] == 1)
+    assert summary["ended"] in log  # and the person watching is told why it ended
+    assert summary["ended"].startswith("the source bin is empty" if summary["completed"] else "stopped")
     # One terminal line per action: index, primitive with parameters, Q, validation, outcome.
     lines = [line for line in log.splitlines() if re.match(r"^\[\s*\d+\]", line)]
     assert len(lines) == summary["actions"], log
@@ -180,3 +182,17 @@ def test_q_maps_of_a_learned_policy_are_recorded(make_env, tmp_path):
     assert verify_recording(path)[0]
     paths = set(entity_paths(path))
     assert {"/q/grasp", "/q/grasp/chosen", "/q/grasp/best", "/q/shift", "/metrics/q_chosen"} <= paths
+
+
+def test_a_session_says_why_it_ended():
+    from cli.run import _why_it_ended
+    from picking.scenario import load_scenario
+
+    scenario = load_scenario("random")
+    limit, per_object = scenario.episode.max_consecutive_failures, scenario.episode.max_actions_per_object
+    assert _why_it_ended({}, scenario, True, 5) == "the source bin is empty after 5 actions"
+    failing = {"consecutive_failures": limit, "objects_left": 2, "action_cap": 20}
+    assert f"{limit} failed actions in a row" in _why_it_ended(failing, scenario, False, 12)
+    capped = {"consecutive_failures": 1, "objects_left": 1, "action_cap": 4 * per_object}
+    assert _why_it_ended(capped, scenario, False, 4 * per_object).startswith(
+        f"stopped at the action cap, {4 * per_object} actions ({per_object} per object); 1 objects left")
