@@ -165,29 +165,19 @@ def run_episode(env, policy, seed: int, grasp_only: bool = False) -> EpisodeReco
     start = time.perf_counter()
     obs, info = env.reset(seed)
     policy.reset(seed)
-    objects = int(info["objects"])
-    left = int(info["objects_left"])
+    objects, action_cap = int(info["objects"]), info.get("action_cap")
     steps = []
-    terminated = truncated = left == 0
-    reason = None
-    step = 0
+    terminated = truncated = int(info["objects_left"]) == 0
     while not (terminated or truncated):
-        action = policy.act(obs, step=step, grasp_only=grasp_only)
+        action = policy.act(obs, step=len(steps), grasp_only=grasp_only)
         obs, _, terminated, truncated, info = env.step(action)
-        steps.append({"primitive": info["primitive"], "success": info["success"],
-                      "effective": info["effective"], "failed": info["failed"],
-                      "objects_left": info["objects_left"]})
-        left = int(info["objects_left"])
-        step += 1
-        if truncated:
-            max_failures = env.scenario.episode.max_consecutive_failures
-            reason = CONSECUTIVE_FAILURES if info["consecutive_failures"] >= max_failures else ACTION_CAP
-    wall = time.perf_counter() - start
-    grasps = sum(s["primitive"] == "grasp" for s in steps)
-    return EpisodeRecord(seed=int(seed), objects=objects, cleared=objects - left, actions=len(steps),
-                         grasps=grasps, successful_grasps=sum(bool(s["success"]) for s in steps),
-                         shifts=sum(s["primitive"] == "shift" for s in steps),
-                         completed=left == 0 and reason is None, truncated_reason=reason, wall_s=wall)
+        steps.append({key: info[key] for key in ("primitive", "success", "effective", "failed", "objects_left")})
+    record = record_from_steps(seed, objects, steps, env.scenario.episode.max_consecutive_failures, action_cap,
+                               wall_s=time.perf_counter() - start)
+    if record.actions != len(steps):  # the stopping rules live in the env and here: they must agree
+        raise RuntimeError(f"episode {seed}: the env played {len(steps)} actions, its stopping rules say "
+                           f"{record.actions}")
+    return record
 
 
 class EvaluationError(RuntimeError):
