@@ -40,6 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     viewer.add_argument("--connect", metavar="ADDR", default=None,
                         help="also stream to a running viewer (host:port or rerun+http://host:port/proxy)")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
+    p.add_argument("--max-actions", type=non_negative_int, default=None, metavar="N",
+                   help="stop after N actions (default: the scene's episode limits only)")
     p.add_argument("--teleport", action="store_true",
                    help="skip free-space travel (set the arm at each pre-pose); faster, less to watch")
     p.add_argument("--dry-run", action="store_true",
@@ -158,8 +160,8 @@ def _main(args: argparse.Namespace) -> int:
             print(f"session: scene {scenario.source}, seed {args.seed}, policy {policy_name}, {objects} objects"
                   + (f", recording {record}" if record else ""), file=out, flush=True)
             step_info = {**info}
-            terminated = objects == 0
-            while not terminated:
+            terminated, truncated = objects == 0, False
+            while not terminated and (args.max_actions is None or index < args.max_actions):
                 t0 = time.perf_counter()
                 with CandidateLog(env.validator) as candidates:
                     action = policy.act(obs, step=index)
@@ -183,6 +185,8 @@ def _main(args: argparse.Namespace) -> int:
                 ended = "dry run: one decision validated and recorded; no motion was commanded"
             else:
                 ended = _why_it_ended(step_info, scenario, terminated, index)
+                if not terminated and index == args.max_actions and not truncated:
+                    ended = f"stopped after {index} actions (--max-actions); {step_info['objects_left']} objects left"
             print(ended, file=out)
         except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: stop here and finish the recording
             if not began:

@@ -45,6 +45,9 @@ RECORDING_BYTES_JS = """() => {
 pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.timeout(400)]
 
 
+MIN_OBJECT_PIXELS = 150  # measured: 0 for the last frame of an emptied bin, 424 for this recording (a rod, a cube)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -58,6 +61,22 @@ def _colours(png: bytes) -> int:
     return len(np.unique(image.reshape(-1, 3), axis=0))
 
 
+def _object_pixels(png: bytes) -> int:
+    """Pixels of the training objects' colours (red cubes, green rods) in the 3D view's part of the page,
+    after an erosion that removes thin lines (the decision's axes), so only solid shapes count."""
+    import cv2
+
+    image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1].astype(float)
+    h, w, _ = image.shape
+    view = image[int(0.075 * h):int(0.7 * h), :int(0.6 * w)]  # the blueprint's "Cell" view, top left
+    share = view / (view.sum(axis=2, keepdims=True) + 1e-6)
+    saturated = view.max(axis=2) - view.min(axis=2) > 80
+    red = (share[..., 0] > 0.55) & saturated & (view[..., 2] < 120)
+    green = (share[..., 1] > 0.5) & saturated & (view[..., 0] < 120)
+    kernel = np.ones((5, 5), np.uint8)
+    return int(cv2.erode((red | green).astype(np.uint8), kernel).sum())
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
     if not CHROMIUM.is_file():
@@ -66,8 +85,9 @@ def recording(tmp_path_factory) -> Path:
     pytest.importorskip("playwright.sync_api", reason="the playwright package is missing (pip install playwright)")
     path = tmp_path_factory.mktemp("browser") / "session.rrd"
     result = subprocess.run(
-        [sys.executable, "-m", "cli.main", "run", "--scene", "scenes/cube_center.yaml", "--policy", "heuristic",
-         "--teleport", "--record", str(path)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+        # Two actions into a randomized bin, so the last frame, where the viewer opens, has objects in the bin.
+        [sys.executable, "-m", "cli.main", "run", "--scene", "random", "--seed", "0", "--policy", "heuristic",
+         "--teleport", "--max-actions", "2", "--record", str(path)], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
     return path
 
@@ -152,3 +172,5 @@ def test_web_viewer_shows_the_recording(web_viewer, tmp_path):
     assert held > 50_000, (f"the viewer never received the recording ({held}); screenshot {screenshot}; console:\n"
                            + "\n".join(console[-30:]))
     assert colours >= MIN_COLOURS, f"the viewer looks empty ({colours} colours): see {screenshot}"
+    objects = _object_pixels(screenshot.read_bytes())
+    assert objects >= MIN_OBJECT_PIXELS, f"no objects to be seen in the 3D view ({objects} pixels): see {screenshot}"

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import rerun.blueprint as rrb
 
-# Where the 3D view's eye starts, from the source bin's centre: behind its near (-x, robot-side) wall and above
-# the rim, looking down into the bin, so the objects are not hidden behind the walls.
-EYE_FROM_BIN = (-0.42, -0.10, 0.62)
-LOOK_INTO_BIN = (0.0, 0.0, 0.04)
+# Where the 3D view's eye starts, from the source bin's centre: just beyond its far (+x) wall and high above
+# the rim, looking steeply down into the bin, so objects against any wall show over the walls and the arm
+# (which comes from -x to the observation pose above the bin) does not stand between the eye and the bin.
+EYE_FROM_BIN = (0.22, -0.08, 0.95)
+LOOK_INTO_BIN = (-0.02, 0.0, 0.0)
 
 
 def default_blueprint(source_bin=None) -> rrb.Blueprint:
