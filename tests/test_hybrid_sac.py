@@ -27,6 +27,7 @@ from picking.policies.hybrid_sac import (
 from picking.policies.hybrid_sac.configuration import PAPER
 from picking.policies.hybrid_sac.model import PRIMITIVES
 from picking.policies.hybrid_sac.policy import HybridSACPolicy
+from picking.primitives import Action
 
 torch.set_num_threads(1)  # the machine is shared: 2 threads collapse under contention
 
@@ -714,6 +715,30 @@ def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
     # The paper's decision has no such candidates: nothing passes its critic search here.
     agent.config.heuristic_candidates = False
     assert HybridSACPolicy(agent, OnlyTheProposal(0)).heuristic is None
+
+
+def test_heuristic_takes_turns_after_failures_seen_in_the_mask(monkeypatch):
+    """heuristic_after_failures=2 (ours): two actions that changed nothing in the mask, then the heuristic and
+    the policy take turns; a grasp that takes an object out of the mask ends the run of failures."""
+    agent = HybridSAC(small_config(use_bf16=False, heuristic_after_failures=2))
+    policy = HybridSACPolicy(agent, RejectRows(99))
+    scripted = Action(Primitive.GRASP, 1, 1, np.zeros(3), source="heuristic")
+    monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False: scripted)
+    learned = Action(Primitive.GRASP, 5, 5, np.zeros(3), source="policy")
+    monkeypatch.setattr(policy, "_decide", lambda obs, grasp_only: learned)
+    hm = random_heightmap(np.random.default_rng(7), SMALL)
+    full = np.zeros(SMALL, bool)
+    full[2:9, 2:9] = True
+    emptier = full.copy()
+    emptier[2:9, 2:5] = False  # 21 cells fewer: something was taken out
+
+    def act(mask):
+        return policy.act(types.SimpleNamespace(heightmap=hm, mask=mask)).source
+
+    assert [act(full) for _ in range(6)] == ["policy", "policy", "heuristic", "policy", "heuristic", "policy"]
+    assert act(emptier) == "policy" and policy.failures_in_a_row == 0  # the heuristic's grasp held
+    agent.config.heuristic_after_failures = 0  # the default: never
+    assert all(act(emptier) == "policy" for _ in range(4))
 
 
 def test_heuristic_candidates_cover_every_region_and_primitive():

@@ -67,6 +67,9 @@ class HybridSACConfig:
     search_fp32: bool = True  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
     tabu: bool = True  # ours: after an action that changed nothing near it, the episode's next decisions avoid
     #                    that pixel neighbourhood with similar parameters until the scene there changes
+    heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
+    #                                    that removed nothing, a shift that moved nothing) every other decision is
+    #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
     heuristic_candidates: bool = True  # ours: the critic search also scores the heuristic's candidate poses (its
     #                                    grasp and shift searches per object, unchecked), so the critic ranks
     #                                    poses that fit the objects and walls; False: the actor and the grid only

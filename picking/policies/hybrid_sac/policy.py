@@ -16,7 +16,7 @@ import numpy as np
 from picking import action_space as A
 from picking.action_space import Primitive
 from picking.perception import object_pixels
-from picking.primitives import Action
+from picking.primitives import SHIFT_MOVED_CELLS, Action
 
 from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
@@ -32,6 +32,7 @@ REPEAT_CELLS = 2  # cells (L1) around an action already tried in the same scene 
 TABU_WINDOW = 4  # cells around a tried action's pixel where a change of the scene lifts its tabu
 TABU_CHANGE_M = 0.01  # m of height change that counts as a change there (above the camera's noise)
 TABU_CHANGED_CELLS = 3  # cells of the window that must change
+HELD_CELLS = 10  # object cells a grasp must take out of the mask to count as holding (heuristic_after_failures)
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -80,7 +81,7 @@ class HybridSACPolicy:
         self.step_network = step_network  # receding horizon: always one step of look-ahead (Phi_0)
         self.last_q_maps: dict[Primitive, np.ndarray] = {}
         self.heuristic = None
-        if agent.config.heuristic_candidates and validator is not None:
+        if (agent.config.heuristic_candidates or agent.config.heuristic_after_failures) and validator is not None:
             from picking.policies.heuristic import HeuristicPolicy
 
             self.heuristic = HeuristicPolicy(validator, seed=seed)
@@ -104,6 +105,8 @@ class HybridSACPolicy:
         self._tried: list[tuple[Primitive, int, int]] = []
         self._tried_height: list[np.ndarray] = []  # the height channel when each was tried (tabu)
         self._last_height: np.ndarray | None = None
+        self.failures_in_a_row = 0  # as the mask shows them (heuristic_after_failures)
+        self._previous: tuple[Primitive, np.ndarray] | None = None  # the last action's primitive and its mask
         if self.heuristic is not None:
             self.heuristic.reset(seed)
 
@@ -144,6 +147,23 @@ class HybridSACPolicy:
         return action
 
     def act(self, observation, step: int = 0, grasp_only: bool = False) -> Action:
+        mask = getattr(observation, "mask", None)
+        if self._previous is not None and mask is not None:
+            primitive, before = self._previous
+            if primitive == Primitive.GRASP:
+                worked = int(before.sum()) - int(mask.sum()) >= HELD_CELLS
+            else:
+                worked = int(np.count_nonzero(mask != before)) >= SHIFT_MOVED_CELLS
+            self.failures_in_a_row = 0 if worked else self.failures_in_a_row + 1
+        n = self.agent.config.heuristic_after_failures
+        if n and self.heuristic is not None and self.failures_in_a_row >= n and (self.failures_in_a_row - n) % 2 == 0:
+            action = self.heuristic.act(observation, step, grasp_only)  # the policy and it take turns from here
+        else:
+            action = self._decide(observation, grasp_only)
+        self._previous = (action.primitive, mask.copy()) if mask is not None else None
+        return action
+
+    def _decide(self, observation, grasp_only: bool) -> Action:
         # Grasp-only (paper, appendix): the last step network, which values the grasp of this step alone.
         t = self.agent.horizon - 1 if grasp_only else self.step_network
         heightmap = observation.heightmap
