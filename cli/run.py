@@ -160,7 +160,7 @@ def _main(args: argparse.Namespace) -> int:
             print(f"session: scene {scenario.source}, seed {args.seed}, policy {policy_name}, {objects} objects"
                   + (f", recording {record}" if record else ""), file=out, flush=True)
             step_info = {**info}
-            terminated, truncated = objects == 0, False
+            terminated = objects == 0
             while not terminated and (args.max_actions is None or index < args.max_actions):
                 t0 = time.perf_counter()
                 with CandidateLog(env.validator) as candidates:
@@ -184,9 +184,7 @@ def _main(args: argparse.Namespace) -> int:
             if getattr(env, "dry_run", False):
                 ended = "dry run: one decision validated and recorded; no motion was commanded"
             else:
-                ended = _why_it_ended(step_info, scenario, terminated, index)
-                if not terminated and index == args.max_actions and not truncated:
-                    ended = f"stopped after {index} actions (--max-actions); {step_info['objects_left']} objects left"
+                ended = _why_it_ended(step_info, scenario, terminated, index, args.max_actions)
             print(ended, file=out)
         except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: stop here and finish the recording
             if not began:
@@ -237,8 +235,9 @@ def _hardware_arguments_problem(args, scenario) -> str | None:
     return None
 
 
-def _why_it_ended(step_info: dict, scenario, emptied: bool, actions: int) -> str:
-    """One line for the person watching: the bin is empty, or which of the episode's limits stopped it."""
+def _why_it_ended(step_info: dict, scenario, emptied: bool, actions: int, max_actions: int | None = None) -> str:
+    """One line for the person watching: the bin is empty, or which limit stopped it (the episode's, or
+    ``--max-actions``)."""
     if emptied:
         return f"the source bin is empty after {actions} actions"
     failures, limit = step_info.get("consecutive_failures", 0), scenario.episode.max_consecutive_failures
@@ -248,6 +247,8 @@ def _why_it_ended(step_info: dict, scenario, emptied: bool, actions: int) -> str
     if "action_cap" in step_info and actions >= step_info["action_cap"]:
         return (f"stopped at the action cap, {step_info['action_cap']} actions "
                 f"({scenario.episode.max_actions_per_object} per object); {step_info['objects_left']} objects left")
+    if actions == max_actions:
+        return f"stopped after {actions} actions (--max-actions); {step_info.get('objects_left', '?')} objects left"
     return f"stopped after {actions} actions"
 
 

@@ -255,11 +255,10 @@ class Validator:
 
     def _check_plan(self, p: Plan, heightmap: np.ndarray) -> list[np.ndarray] | str:
         # Objects (via the heightmap): everything at the pre-pose, hand and camera along the descent.
-        full = self.gripper_points(p.width, with_fingers=True)
-        body = self.gripper_points(p.width, with_fingers=False)
+        body, fingers = self.gripper_points(p.width, with_fingers=False), self.finger_points(p.width)
+        full = np.vstack([body, fingers])
         if self._points_hit(_transform(p.pre, full), heightmap).any():
             return "pre-pose collides with the bin or the objects"
-        fingers = self.finger_points(p.width)
         for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]:
             X = interpolate(p.pre, p.target, s)
             if self._points_hit(_transform(X, body), heightmap).any():

@@ -26,7 +26,6 @@ from pydrake.all import (
     LeafSystem,
     MultibodyPlant,
     PdControllerGains,
-    TriggerType,
 )
 from pydrake.lcm import DrakeLcmInterface
 from pydrake.manipulation import (
@@ -36,10 +35,10 @@ from pydrake.manipulation import (
     SchunkWsgCommandReceiver,
     SchunkWsgStatusSender,
 )
-from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 from picking.cell import ARM_JOINTS
 from picking.control import HandDriver, StateSplitter
+from picking.hardware.lcm_systems import add_publisher, add_subscriber
 from picking.robot import HAND_OPEN
 from picking.scenario import Scenario
 from picking.station import PickingStation
@@ -114,8 +113,7 @@ class LcmRobotStation(PickingStation):
         plant, lcm, ch = self.plant, self.lcm, self.hw.channels
         mode = PandaControlMode.kPosition if self.control_mode == "position" else PandaControlMode.kTorque
         arm_state = plant.get_state_output_port(self.models.arm)
-        command_sub = builder.AddSystem(LcmSubscriberSystem.Make(
-            channel=ch.arm_command, lcm_type=lcmt_panda_command, lcm=lcm, use_cpp_serializer=True))
+        command_sub = add_subscriber(builder, lcm, ch.arm_command, lcmt_panda_command)
         receiver = builder.AddSystem(PandaCommandReceiver(7, mode))
         self.arm_receiver = receiver
         builder.Connect(command_sub.get_output_port(), receiver.get_message_input_port())
@@ -148,13 +146,10 @@ class LcmRobotStation(PickingStation):
                       else builder.AddSystem(ConstantVectorSource(np.zeros(7))).get_output_port())
         builder.Connect(torque_cmd, status.get_torque_commanded_input_port())
         builder.Connect(plant.get_net_actuation_output_port(self.models.arm), status.get_torque_measured_input_port())
-        arm_pub = builder.AddSystem(LcmPublisherSystem.Make(
-            channel=ch.arm_status, lcm_type=lcmt_panda_status, lcm=lcm, use_cpp_serializer=True,
-            publish_triggers={TriggerType.kForced}))
+        arm_pub = add_publisher(builder, lcm, ch.arm_status, lcmt_panda_status)
         builder.Connect(status.get_output_port(), arm_pub.get_input_port())
 
-        hand_sub = builder.AddSystem(LcmSubscriberSystem.Make(
-            channel=ch.hand_command, lcm_type=lcmt_schunk_wsg_command, lcm=lcm, use_cpp_serializer=True))
+        hand_sub = add_subscriber(builder, lcm, ch.hand_command, lcmt_schunk_wsg_command)
         hand_receiver = builder.AddSystem(SchunkWsgCommandReceiver(HAND_OPEN, self.scenario.hand.grasp_force))
         builder.Connect(hand_sub.get_output_port(), hand_receiver.GetInputPort("command_message"))
         hand = builder.AddSystem(HandDriver())
@@ -165,9 +160,7 @@ class LcmRobotStation(PickingStation):
         builder.Connect(plant.get_state_output_port(self.models.hand), wsg_state.GetInputPort("finger_state"))
         hand_status = builder.AddSystem(SchunkWsgStatusSender())
         builder.Connect(wsg_state.GetOutputPort("state"), hand_status.get_state_input_port())
-        hand_pub = builder.AddSystem(LcmPublisherSystem.Make(
-            channel=ch.hand_status, lcm_type=lcmt_schunk_wsg_status, lcm=lcm, use_cpp_serializer=True,
-            publish_triggers={TriggerType.kForced}))
+        hand_pub = add_publisher(builder, lcm, ch.hand_status, lcmt_schunk_wsg_status)
         builder.Connect(hand_status.get_output_port(0), hand_pub.get_input_port())
         self._status_publishers = [arm_pub, hand_pub]
         return {}, {"arm.position_commanded": position_cmd,

@@ -35,7 +35,6 @@ from pydrake.all import (
     MultibodyPlant,
     RigidTransform,
     Simulator,
-    TriggerType,
 )
 from pydrake.lcm import DrakeLcm, DrakeLcmInterface
 from pydrake.manipulation import (
@@ -45,10 +44,10 @@ from pydrake.manipulation import (
     SchunkWsgCommandSender,
     SchunkWsgStatusReceiver,
 )
-from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 from picking.cell import CAMERA_FRAME, TCP_FRAME, add_cell
 from picking.control import CartesianImpedanceController, ImpedanceGains, make_diff_ik
+from picking.hardware.lcm_systems import add_publisher, add_subscriber
 from picking.hardware.safety import (
     OperatorAbort,
     SafetyStop,
@@ -111,21 +110,15 @@ class HardwareStation:
         builder = DiagramBuilder()
         mode = PandaControlMode.kPosition if self.hw.control_mode == "position" else PandaControlMode.kTorque
         sender = builder.AddSystem(PandaCommandSender(7, mode))
-        arm_pub = builder.AddSystem(LcmPublisherSystem.Make(
-            channel=ch.arm_command, lcm_type=lcmt_panda_command, lcm=lcm, use_cpp_serializer=True,
-            publish_triggers={TriggerType.kForced}))
+        arm_pub = add_publisher(builder, lcm, ch.arm_command, lcmt_panda_command)
         builder.Connect(sender.get_output_port(), arm_pub.get_input_port())
         hand_sender = builder.AddSystem(SchunkWsgCommandSender(self.scenario.hand.grasp_force))
-        hand_pub = builder.AddSystem(LcmPublisherSystem.Make(
-            channel=ch.hand_command, lcm_type=lcmt_schunk_wsg_command, lcm=lcm, use_cpp_serializer=True,
-            publish_triggers={TriggerType.kForced}))
+        hand_pub = add_publisher(builder, lcm, ch.hand_command, lcmt_schunk_wsg_command)
         builder.Connect(hand_sender.get_command_output_port(), hand_pub.get_input_port())
-        arm_sub = builder.AddSystem(LcmSubscriberSystem.Make(
-            channel=ch.arm_status, lcm_type=lcmt_panda_status, lcm=lcm, use_cpp_serializer=True))
+        arm_sub = add_subscriber(builder, lcm, ch.arm_status, lcmt_panda_status)
         status = builder.AddSystem(PandaStatusReceiver(7))
         builder.Connect(arm_sub.get_output_port(), status.get_input_port())
-        hand_sub = builder.AddSystem(LcmSubscriberSystem.Make(
-            channel=ch.hand_status, lcm_type=lcmt_schunk_wsg_status, lcm=lcm, use_cpp_serializer=True))
+        hand_sub = add_subscriber(builder, lcm, ch.hand_status, lcmt_schunk_wsg_status)
         hand_status = builder.AddSystem(SchunkWsgStatusReceiver())
         builder.Connect(hand_sub.get_output_port(), hand_status.get_status_input_port())
         self._link = builder.Build()
