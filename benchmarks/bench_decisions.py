@@ -1,7 +1,10 @@
 """Wall time of whole decisions in the cell (network, batch checks, exact checks): ``policy.act`` timed
-over seeded episodes of a scene, with the env stepping between decisions.
+over seeded episodes of a scene, with the env stepping between decisions. Also counts the exact checks
+each decision makes and how often the first candidate given to the exact check passes it.
 
-    .venv/bin/python benchmarks/bench_decisions.py --policy models/policies/default.pt --episodes 2
+    .venv/bin/python benchmarks/bench_decisions.py --policy models/policies/default.pt --episodes 4
+
+``PICKING_REACHABILITY=off`` in the environment gives the same without the reachability map.
 """
 
 from __future__ import annotations
@@ -11,7 +14,9 @@ import json
 import time
 
 import numpy as np
+import torch
 
+from picking import atomic
 from picking.env import PickingEnv
 from picking.policies import make_policy
 
@@ -20,25 +25,51 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--policy", default="models/policies/default.pt")
     p.add_argument("--scene", default="scenes/random.yaml")
-    p.add_argument("--episodes", type=int, default=2)
+    p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--threads", type=int, default=2, help="torch threads")
+    p.add_argument("--out", help="also write the JSON here")
     args = p.parse_args()
+    torch.set_num_threads(args.threads)
     env = PickingEnv(args.scene, mode="train")
     policy = make_policy(args.policy, env, seed=args.seed)
-    times = []
+    checks: list[bool] = []  # exact-check answers within the decision being timed
+    deciding = [False]
+
+    def listener(kind, **kw):
+        if kind == "exact" and deciding[0]:
+            checks.append(bool(kw["result"].feasible))
+
+    env.validator.listeners.append(listener)
+    env.validator.reachability  # noqa: B018  (loaded, or built, before the clock runs)
+    times, per_decision, first_ok = [], [], []
     for seed in range(args.seed, args.seed + args.episodes):
         obs, _ = env.reset(seed)
         policy.reset(seed)
         done = False
         while not done:
+            checks.clear()
+            deciding[0] = True
             start = time.perf_counter()
             action = policy.act(obs)
             times.append(time.perf_counter() - start)
+            deciding[0] = False
+            per_decision.append(len(checks))
+            first_ok.append(bool(checks) and checks[0])
             obs, _, terminated, truncated, _ = env.step(action)
             done = terminated or truncated
     t = np.array(times)
-    print(json.dumps({"decisions": len(t), "min_s": float(t.min()), "median_s": float(np.median(t)),
-                      "p90_s": float(np.percentile(t, 90)), "max_s": float(t.max())}, indent=1))
+    result = {"policy": args.policy, "scene": args.scene, "seeds": [args.seed, args.seed + args.episodes - 1],
+              "threads": args.threads, "reachability_map": env.validator.reachability is not None,
+              "decisions": len(t), "min_s": float(t.min()), "median_s": float(np.median(t)),
+              "p90_s": float(np.percentile(t, 90)), "max_s": float(t.max()),
+              "exact_checks_per_decision": float(np.mean(per_decision)),
+              "first_exact_check_accepted": float(np.mean(first_ok)),
+              "times_s": [round(float(x), 4) for x in t]}
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.out:
+        atomic.write_text(args.out, text + "\n")
     return 0
 
 

@@ -11,6 +11,16 @@ argmax), bf16 autocast + channels_last vs fp32. ms per update: ``HybridSAC.updat
 
     .venv/bin/python benchmarks/bench_policy.py --threads 1 --repeats 3 --update-repeats 6 --skip-fp32-update \\
         --variants paper,detached,own_states,bootstrap,last_shift,ours
+
+``--network`` measures instead the networks of one greedy decision (both primitives, batch 1, bf16 where the
+CPU has it, as ``HybridSACPolicy`` runs them): the encoders with the heads at ``--pixels`` candidate pixels
+only (the default decision; 760 is typical of the grown object mask at the start of a randomized episode),
+the encoders alone, and the heads at all 4,800 pixels (the decision before), in ms (min, median) and GFLOP
+per decision (counted with ``torch.utils.flop_counter`` on the fp32 path: convolutions and matmuls; the
+bilinear sampling and elementwise ops are left out). Also this CPU's sustained bf16 GFLOP/s: a 2048^3
+matmul, and the encoder at batch 16.
+
+    .venv/bin/python benchmarks/bench_policy.py --network --threads 2 --repeats 20
 """
 
 from __future__ import annotations
@@ -27,6 +37,7 @@ import torch
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
 from picking.policies.hybrid_sac import HybridSAC, HybridSACConfig, ReplayMemory, bf16_supported
 from picking.policies.hybrid_sac.configuration import PAPER
+from picking.policies.hybrid_sac.model import PRIMITIVES
 
 # learner variants for the update A/B: the paper's choices, with one of ours switched on, or all of ours
 VARIANTS = {
@@ -60,6 +71,75 @@ def _timed(fn, repeats: int, warmup: int) -> dict[str, float]:
     return {"median_ms": round(statistics.median(times), 2), "min_ms": round(min(times), 2), "repeats": repeats}
 
 
+def _flop_count(fn) -> float:
+    """GFLOP of the convolutions and matmuls ``fn`` runs (FlopCounterMode: 2 per multiply-add)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops() / 1e9
+
+
+def _decision_networks(agent: HybridSAC, heightmap: np.ndarray, pixels: np.ndarray) -> dict:
+    """One decision's network passes, both primitives: sparse heads (today's), encoders alone, whole maps."""
+    x = agent._heightmaps(heightmap)
+    encoders = torch.no_grad()(lambda: [agent.inference_networks().fcn(0, p).embed(x) for p in PRIMITIVES])
+    return {
+        "sparse_heads": lambda: agent.predict_maps(heightmap, t=0, keep_embedding=True, pixels=pixels),
+        "encoders_only": encoders,
+        "whole_maps": lambda: agent.predict_maps(heightmap, t=0, keep_embedding=True),
+    }
+
+
+def _timed_together(fns: dict, repeats: int, warmup: int) -> dict[str, dict[str, float]]:
+    """:func:`_timed` of each of ``fns``, run in turns so that each sees the same load of a shared CPU."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for i in range(warmup + repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            if i >= warmup:
+                times[name].append((time.perf_counter() - t0) * 1e3)
+    return {name: {"median_ms": round(statistics.median(t), 2), "min_ms": round(min(t), 2), "repeats": repeats}
+            for name, t in times.items()}
+
+
+def network_per_decision(pixels: int, repeats: int) -> dict[str, object]:
+    """ms and GFLOP of one decision's networks (see the module docstring) and this CPU's GFLOP/s."""
+    rng = np.random.default_rng(0)
+    heightmap = _heightmap(rng)
+    cells = HEIGHTMAP_SHAPE[0] * HEIGHTMAP_SHAPE[1]
+    where = np.argwhere(np.ones(HEIGHTMAP_SHAPE, bool))[np.sort(rng.choice(cells, pixels, replace=False))]
+    bf16 = bf16_supported()
+    precision = "bf16" if bf16 else "fp32"
+    agent = HybridSAC(HybridSACConfig(use_bf16=bf16))
+    fp32 = HybridSAC(HybridSACConfig(use_bf16=False))  # the FLOP counter sees F.linear, not the fused bf16 kernel
+    runs, counted = _decision_networks(agent, heightmap, where), _decision_networks(fp32, heightmap, where)
+    # This CPU's sustained rate in the inference precision: a large matmul, and the encoder at batch 16.
+    dtype = torch.bfloat16 if bf16 else torch.float32
+    a, b = torch.randn(2048, 2048, dtype=dtype), torch.randn(2048, 2048, dtype=dtype)
+    batch = np.stack([_heightmap(rng) for _ in range(16)])
+    x16 = agent._heightmaps(batch)
+    encoder = agent.inference_networks().fcn(0, Primitive.GRASP)
+    runs["matmul_2048"] = lambda: a @ b
+    runs["encoder_batch16"] = torch.no_grad()(lambda: encoder.embed(x16))
+    counted["encoder_batch16"] = lambda: fp32.networks.fcn(0, Primitive.GRASP).embed(fp32._heightmaps(batch))
+    times = _timed_together(runs, repeats, 3)
+
+    out: dict[str, object] = {"precision": precision, "candidate_pixels": pixels, "of_pixels": cells}
+    for name in ("sparse_heads", "encoders_only", "whole_maps"):
+        out[name] = {**times[name], "gflop": round(_flop_count(counted[name]), 3)}
+    encoder_gflop = _flop_count(counted["encoder_batch16"])
+    out["sustained_gflop_per_s"] = {
+        "precision": precision,
+        "matmul_2048": round(2 * 2048**3 / 1e9 / (times["matmul_2048"]["min_ms"] / 1e3), 1),
+        "encoder_batch16": round(encoder_gflop / (times["encoder_batch16"]["min_ms"] / 1e3), 1),
+        "encoder_batch16_gflop": round(encoder_gflop, 2),
+        "from": "min_ms",
+    }
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
@@ -68,9 +148,16 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--skip-fp32-update", action="store_true", help="fp32 updates take seconds each")
     parser.add_argument("--variants", default="", help=f"comma-separated from {sorted(VARIANTS)}: bf16 update A/B")
+    parser.add_argument("--network", action="store_true", help="only the networks of one greedy decision")
+    parser.add_argument("--pixels", type=int, default=760, help="--network: candidate pixels of the sparse heads")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.network:
+        print(json.dumps({"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
+                          "threads": torch.get_num_threads(),
+                          "network_per_decision": network_per_decision(args.pixels, args.repeats)}, indent=2))
+        return
 
     rng = np.random.default_rng(0)
     memory = ReplayMemory(64, HEIGHTMAP_SHAPE, seed=0)

@@ -139,6 +139,8 @@ def _main(args: argparse.Namespace) -> int:
         return 2
     policy_name = getattr(policy, "name", str(policy_spec))
     if record is not None or args.spawn or args.connect:
+        if hasattr(policy, "full_maps"):  # a policy that runs its heads only where it ranks: whole Q-maps
+            policy.full_maps = True
         recorder = SessionRecorder(record, spawn=args.spawn, connect=args.connect,
                                    recording_name=f"{scenario.name or Path(scenario.source).stem} seed {args.seed}")
     began = False

@@ -61,6 +61,22 @@ class Validation:
         return self.checked is not None and self.checked[1] is heightmap and self.checked[0] == _key(action)
 
 
+@dataclasses.dataclass
+class CandidatePoses:
+    """Many candidates of one primitive as poses: pixels (N, 2), normalized and physical parameters (N, dims),
+    the gripper's roll, pitch, yaw (N,) and rotation (N, 3, 3), finger opening (N,), TCP target in world (N, 3)."""
+
+    pixels: np.ndarray
+    params: np.ndarray
+    values: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    yaw: np.ndarray
+    R: np.ndarray
+    widths: np.ndarray
+    p_target: np.ndarray
+
+
 def _key(action: Action) -> tuple:
     return int(action.primitive), action.row, action.col, np.asarray(action.params).tobytes()
 
@@ -92,6 +108,7 @@ class Validator:
     """Collision-query model of the cell (no objects, no renderer) plus the IK model of the arm."""
 
     def __init__(self, scenario: Scenario):
+        self.scenario = scenario  # kept for the reachability map's build workers
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
         self.models = add_cell(plant, scenario)
@@ -174,17 +191,36 @@ class Validator:
             hit |= points_W[..., 2] < h - HEIGHTMAP_MARGIN
         return hit
 
+    def _any_hit(self, R: np.ndarray, offsets: np.ndarray, points: np.ndarray, padded: np.ndarray | None) -> np.ndarray:
+        """(N,) bool: does any of ``points`` (P, 3, TCP frame), turned by ``R`` (N, 3, 3) and moved by
+        ``offsets`` (N, 3, TCP in the bin frame), hit what :meth:`_points_hit` tests? float32 throughout
+        and one coordinate at a time: the batch check's inner loop."""
+        if len(R) == 0:
+            return np.zeros(0, bool)
+        turned = np.matmul(R, points.T)  # (N, 3, P)
+        off = offsets.astype(np.float32)
+        x, y, z = (turned[:, k, :] + off[:, k, None] for k in range(3))
+        hx, hy = A.BIN_INNER_SIZE[0] / 2 - WALL_MARGIN, A.BIN_INNER_SIZE[1] / 2 - WALL_MARGIN
+        z_world = z + np.float32(self.X_W_bin.translation()[2])
+        hit = ~((np.abs(x) < hx) & (np.abs(y) < hy)) & (z < BIN_WALL_HEIGHT + WALL_MARGIN)
+        hit |= z_world < 0.0
+        if padded is not None:
+            rows, cols = A.HEIGHTMAP_SHAPE
+            i = np.clip(np.floor((x + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION), -1, rows).astype(np.intp) + 1
+            j = np.clip(np.floor((y + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION), -1, cols).astype(np.intp) + 1
+            hit |= z_world < padded[i, j] - HEIGHTMAP_MARGIN
+        return hit.any(1)
+
     # ----------------------------------------------------------------- batch form
-    def batch_feasible(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
-                       pixels: np.ndarray | None = None) -> np.ndarray:
-        """Feasibility of many candidates at once. ``params`` is (N, dims) normalized, ``pixels`` (N, 2)
-        rows/cols (default: every cell, with params (H*W, dims)). Checks the pre-pose (all parts) and the
-        target (hand and camera; the fingers are meant to reach around or touch the object)."""
+    def candidate_poses(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
+                        pixels: np.ndarray | None = None) -> CandidatePoses:
+        """The target poses of many candidates, as the plan will make them (z from the heightmap), for the
+        batch check and the reachability map. Arguments as in :meth:`batch_feasible`."""
         prim = Primitive(primitive)
-        whole_map = pixels is None
         if pixels is None:
             rr, cc = np.meshgrid(np.arange(A.HEIGHTMAP_SHAPE[0]), np.arange(A.HEIGHTMAP_SHAPE[1]), indexing="ij")
             pixels = np.stack([rr.ravel(), cc.ravel()], 1)
+        pixels = np.asarray(pixels).reshape(-1, 2)
         params = np.asarray(params, dtype=np.float64).reshape(len(pixels), -1)
         values = A.denormalize(prim, params)
         names = [p.name for p in A.PARAMETERS[prim]]
@@ -198,21 +234,79 @@ class Validator:
         z = np.maximum(top - depth, A.min_tcp_height(R, widths))
         p_target = np.stack([x, y, np.zeros_like(x)], 1) + self.X_W_bin.translation()
         p_target[:, 2] = z
+        return CandidatePoses(pixels, params, values, roll, pitch, yaw, R, widths, p_target)
+
+    def batch_feasible(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
+                       pixels: np.ndarray | None = None) -> np.ndarray:
+        """Feasibility of many candidates at once. ``params`` is (N, dims) normalized, ``pixels`` (N, 2)
+        rows/cols (default: every cell, with params (H*W, dims)). Checks the pre-pose (all parts) and the
+        target (hand and camera; the fingers are meant to reach around or touch the object)."""
+        prim = Primitive(primitive)
+        whole_map = pixels is None
+        poses = self.candidate_poses(prim, params, heightmap, pixels)
+        pixels, params, R, widths, p_target = poses.pixels, poses.params, poses.R, poses.widths, poses.p_target
         feasible = np.ones(len(pixels), bool)
+        padded = None if heightmap is None else _padded_height(heightmap)
+        t_bin = self.X_W_bin.translation()
+        R32 = R.astype(np.float32)
         # Fingers depend on the width; group candidates by rounded width to share point sets.
         for w in np.unique(np.round(widths, 2)):
-            sel = np.nonzero(np.round(widths, 2) == w)[0]
-            full = self.gripper_points(float(w), with_fingers=True)
-            body = self.gripper_points(float(w), with_fingers=False)
-            pre = p_target[sel] + approach_offsets(R[sel])
-            R_sel = R[sel].astype(np.float32)
-            pts_pre = np.matmul(R_sel, full.T.astype(np.float32)).transpose(0, 2, 1) + pre[:, None, :]
-            pts_tgt = np.matmul(R_sel, body.T.astype(np.float32)).transpose(0, 2, 1) + p_target[sel][:, None, :]
-            bad = self._points_hit(pts_pre, heightmap).any(1) | self._points_hit(pts_tgt, heightmap).any(1)
-            feasible[sel] = ~bad
+            group = np.nonzero(np.round(widths, 2) == w)[0]
+            body = self.gripper_points(float(w), with_fingers=False).astype(np.float32)
+            full = np.vstack([body, self.finger_points(float(w)).astype(np.float32)])
+            # The target (hand and camera) first; the pre-pose (all parts) only where the target is clear.
+            clear = group[~self._any_hit(R32[group], p_target[group] - t_bin, body, padded)]
+            pre = p_target[clear] + approach_offsets(R[clear])
+            clear = clear[~self._any_hit(R32[clear], pre - t_bin, full, padded)]
+            feasible[group] = False
+            feasible[clear] = True
         for listener in self.listeners:
             listener("batch", primitive=prim, params=params, pixels=pixels, feasible=feasible, whole_map=whole_map)
         return feasible
+
+    # ----------------------------------------------------------------- the arm, ahead of time
+    @property
+    def reachability(self):
+        """The cell's :class:`picking.reachability.ReachabilityMap` (loaded or built on first use), or None
+        when switched off."""
+        if not hasattr(self, "_reachability"):
+            from picking import reachability
+
+            self._reachability = reachability.for_validator(self)
+        return self._reachability
+
+    def reachable(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
+                  pixels: np.ndarray | None = None) -> np.ndarray:
+        """Per candidate (arguments as in :meth:`batch_feasible`): whether the reachability map expects the
+        arm to get through the primitive's waypoints; all True without a map. A policy skips the exact
+        check of a candidate the map rejects; the exact check stays the final word on what runs."""
+        poses = self.candidate_poses(primitive, params, heightmap, pixels)
+        if self.reachability is None:
+            return np.ones(len(poses.pixels), bool)
+        p_bin = poses.p_target.copy()
+        p_bin[:, :2] -= self.X_W_bin.translation()[:2]
+        return self.reachability.lookup(primitive, poses.roll, poses.pitch, poses.yaw, p_bin)
+
+    def reachable_actions(self, actions, heightmap: np.ndarray) -> np.ndarray:
+        """:meth:`reachable` for a list of actions (any primitives), in their order."""
+        out = np.ones(len(actions), bool)
+        for primitive in {Primitive(a.primitive) for a in actions}:
+            index = [k for k, a in enumerate(actions) if Primitive(a.primitive) == primitive]
+            params = np.stack([np.asarray(actions[k].params, np.float64) for k in index])
+            pixels = np.array([[actions[k].row, actions[k].col] for k in index])
+            out[index] = self.reachable(primitive, params, heightmap, pixels)
+        return out
+
+    def first_feasible(self, actions, heightmap: np.ndarray) -> Action | None:
+        """The first of ``actions`` (in their order) that passes the exact check, None if none does. Those the
+        reachability map rejects are skipped without an exact check, so the answer is the one a loop of
+        exact checks over all of them would give, unless the map wrongly rejects it."""
+        if not actions:
+            return None
+        for action, reachable in zip(actions, self.reachable_actions(actions, heightmap)):
+            if reachable and self.check(action, heightmap).feasible:
+                return action
+        return None
 
     # ----------------------------------------------------------------- exact form
     def arm_collides(self, q: np.ndarray, finger_opening: float = 0.0) -> bool:
@@ -268,14 +362,21 @@ class Validator:
             # the check left the fingers out here, so such grasps failed only in execution).
             if self._points_hit(_transform(X, fingers), None, floor=False).any():
                 return "descent: a finger would hit a wall"
-        # The arm: IK for the target first (the hardest pose), then outwards from it along the path, each
-        # seeded by its neighbour so the joint path is continuous for differential IK to follow.
+        return self.arm_path(p)
+
+    def arm_path(self, p: Plan, legs: tuple[str, ...] = ("end", "retreat"),
+                 descent_samples: int = DESCENT_SAMPLES, collisions: bool = True) -> list[np.ndarray] | str:
+        """The arm's part of the exact check: joint positions at pre-pose, target and ``legs`` (within the
+        limits, a continuous path between neighbours, and with ``collisions`` no collision with the cell), or
+        why not. The reachability map (:mod:`picking.reachability`) is built with this very function."""
+        # IK for the target first (the hardest pose), then outwards from it along the path, each seeded by
+        # its neighbour so the joint path is continuous for differential IK to follow.
         target = solve_arm_ik(self.control_plant, TCP_FRAME, p.target, self._q_seed, READY_Q, IK_LIMIT_MARGIN)
         if target is None:
             return "target: out of reach (no IK within the joint limits)"
         path = {"target": target}
         q = target
-        for s in np.linspace(1, 0, DESCENT_SAMPLES + 1)[1:]:  # back up the descent to the pre-pose
+        for s in np.linspace(1, 0, descent_samples + 1)[1:]:  # back up the descent to the pre-pose
             q_next = solve_arm_ik(self.control_plant, TCP_FRAME, interpolate(p.pre, p.target, s), q,
                                   limit_margin=IK_LIMIT_MARGIN)
             if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
@@ -283,16 +384,16 @@ class Validator:
             q = q_next
         path["pre"] = q
         q = target
-        for name, X in (("end", p.end), ("retreat", p.retreat)):
-            q_next = solve_arm_ik(self.control_plant, TCP_FRAME, X, q, limit_margin=IK_LIMIT_MARGIN)
+        for name in legs:
+            q_next = solve_arm_ik(self.control_plant, TCP_FRAME, getattr(p, name), q, limit_margin=IK_LIMIT_MARGIN)
             if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
                 return f"{name}: no continuous joint path within the limits"
             path[name] = q = q_next
         openings = {"pre": p.width, "target": p.width, "end": 0.0, "retreat": 0.0}
-        for name in ("pre", "target", "end", "retreat"):
+        for name in ("pre", "target", *legs) if collisions else ():
             if self._in_collision(path[name], openings[name]):
                 return f"{name}: the robot would collide with the cell"
-        return [path["pre"], path["target"], path["end"], path["retreat"]]
+        return [path[name] for name in ("pre", "target", *legs)]
 
 
 def _transform(X: RigidTransform, pts: np.ndarray) -> np.ndarray:
@@ -315,6 +416,11 @@ def _rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarr
     ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], 1)
     rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1), np.stack([zero, sr, cr], -1)], 1)
     return rz @ ry @ rx @ np.diag([1.0, -1.0, -1.0])
+
+
+def _padded_height(heightmap: np.ndarray) -> np.ndarray:
+    """The height channel with a border of -inf (outside the map nothing is seen), float32."""
+    return np.pad(heightmap[3].astype(np.float32), 1, constant_values=-np.inf)
 
 
 def _window_max(height: np.ndarray, k: int) -> np.ndarray:

@@ -9,6 +9,9 @@ import pytest
 os.environ.setdefault("OMP_NUM_THREADS", "2")
 # Before anything imports ray: a local Ray listens on 127.0.0.1 only (picking.training.init_local_ray).
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+# The reachability map is tested on its own (test_reachability.py); elsewhere a test that changes the cell
+# (a camera moved for calibration) must not start a build of minutes.
+os.environ.setdefault("PICKING_REACHABILITY", "off")
 
 
 @pytest.fixture(scope="module")

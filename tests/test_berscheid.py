@@ -73,6 +73,9 @@ class RejectRows:
     def check(self, action, heightmap):
         return types.SimpleNamespace(feasible=action.row < self.row)
 
+    def first_feasible(self, actions, heightmap):  # Validator.first_feasible without a reachability map
+        return next((a for a in actions if self.check(a, heightmap).feasible), None)
+
 
 # ---------------------------------------------------------------------- shapes
 def test_network_and_map_shapes():

@@ -527,6 +527,9 @@ class RejectRows:
     def check(self, action, heightmap):
         return types.SimpleNamespace(feasible=action.row < self.row, reason="")
 
+    def first_feasible(self, actions, heightmap):  # Validator.first_feasible without a reachability map
+        return next((a for a in actions if self.check(a, heightmap).feasible), None)
+
 
 def test_critic_values_match_the_q_map_at_the_actors_parameters():
     agent = HybridSAC(small_config(use_bf16=False))
@@ -757,3 +760,143 @@ def test_heuristic_candidates_cover_every_region_and_primitive():
         assert on.all() if p == Primitive.GRASP else on.mean() > 0.3  # shifts also start in the gap to a wall
         assert p == Primitive.GRASP or len(params) <= 400
     assert all(p == Primitive.GRASP for p, _, _ in heuristic.candidates(obs, grasp_only=True))
+
+
+# ------------------------------------------------------------- ours: the heads only where a decision looks
+@pytest.mark.parametrize("bf16", [False, True])
+def test_heads_at_pixels_equal_the_whole_maps_there(bf16):
+    """predict_maps(pixels=...) gives the whole maps' numbers bit for bit at those pixels (NaN elsewhere),
+    and embeddings=... completes the whole maps from them without the encoder."""
+    agent = HybridSAC(small_config(use_bf16=bf16))
+    hm = random_heightmap(np.random.default_rng(8), SMALL)
+    pixels = np.array([[0, 0], [3, 4], [3, 5], [15, 19], [9, 12]])
+    at = np.zeros(SMALL, bool)
+    at[pixels[:, 0], pixels[:, 1]] = True
+    whole = agent.predict_maps(hm, t=0, keep_embedding=True)
+    sparse = agent.predict_maps(hm, t=0, keep_embedding=True, pixels=pixels)
+    completed = agent.predict_maps(hm, t=0, embeddings={p: m["embedding"] for p, m in sparse.items()})
+    for p in PRIMITIVES:
+        assert torch.equal(sparse[p]["embedding"], whole[p]["embedding"])
+        for name in ("action", "q", "mean", "log_std"):
+            w, s = whole[p][name].numpy(), sparse[p][name].numpy()
+            assert s.shape == w.shape and np.array_equal(s[..., at], w[..., at]), (p, name)
+            assert np.isnan(s[..., ~at]).all()
+            assert torch.equal(completed[p][name], whole[p][name]), (p, name)
+
+
+def _bin_scene(rng: np.random.Generator, objects: int) -> types.SimpleNamespace:
+    """A 60 x 80 bin: floor with sensor noise, ``objects`` rotated boxes (3-10 cells a side) of random colour
+    and height, and the mask of what stands above the floor."""
+    import cv2
+
+    hm = np.zeros((4, *HEIGHTMAP_SHAPE), np.float32)
+    hm[:3] = np.clip(np.array([0.45, 0.4, 0.35])[:, None, None] + rng.normal(0, 0.02, (3, *HEIGHTMAP_SHAPE)), 0, 1)
+    hm[3] = rng.normal(0, 0.001, HEIGHTMAP_SHAPE)
+    for _ in range(objects):
+        box = ((rng.uniform(8, 72), rng.uniform(6, 54)), tuple(rng.uniform(3, 10, 2)), rng.uniform(0, 180))
+        region = np.zeros(HEIGHTMAP_SHAPE, np.uint8)
+        cv2.fillPoly(region, [np.round(cv2.boxPoints(box)).astype(np.int32)], 1)
+        region = region.astype(bool)
+        hm[:3, region] = rng.random((3, 1))
+        hm[3, region] = rng.uniform(0.015, 0.06)
+    return types.SimpleNamespace(heightmap=hm, mask=hm[3] > 0.006)
+
+
+class PlaceValidator:
+    """A deterministic stand-in validator that rejects by place and pose, so the searches skip candidates:
+    pixels near the walls or in ``forbidden``, tilts beyond 0.7 (normalized) and the ``refused`` primitives
+    in the batch check, pixels with (row + 2 col) % 3 == 0 in the exact check."""
+
+    forbidden: np.ndarray | None = None
+    refused: tuple = ()
+
+    def batch_feasible(self, primitive, params, heightmap, pixels):
+        r, c = np.asarray(pixels)[:, 0], np.asarray(pixels)[:, 1]
+        ok = (r >= 3) & (r < 57) & (c >= 4) & (c < 76) & (np.abs(np.asarray(params)[:, 0]) < 0.7)
+        ok &= primitive not in self.refused
+        return ok if self.forbidden is None else ok & ~self.forbidden[r, c]
+
+    def check(self, action, heightmap):
+        return types.SimpleNamespace(feasible=(action.row + 2 * action.col) % 3 != 0, reason="")
+
+    def first_feasible(self, actions, heightmap):  # Validator.first_feasible without a reachability map
+        return next((a for a in actions if self.check(a, heightmap).feasible), None)
+
+
+@pytest.mark.parametrize("bf16", [True, False])
+def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
+    """Golden test of the heads at the preferred pixels only (the default): the shipped policy chooses exactly
+    what it chooses with whole maps (``full_maps``: primitive, pixel, parameters, Q), on fixed bins in every
+    branch: the critic search among the object pixels (and again with the first choice tabu), a shift where
+    no grasp passes, its ranking past them (an object too small for SEARCH_PIXELS spaced pixels), no objects,
+    grasp-only, objects off, and the fallback to the feasibility masks (nothing near the objects feasible).
+    One encoder pass per primitive and decision either way. In bf16 (where the CPU has it) and fp32."""
+    from picking.policies import DEFAULT_POLICY
+    from picking.policies.hybrid_sac.model import FCN
+
+    agent = load_policy(DEFAULT_POLICY, use_bf16=bf16)
+    assert agent.config.critic_search and agent.config.act_on_objects
+    validator = PlaceValidator()
+    sparse, whole = HybridSACPolicy(agent, validator), HybridSACPolicy(agent, validator, full_maps=True)
+    rng = np.random.default_rng(17)
+    tiny = _bin_scene(rng, 0)
+    tiny.heightmap[3, 30:32, 40:42] = 0.03
+    tiny.mask = tiny.heightmap[3] > 0.006
+    crowded = _bin_scene(rng, 5)
+    # (scene, grasp_only, validator's forbidden pixels and refused primitives, act_on_objects, how the
+    # sparse policy's networks ran)
+    cases = [(_bin_scene(rng, n), False, None, (), True, "sparse") for n in (1, 2, 4, 7)]
+    cases += [(crowded, False, None, (Primitive.GRASP,), True, "sparse"), (tiny, False, None, (), True, "sparse, whole"),
+              (_bin_scene(rng, 0), False, None, (), True, "whole"), (crowded, True, None, (), True, "sparse"),
+              (crowded, False, None, (), False, "whole"),
+              (crowded, False, object_pixels(crowded.mask, 3), (), True, "sparse, whole")]
+    runs, embeds = [], []
+    predict_maps, embed = agent.predict_maps, FCN.embed
+
+    def spy_predict(*args, **kwargs):
+        runs.append("sparse" if kwargs.get("pixels") is not None else "whole")
+        return predict_maps(*args, **kwargs)
+
+    def spy_embed(self, heightmap):
+        embeds.append(1)
+        return embed(self, heightmap)
+
+    monkeypatch.setattr(agent, "predict_maps", spy_predict)
+    monkeypatch.setattr(FCN, "embed", spy_embed)
+    for k, (obs, grasp_only, forbidden, refused, on_objects, expected) in enumerate(cases):
+        validator.forbidden, validator.refused = forbidden, refused
+        agent.config.act_on_objects = on_objects
+        for policy in (sparse, whole):
+            policy.reset(k)
+        for _ in range(2):  # the second decision with the first one's neighbourhood tabu
+            a = whole.act(obs, grasp_only=grasp_only)
+            runs.clear()
+            embeds.clear()
+            b = sparse.act(obs, grasp_only=grasp_only)
+            assert ", ".join(runs) == expected, k
+            assert len(embeds) == 2, k  # both primitives' encoders, once
+            assert (b.primitive, b.row, b.col, b.q_value, b.source) == (a.primitive, a.row, a.col, a.q_value, a.source), k
+            np.testing.assert_array_equal(b.params, a.params)
+            for p, q in sparse.last_q_maps.items():  # NaN only where the heads did not run
+                ran = ~np.isnan(q)
+                assert np.array_equal(q[ran], whole.last_q_maps[p][ran]), k
+                assert expected != "sparse" or np.array_equal(ran, object_pixels(obs.mask)), k
+
+
+def test_exploration_with_sparse_heads_samples_as_the_whole_maps():
+    """The learner's exploration runs the heads at the object pixels when they hold the feasibility check's
+    candidates, and samples exactly what it samples with whole maps."""
+    from picking.policies.hybrid_sac.learner import HybridSACLearner
+
+    learners = [HybridSACLearner(small_config(use_bf16=False), CountingValidator(9), seed=1) for _ in range(2)]
+    learners[1].policy.full_maps = True
+    rng = np.random.default_rng(6)
+    for _ in range(4):
+        mask = np.zeros(SMALL, bool)
+        mask[2:14, 3:18] = True
+        obs = types.SimpleNamespace(heightmap=random_heightmap(rng, SMALL), mask=mask)
+        a, b = (learner.act(obs, env_step=0, episode_step=0, explore=True) for learner in learners)
+        assert (a.primitive, a.row, a.col) == (b.primitive, b.row, b.col)
+        np.testing.assert_array_equal(a.params, b.params)
+    assert np.isnan(learners[0].last_q_maps[Primitive.GRASP]).any()
+    assert not np.isnan(learners[1].last_q_maps[Primitive.GRASP]).any()

@@ -150,6 +150,18 @@ def test_update_cost_benchmark_runs():
     assert result["update_bf16_paper"]["min_ms"] > 0 and result["update_bf16_ours"]["min_ms"] > 0
 
 
+def test_network_benchmark_runs():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "benchmarks/bench_policy.py", "--network", "--threads", "1", "--repeats", "1"],
+                         capture_output=True, text=True, timeout=600, check=True).stdout
+    result = json.loads(out)["network_per_decision"]
+    # the heads at 760 of 4,800 pixels: more than the encoders alone, less than half the whole maps
+    assert result["encoders_only"]["gflop"] < result["sparse_heads"]["gflop"] < result["whole_maps"]["gflop"] / 2
+    assert result["sustained_gflop_per_s"]["matmul_2048"] > 0
+
+
 def test_second_trainer_at_the_same_out_is_refused(tmp_path):
     from picking.training import TrainingError
 

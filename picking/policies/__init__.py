@@ -1,7 +1,8 @@
 """Policies that choose a primitive, a pixel and its parameters from a heightmap.
 
 Every policy has ``name``, ``reset(seed)`` and ``act(observation, step=0, grasp_only=False) -> Action``;
-learned ones also leave their last Q-maps in ``last_q_maps`` ({Primitive: (60, 80) array}) for viewers.
+learned ones also leave their last Q-maps in ``last_q_maps`` ({Primitive: (60, 80) array}) for viewers;
+one with a ``full_maps`` flag computes them whole only when it is set (else NaN where it did not look).
 :func:`make_policy` turns a command-line name or a policy file into one; :func:`check_policy` checks one
 without an environment.
 """

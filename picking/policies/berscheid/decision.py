@@ -88,11 +88,6 @@ class _Scorer:
         params = self.actions.params[primitive][k]
         return np.asarray(self.validator.batch_feasible(primitive, params, heightmap, np.stack([rows, cols], 1)))
 
-    def _exact_ok(self, primitive: Primitive, flat: int, heightmap: np.ndarray) -> bool:
-        if self.validator is None:
-            return True
-        return bool(self.validator.check(self._action(primitive, flat, heightmap.shape[-2:]), heightmap).feasible)
-
     def _action(self, primitive: Primitive, flat: int, shape, q: float | None = None,
                 source: str = "policy") -> Action:
         k, row, col = np.unravel_index(int(flat), (self.config.classes(primitive), *shape))
@@ -127,10 +122,11 @@ class _Scorer:
             return None
         if count > 1:
             found = [found[i] for i in torch.randperm(len(found), generator=self.generator).tolist()]
-        for flat in found[:tries]:
-            if self._exact_ok(primitive, flat, heightmap):
-                return flat
-        return found[0]
+        if self.validator is None:
+            return found[0]
+        actions = [self._action(primitive, flat, heightmap.shape[-2:]) for flat in found[:tries]]
+        chosen = self.validator.first_feasible(actions, heightmap)  # skips what the reachability map rejects
+        return next((flat for flat, a in zip(found, actions) if a is chosen), found[0])
 
     def random_order(self, primitive: Primitive, mask: np.ndarray | None) -> np.ndarray:
         """All flat candidates in random order, restricted to ``mask`` pixels when it has any."""

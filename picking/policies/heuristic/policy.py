@@ -179,14 +179,16 @@ class HeuristicPolicy:
     def _first_feasible(self, primitive: Primitive, candidates: np.ndarray, pixels: np.ndarray,
                         heightmap: np.ndarray, require_feasible: bool,
                         max_checks: int = MAX_EXACT_CHECKS) -> Action | None:
-        """The first candidate that passes the batch check and then the exact check (arm included)."""
+        """The first candidate that passes the batch check and then the exact check (arm included; those the
+        reachability map rejects are not given to it)."""
         ok = np.flatnonzero(self.validator.batch_feasible(primitive, candidates, heightmap, pixels))
         if len(ok) > max_checks:
             ok = self._head_and_spread(ok, max_checks)
-        for k in ok:
-            action = Action(primitive, int(pixels[k][0]), int(pixels[k][1]), candidates[k], source="heuristic")
-            if self.validator.check(action, heightmap).feasible:
-                return action
+        actions = [Action(primitive, int(pixels[k][0]), int(pixels[k][1]), candidates[k], source="heuristic")
+                   for k in ok]
+        found = self.validator.first_feasible(actions, heightmap)
+        if found is not None:
+            return found
         if require_feasible:
             return None
         k = int(ok[0]) if len(ok) else 0

@@ -142,14 +142,21 @@ class HybridSAC:
 
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
-    def predict_maps(self, heightmaps: Any, t: int = 0, bf16: bool | None = None,
-                     keep_embedding: bool = False) -> dict[Primitive, dict[str, torch.Tensor]]:
+    def predict_maps(self, heightmaps: Any, t: int = 0, bf16: bool | None = None, keep_embedding: bool = False,
+                     pixels: np.ndarray | None = None, embeddings: dict | None = None,
+                     ) -> dict[Primitive, dict[str, torch.Tensor]]:
         """Greedy maps for a batch (B, 4, H, W): per primitive ``action`` (B, |a|, H, W) in [-1, 1] and
         ``q`` (B, H, W) (success probability for the last step network, real value otherwise), float32;
-        with ``keep_embedding`` also the pixel ``embedding`` (B, 64, H, W) in the network's precision."""
+        with ``keep_embedding`` also the pixel ``embedding`` (B, 64, H, W) in the network's precision.
+
+        ``pixels`` (K, 2) (row, col): actor and critic run at those pixels only (the encoder on the whole
+        map), and every map is NaN elsewhere; the values there are the whole maps'. ``embeddings``
+        {Primitive: embedding} from an earlier call on the same heightmaps (``keep_embedding``): the
+        encoders do not run again, e.g. for the whole maps after a call with ``pixels``."""
         x = self._heightmaps(heightmaps)
         k = self.networks.network_index(t)
-        maps = self.inference_networks(bf16).q_maps(x, k)
+        where = None if pixels is None else torch.as_tensor(np.asarray(pixels, np.int64).reshape(-1, 2))
+        maps = self.inference_networks(bf16).q_maps(x, k, pixels=where, embeddings=embeddings)
         return {p: {name: v if name == "embedding" else v.float() for name, v in m.items()
                     if keep_embedding or name != "embedding"} for p, m in maps.items()}
 
@@ -244,17 +251,12 @@ class HybridSAC:
                     continue  # Q = 0, never above a grasp's probability
                 fcn = nets.fcn(t, p)
                 embedding = fcn.embed(x)
+                pixels = None  # every pixel
                 if k is not None:
                     weights = next_mask[:, int(p)] if next_mask is not None else torch.ones((b, h, w))
                     pixels, some = self._draw_pixels(weights, k)
                     pixels = pixels.to(self.device)
-                    points = FCN.gather(embedding, pixels)  # (B*K, C)
-                    mean, _ = fcn.actor_points(points)
-                    raw = fcn.query(embedding, pixels, torch.tanh(mean))
-                else:
-                    points = FCN.to_points(embedding)  # (B*H*W, C)
-                    mean, _ = fcn.actor_points(points)
-                    raw = fcn.critic_map(embedding, FCN.to_map(torch.tanh(mean), b, h, w)).reshape(-1)
+                raw = fcn.heads(embedding, pixels)["q"].reshape(-1)  # (B*K,) or (B*H*W,), at tanh(mean)
                 raw = raw.float().cpu() + offset
                 q = nets.q_value(t, raw).view(b, -1)
                 if k is not None:

@@ -15,7 +15,7 @@ from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .files import save_policy
 from .model import squashed_gaussian
-from .policy import HybridSACPolicy, feasibility_masks, preferred_pixels
+from .policy import CANDIDATES, HybridSACPolicy, feasibility_masks, preferred_pixels
 from .replay import ReplayMemory
 
 
@@ -45,8 +45,13 @@ class HybridSACLearner:
             return self.policy.act(obs)
         t = 0  # receding horizon: act with Phi_0, which looks one step ahead
         cfg = self.config
-        maps = self.agent.predict_maps(obs.heightmap, t=t, keep_embedding=True)  # one network pass per step
         preferred = preferred_pixels(self.agent, obs)
+        # The masks hold the CANDIDATES best-ranked pixels, preferred ones first: with that many preferred
+        # pixels the heads need to run there only (the unvalidated path's argmax needs every pixel).
+        sparse = (cfg.validate_exploration and not self.policy.full_maps and preferred is not None
+                  and int(preferred.sum()) >= CANDIDATES)
+        maps = self.agent.predict_maps(obs.heightmap, t=t, keep_embedding=True,  # one network pass per step
+                                       pixels=np.argwhere(preferred) if sparse else None)
         _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t, preferred=preferred, maps=maps)
         if not cfg.validate_exploration:  # the code before: masks for the mean, the sample never checked
             decision = self.agent.act(obs.heightmap, masks, t=t, greedy=False, maps=maps)
@@ -70,11 +75,13 @@ class HybridSACLearner:
             self.last_exploration["sampled"] += len(params)
             where = np.repeat(np.array([[r, c]]), len(params), axis=0)
             ok = np.asarray(self.validator.batch_feasible(p, params, obs.heightmap, where), bool)
-            for a in params[ok]:
-                action = Action(p, r, c, a, source="policy")
-                self.last_exploration["exact_checks"] += 1
-                if self.validator.check(action, obs.heightmap).feasible:
-                    return self.policy._remember(action)
+            attempts = [Action(p, r, c, a, source="policy") for a in params[ok]]
+            chosen = self.validator.first_feasible(attempts, obs.heightmap)
+            # candidates gone through (the reachability map skips the exact check of some)
+            self.last_exploration["exact_checks"] += next(
+                (k + 1 for k, a in enumerate(attempts) if a is chosen), len(attempts))
+            if chosen is not None:
+                return self.policy._remember(chosen)
         self.last_exploration["fallback"] = True
         return self.policy.act(obs)
 

@@ -14,7 +14,8 @@ step network (t = H-1, 0-based; the paper's t = H) outputs a **logit**, and its 
 
 All "1x1 conv" heads are :class:`PointwiseMLP` modules: the same weights run as 1x1 convolutions on maps
 or as Linear layers on gathered (N, C) pixel embeddings, so the critic can be evaluated only at the
-replay's pixels (:meth:`FCN.critic_at`) without running the 256-channel heads on the whole map.
+replay's pixels (:meth:`FCN.critic_at`) without running the 256-channel heads on the whole map, and a
+greedy decision runs actor and critic only at the pixels it ranks (:meth:`FCN.heads` with ``pixels``).
 """
 
 from __future__ import annotations
@@ -35,6 +36,10 @@ from .features import ORIENTATION_CHANNELS, STEERED_ACROSS, OrientationFeatures,
 EMBEDDING_CHANNELS = 64
 HEAD_CHANNELS = 256
 HEIGHTMAP_CHANNELS = 4  # R, G, B in [0, 1], height above the table in m
+# Rows of the heads' matmuls at gathered pixels are padded to a multiple of this: MKL's fp32 GEMM computes
+# fewer than 16 rows, and the last M mod 16 rows, with other kernels than whole blocks, 1 ulp apart from the
+# whole map's rows (measured; bf16's oneDNN kernels gave equal rows either way). Equal rows, equal choices.
+ROW_BLOCK = 16
 PRIMITIVES = (Primitive.GRASP, Primitive.SHIFT)
 _NAMES = {Primitive.GRASP: "grasp", Primitive.SHIFT: "shift"}
 
@@ -273,13 +278,6 @@ class FCN(nn.Module):
         mean, log_std = self.actor_points(self.to_points(embedding))
         return self.to_map(mean, b, h, w), self.to_map(log_std, b, h, w)
 
-    def critic_map(self, embedding: torch.Tensor, action_map: torch.Tensor) -> torch.Tensor:
-        """Raw critic output map (B, 1, H, W) for a normalized action map (B, |a|, H, W)."""
-        b, _, h, w = embedding.shape
-        actions = self.to_points(action_map)
-        q = self.critic_points(self.to_points(embedding), actions, steered=self._steered_map(embedding, actions))
-        return q.reshape(b, 1, h, w)
-
     def _steered_map(self, embedding: torch.Tensor, actions: torch.Tensor) -> torch.Tensor | None:
         """Steered features at every pixel (B*H*W, 64) for per-pixel actions (B*H*W, |a|), or None."""
         if not self.steered:
@@ -300,13 +298,38 @@ class FCN(nn.Module):
         pixel's own action (tanh(mean) when ``deterministic``, else a sample).
         """
         embedding = self.embed(heightmap)
+        return {"embedding": embedding, **self.heads(embedding, deterministic=deterministic, generator=generator)}
+
+    def heads(self, embedding: torch.Tensor, pixels: torch.Tensor | None = None, deterministic: bool = True,
+              generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """Actor and critic on an embedding (B, C, H, W): action, log_prob, q, mean, log_std as in
+        :meth:`forward`, as maps; with ``pixels`` (B, K, 2) only there, as rows (B*K, ...) (q (B*K,)).
+
+        At every pixel the heads cost more than the encoder; a decision that needs them at a few hundred
+        pixels runs them only there. Every row is computed on its own (pointwise layers, sampling at the
+        row's pixel), and with the rows padded to whole GEMM blocks (ROW_BLOCK) the numbers are bit for bit
+        the whole map's at that pixel, when the map's H*W is itself a multiple of ROW_BLOCK (60 x 80 is).
+        """
         b, _, h, w = embedding.shape
-        points = self.to_points(embedding)
+        if pixels is None:
+            points = self.to_points(embedding)
+        else:
+            k = pixels.shape[1]
+            pad = -k % ROW_BLOCK
+            pixels = torch.cat([pixels, pixels[:, -1:].expand(b, pad, 2)], dim=1) if pad else pixels
+            points = self.gather(embedding, pixels)
         mean, log_std = self.actor_points(points)
         action, log_prob = squashed_gaussian(mean, log_std, deterministic, generator, dim=-1)
-        q = self.critic_points(points, action, steered=self._steered_map(embedding, action))
+        if pixels is None:
+            steered = self._steered_map(embedding, action)
+        else:
+            steered = self.steered_features(embedding, pixels, action) if self.steered else None
+        q = self.critic_points(points, action, steered=steered)
+        if pixels is not None:
+            rows = {"action": action, "log_prob": log_prob, "q": q, "mean": mean, "log_std": log_std}
+            return {name: v.reshape(b, k + pad, *v.shape[1:])[:, :k].reshape(b * k, *v.shape[1:])
+                    for name, v in rows.items()}
         return {
-            "embedding": embedding,
             "action": self.to_map(action, b, h, w),
             "log_prob": log_prob.reshape(b, h, w),
             "q": q.reshape(b, 1, h, w),
@@ -431,17 +454,41 @@ class HybridPolicyNetworks(nn.Module):
         """Critic output -> Q: sigmoid for the last step network (probability), identity otherwise."""
         return torch.sigmoid(raw.float()) if self.is_last(t) else raw.float()
 
-    def q_maps(self, heightmap: torch.Tensor, t: int) -> dict[Primitive, dict[str, torch.Tensor]]:
+    def q_maps(self, heightmap: torch.Tensor, t: int, pixels: torch.Tensor | None = None,
+               embeddings: dict[Primitive, torch.Tensor] | None = None) -> dict[Primitive, dict[str, torch.Tensor]]:
         """Per primitive: embedding, greedy (tanh(mean)) action map, its Q map (B, H, W) (as Q, see
-        :meth:`q_value`), and the Gaussian's mean and log_std maps."""
+        :meth:`q_value`), and the Gaussian's mean and log_std maps.
+
+        ``pixels`` (K, 2) (row, col): the heads run at those pixels of every heightmap only; the maps are
+        NaN elsewhere. ``embeddings`` {Primitive: (B, C, H, W)}: these heightmaps' embeddings from an
+        earlier call, so the encoders do not run again (the whole maps after a call with ``pixels``).
+        """
         out = {}
         for p in PRIMITIVES:
-            maps = self.fcn(t, p)(heightmap, deterministic=True)
+            fcn = self.fcn(t, p)
+            embedding = fcn.embed(heightmap) if embeddings is None else embeddings[p]
+            if pixels is None:
+                maps = fcn.heads(embedding)
+            else:
+                b, _, h, w = embedding.shape
+                where = pixels.to(embedding.device).long().expand(b, -1, 2)
+                rows = fcn.heads(embedding, where)
+                rows["q"] = rows["q"][:, None]
+                maps = {name: _scatter(rows[name], where, h, w) for name in ("action", "q", "mean", "log_std")}
             out[p] = {
-                "embedding": maps["embedding"],
+                "embedding": embedding,
                 "action": maps["action"],
                 "q": self.q_value(t, maps["q"][:, 0]),
                 "mean": maps["mean"],
                 "log_std": maps["log_std"],
             }
         return out
+
+
+def _scatter(rows: torch.Tensor, pixels: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """Rows (B*K, C) at ``pixels`` (B, K, 2) -> maps (B, C, H, W) in float32, NaN at every other pixel."""
+    b, k, _ = pixels.shape
+    flat = torch.full((b, h * w, rows.shape[-1]), math.nan, dtype=torch.float32, device=rows.device)
+    index = (pixels[..., 0] * w + pixels[..., 1]).unsqueeze(-1).expand(b, k, rows.shape[-1])
+    flat.scatter_(1, index, rows.float().reshape(b, k, -1))
+    return flat.reshape(b, h, w, -1).permute(0, 3, 1, 2)

@@ -5,6 +5,17 @@ Only the highest-Q pixels are checked (``candidates`` per primitive): the argmax
 the same as masking the whole map, at a fraction of the cost. With ``act_on_objects`` (ours) pixels of
 the change-detection mask are ranked before the rest: the critic is trained only at executed pixels,
 nearly all of them on objects, so its values over bare floor are extrapolation.
+
+Where the networks run (ours): the Pixel Encoder once per primitive on the whole heightmap; the actor and
+critic heads, which cost more than the encoder at every pixel, only where a ranking can reach. The critic
+search (``critic_search``) takes the SEARCH_PIXELS best-ranked untried pixels per primitive, preferred ones
+first, so with ``act_on_objects`` the heads run at the preferred pixels only (the grown object mask, 700-830
+of the 4,800 at the start of a randomized episode). When a ranking goes past them (fewer untried, spaced
+preferred pixels than SEARCH_PIXELS), when nothing is preferred, and for the feasibility masks of the
+fallback, they run at every pixel on the same encoder output. The choice is the same as with whole maps
+(``tests/test_hybrid_sac.py`` checks it). ``HybridSACPolicy.full_maps`` runs them at every pixel on every
+decision, for viewers of the Q-maps (``picking-cli run`` sets it when it records); without it
+``last_q_maps`` is NaN where the heads did not run.
 """
 
 from __future__ import annotations
@@ -75,10 +86,11 @@ class HybridSACPolicy:
 
     name = "hybrid_sac"
 
-    def __init__(self, agent: HybridSAC, validator, seed: int = 0, step_network: int = 0):
+    def __init__(self, agent: HybridSAC, validator, seed: int = 0, step_network: int = 0, full_maps: bool = False):
         self.agent = agent
         self.validator = validator
         self.step_network = step_network  # receding horizon: always one step of look-ahead (Phi_0)
+        self.full_maps = full_maps  # heads at every pixel every time (whole Q-maps for a viewer); same choices
         self.last_q_maps: dict[Primitive, np.ndarray] = {}
         self.heuristic = None
         if (agent.config.heuristic_candidates or agent.config.heuristic_after_failures) and validator is not None:
@@ -169,11 +181,21 @@ class HybridSACPolicy:
         heightmap = observation.heightmap
         preferred = preferred_pixels(self.agent, observation)
         self._note_scene(heightmap)
-        maps = self.agent.predict_maps(heightmap, t=t, keep_embedding=True)  # one network pass per decision
+        # One encoder pass per primitive and decision; the heads at the preferred pixels only while the
+        # critic search's rankings stay among them (module docstring), else at every pixel.
+        sparse = self.agent.config.critic_search and preferred is not None and not self.full_maps
+        maps = self.agent.predict_maps(heightmap, t=t, keep_embedding=True,
+                                       pixels=np.argwhere(preferred) if sparse else None)
         if self.agent.config.critic_search:
-            action = self._critic_search(heightmap, t, preferred, grasp_only, maps, observation)
+            pixels = self._search_pixels(maps, preferred, grasp_only)
+            if pixels is None:
+                maps, sparse = self._whole_maps(heightmap, t, maps), False
+                pixels = self._search_pixels(maps, preferred, grasp_only)
+            action = self._critic_search(heightmap, t, preferred, maps, pixels, observation, grasp_only)
             if action is not None:
                 return self._remember(action)
+        if sparse:  # the feasibility masks rank every pixel
+            maps = self._whole_maps(heightmap, t, maps)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
                                         maps=maps)
         if not any(m.any() for m in masks.values()):  # no candidate is feasible: check the whole map
@@ -195,25 +217,51 @@ class HybridSACPolicy:
             ranked = [(float(q[r, c]), Primitive.GRASP, int(r), int(c))]
         # The best candidates in turn through the exact check (IK + collision queries, as the env will do),
         # so a greedy policy does not repeat an action the arm cannot reach.
-        first = None
-        for q_value, p, r, c in ranked[:EXACT_CHECKS]:
-            action = Action(p, r, c, maps[p]["action"][0, :, r, c].numpy().astype(np.float64), q_value=q_value,
-                            source="policy")
-            first = first or action
-            if self.validator.check(action, heightmap).feasible:
-                return self._remember(action)
+        attempts = [Action(p, r, c, maps[p]["action"][0, :, r, c].numpy().astype(np.float64), q_value=q_value,
+                           source="policy") for q_value, p, r, c in ranked[:EXACT_CHECKS]]
+        first = attempts[0]
+        chosen = self.validator.first_feasible(attempts, heightmap)
+        if chosen is not None:
+            return self._remember(chosen)
         # None of the actor's own poses is reachable there: search orientations at the best pixels (paper,
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
         return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
 
-    def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None,
-                       grasp_only: bool, maps: dict, observation=None) -> Action | None:
-        """Maximizes Q over parameters more thoroughly than the actor alone: at the best-ranked untried
-        pixels of each primitive, the actor's parameters and a fixed grid (:func:`search_grid`), and with
+    def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
+        """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
+        return self.agent.predict_maps(heightmap, t=t, keep_embedding=True,
+                                       embeddings={p: m["embedding"] for p, m in maps.items()})
+
+    def _search_pixels(self, maps: dict, preferred: np.ndarray | None,
+                       grasp_only: bool) -> dict[Primitive, list[tuple[int, int]]] | None:
+        """Per primitive the SEARCH_PIXELS best-ranked untried pixels, SEARCH_SPACING apart (fewer if the
+        map has no more); None when a ranking reaches a pixel where the heads did not run (NaN Q)."""
+        out = {}
+        for p in (Primitive.GRASP, Primitive.SHIFT):
+            if grasp_only and p == Primitive.SHIFT:
+                continue
+            q = maps[p]["q"][0].numpy()
+            pixels: list[tuple[int, int]] = []
+            for flat in _ranking(q, preferred):
+                r, c = divmod(int(flat), q.shape[1])
+                if np.isnan(q[r, c]):
+                    return None
+                if self._was_tried(p, r, c) or any(abs(r - r2) + abs(c - c2) <= SEARCH_SPACING for r2, c2 in pixels):
+                    continue
+                pixels.append((r, c))
+                if len(pixels) == SEARCH_PIXELS:
+                    break
+            out[p] = pixels
+        return out
+
+    def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
+                       pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
+                       grasp_only: bool = False) -> Action | None:
+        """Maximizes Q over parameters more thoroughly than the actor alone: at the pixels of
+        :meth:`_search_pixels`, the actor's parameters and a fixed grid (:func:`search_grid`), and with
         ``heuristic_candidates`` the heuristic's candidate poses at untried pixels, are batch checked and
         scored by the critic; the best in turn through the exact check. None when none passes."""
-        shape = heightmap.shape[-2:]
         found = []  # (sort key, q, primitive, row, col, params)
         proposals = []
         if self.heuristic is not None and observation is not None:
@@ -221,18 +269,8 @@ class HybridSACPolicy:
                 fresh = np.array([not self._was_tried(prim, int(r), int(c)) for r, c in w], bool)
                 if fresh.any():
                     proposals.append((prim, np.asarray(a, np.float64)[fresh], np.asarray(w)[fresh]))
-        for p in (Primitive.GRASP, Primitive.SHIFT):
-            if grasp_only and p == Primitive.SHIFT:
-                continue
-            q, actor = maps[p]["q"][0].numpy(), maps[p]["action"][0].numpy()
-            pixels: list[tuple[int, int]] = []
-            for flat in _ranking(q, preferred):
-                r, c = divmod(int(flat), shape[1])
-                if self._was_tried(p, r, c) or any(abs(r - r2) + abs(c - c2) <= SEARCH_SPACING for r2, c2 in pixels):
-                    continue
-                pixels.append((r, c))
-                if len(pixels) == SEARCH_PIXELS:
-                    break
+        for p, pixels in pixels_by_primitive.items():
+            actor = maps[p]["action"][0].numpy()
             grid = search_grid(p)
             params = np.concatenate([np.vstack([actor[:, r, c][None], grid]) for r, c in pixels])
             where = np.repeat(np.array(pixels), len(grid) + 1, axis=0)
@@ -261,15 +299,17 @@ class HybridSACPolicy:
             by_primitive.setdefault(item[2], []).append(item)
         for p in sorted(by_primitive, key=lambda p: by_primitive[p][0][0]):
             per_pixel: dict[tuple[int, int], int] = {}
+            attempts = []
             for _, q_value, _, r, c, a in by_primitive[p]:
                 if per_pixel.get((r, c), 0) >= 2:
                     continue
                 per_pixel[(r, c)] = per_pixel.get((r, c), 0) + 1
-                action = Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
-                if self.validator.check(action, heightmap).feasible:
-                    return action
-                if sum(per_pixel.values()) == SEARCH_EXACT_CHECKS:
+                attempts.append(Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy"))
+                if len(attempts) == SEARCH_EXACT_CHECKS:
                     break
+            chosen = self.validator.first_feasible(attempts, heightmap)
+            if chosen is not None:
+                return chosen
         return None
 
     def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool,
@@ -298,11 +338,8 @@ class HybridSACPolicy:
             q = self.agent.critic_values(maps[p]["embedding"], p, t, where, params)
             candidates += [(float(v), p, int(rc[0]), int(rc[1]), a) for v, rc, a in zip(q, where, params)]
         candidates.sort(key=lambda item: -item[0])
-        for q_value, p, r, c, a in candidates[:EXACT_CHECKS]:
-            action = Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
-            if self.validator.check(action, heightmap).feasible:
-                return action
-        return None
+        return self.validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
+                                              for q_value, p, r, c, a in candidates[:EXACT_CHECKS]], heightmap)
 
 
 _GRIDS: dict[Primitive, np.ndarray] = {}

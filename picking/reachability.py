@@ -1,0 +1,280 @@
+"""Where the arm can put the hand: a precomputed map for the batch check (issue 17).
+
+The batch check (:meth:`picking.validation.Validator.batch_feasible`) tests hand, fingers and camera
+against the bin and the heightmap, but not the arm: most candidates the exact check then rejects fail
+for the arm (no IK within the joint limits at the target, or a joint jump on the lift). This map answers
+that part ahead of time. For every cell of a grid over the TCP target (x, y over the bin, z above the
+floor) and the gripper's orientation (roll, pitch, yaw over the full turn, so the hand's half-turn branch
+is a lookup too) it stores whether :meth:`Validator.arm_path` (the exact check's own IK, joint limits
+and continuity test) finds a joint path through the primitive's waypoints at that pose: pre-pose, target
+and, for a grasp, the lift. Collisions are not in it: hand and camera against the walls are the batch
+check's, and the arm's links against the cell stay with the exact check. A shift's push is not in the
+map either (it depends on distance and direction).
+
+The map only orders and prunes candidates: a candidate it rejects is not given to the exact check, and
+the exact check stays the final word before anything moves. Its false-accept and false-reject rates
+against the exact check are measured by ``benchmarks/reachability_rates.py``.
+
+Built once per cell and cached: the file name is a hash of everything the answers depend on (the
+collision geometry of cell and robot at their poses, the IK model's joint limits and TCP, the check's
+constants and the grid), so a change of the cell's model or geometry rebuilds it automatically. Shipped
+maps live in ``models/reachability/``, built ones in ``$PICKING_CACHE`` (default
+``~/.cache/picking/reachability``). ``PICKING_REACHABILITY=off`` switches the map off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+from pydrake.all import RigidTransform, Role, RotationMatrix
+
+from picking import action_space as A
+from picking import atomic
+from picking.action_space import Primitive
+from picking.primitives import LIFT_HEIGHT, Plan, approach_offsets
+
+FORMAT = 2  # bump when the meaning of a cell changes
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models" / "reachability"
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("PICKING_CACHE", Path.home() / ".cache" / "picking")) / "reachability"
+
+
+@dataclasses.dataclass(frozen=True)
+class ReachGrid:
+    """Cell centres of the map: TCP target in the bin frame (x, y, m) and above the table (z, m), gripper
+    angles (rad) per primitive. Lookups take the nearest cell (yaw wraps around the full turn)."""
+
+    x: tuple[float, ...] = tuple(np.linspace(-0.14, 0.14, 8).round(4))
+    y: tuple[float, ...] = tuple(np.linspace(-0.19, 0.19, 10).round(4))
+    z: tuple[float, ...] = (0.013, 0.05, 0.09, 0.14)
+    yaw: tuple[float, ...] = tuple(np.linspace(-np.pi, np.pi, 24, endpoint=False).round(6))
+    grasp_pitch: tuple[float, ...] = tuple(np.radians([-40, -20, 0, 20, 40]).round(6))
+    shift_roll: tuple[float, ...] = tuple(np.radians([-30, 0, 30]).round(6))
+    shift_pitch: tuple[float, ...] = tuple(np.radians([-30, 0, 30]).round(6))
+    descent_samples: int = 1  # IK samples between target and pre-pose (the exact check uses 4)
+
+    def angles(self, primitive: Primitive) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(rolls, pitches) of a primitive's cells."""
+        if Primitive(primitive) == Primitive.GRASP:
+            return (0.0,), self.grasp_pitch
+        return self.shift_roll, self.shift_pitch
+
+    def shape(self, primitive: Primitive) -> tuple[int, ...]:
+        rolls, pitches = self.angles(primitive)
+        return len(self.x), len(self.y), len(self.z), len(rolls), len(pitches), len(self.yaw)
+
+
+def _nearest(values: np.ndarray, centres: tuple[float, ...]) -> np.ndarray:
+    c = np.asarray(centres)
+    return np.abs(np.asarray(values)[..., None] - c).argmin(-1)
+
+
+def _nearest_yaw(yaw: np.ndarray, centres: tuple[float, ...]) -> np.ndarray:
+    c = np.asarray(centres)
+    d = np.angle(np.exp(1j * (np.asarray(yaw)[..., None] - c)))  # wrapped difference
+    return np.abs(d).argmin(-1)
+
+
+class ReachabilityMap:
+    """Per primitive a bool array over :meth:`ReachGrid.shape`: the arm reaches the cell's pose."""
+
+    def __init__(self, grid: ReachGrid, reach: dict[Primitive, np.ndarray], key: str):
+        self.grid, self.reach, self.key = grid, reach, key
+
+    def lookup(self, primitive: Primitive, roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray,
+               p_target_bin: np.ndarray) -> np.ndarray:
+        """(N,) bool: the nearest cell of either yaw branch of the hand is reachable. ``p_target_bin``
+        (N, 3): x, y in the bin frame, z above the table."""
+        g, prim = self.grid, Primitive(primitive)
+        rolls, pitches = g.angles(prim)
+        table = self.reach[prim]
+        ix, iy, iz = (_nearest(p_target_bin[:, k], c) for k, c in enumerate((g.x, g.y, g.z)))
+        out = np.zeros(len(p_target_bin), bool)
+        # The half turn about the tool axis: (roll, pitch, yaw) -> (-roll, -pitch, yaw + pi).
+        for sign, turn in ((1.0, 0.0), (-1.0, np.pi)):
+            ir, ip = _nearest(sign * np.asarray(roll), rolls), _nearest(sign * np.asarray(pitch), pitches)
+            out |= table[ix, iy, iz, ir, ip, _nearest_yaw(np.asarray(yaw) + turn, g.yaw)]
+        return out
+
+
+def cell_key(validator, grid: ReachGrid) -> str:
+    """Hash of what the map's answers depend on: every proximity geometry of the cell and robot (shape and
+    pose in the world at the default posture), the IK model (joint limits, TCP at the ready posture),
+    the exact check's constants and the grid."""
+    from picking import primitives, validation
+    from picking.cell import TCP_FRAME
+    from picking.robot import READY_Q
+
+    plant, inspector = validator.plant, validator.scene_graph.model_inspector()
+    context = plant.CreateDefaultContext()
+    rows = []
+    for g in inspector.GetAllGeometryIds(Role.kProximity):
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(g))
+        X = plant.EvalBodyPoseInWorld(context, body) @ inspector.GetPoseInFrame(g)
+        rows.append(f"{inspector.GetName(g)}|{inspector.GetShape(g)!r}|"
+                    f"{np.round(X.GetAsMatrix34(), 6).tolist()}")
+    control = validator.control_plant
+    control_context = control.CreateDefaultContext()
+    control.SetPositions(control_context, READY_Q)
+    X_tcp = control.GetFrameByName(TCP_FRAME).CalcPoseInWorld(control_context)
+    rows = sorted(rows) + [
+        f"limits|{np.round(control.GetPositionLowerLimits(), 6).tolist()}|"
+        f"{np.round(control.GetPositionUpperLimits(), 6).tolist()}",
+        f"tcp|{np.round(X_tcp.GetAsMatrix34(), 6).tolist()}|ready|{READY_Q.tolist()}",
+        f"check|{validation.IK_LIMIT_MARGIN}|{validation.MAX_JOINT_STEP}|{primitives.APPROACH}|"
+        f"{primitives.APPROACH_DISTANCE}|{LIFT_HEIGHT}|bin|{validator.X_W_bin.translation().round(6).tolist()}",
+        f"grid|{dataclasses.astuple(grid)}|format|{FORMAT}",
+    ]
+    return hashlib.sha256("\n".join(rows).encode()).hexdigest()[:16]
+
+
+def cell_plan(primitive: Primitive, roll: float, pitch: float, yaw: float, p_target_world: np.ndarray,
+              width: float) -> Plan:
+    """The waypoints of a primitive at one cell's pose (a shift without its push)."""
+    R = RotationMatrix(A.gripper_rotation(roll, pitch, yaw))
+    target = RigidTransform(R, p_target_world)
+    pre = RigidTransform(R, p_target_world + approach_offsets(R.matrix()))
+    end = RigidTransform(R, p_target_world + [0.0, 0.0, LIFT_HEIGHT]) if Primitive(primitive) == Primitive.GRASP \
+        else target
+    return Plan(Primitive(primitive), pre, target, end, end, width, {})
+
+
+CELL_WIDTH = {Primitive.GRASP: 0.05, Primitive.SHIFT: 0.0}  # finger opening of a cell's plan
+
+
+def _cells(grid: ReachGrid, primitive: Primitive) -> list[tuple[int, ...]]:
+    return list(np.ndindex(*grid.shape(primitive)))
+
+
+def _answer(validator, grid: ReachGrid, primitive: Primitive, index: tuple[int, ...]) -> bool:
+    ix, iy, iz, ir, ip, iw = index
+    rolls, pitches = grid.angles(primitive)
+    p = validator.X_W_bin @ np.array([grid.x[ix], grid.y[iy], 0.0])
+    p[2] = grid.z[iz]
+    plan = cell_plan(primitive, rolls[ir], pitches[ip], grid.yaw[iw], p, CELL_WIDTH[Primitive(primitive)])
+    legs = ("end",) if Primitive(primitive) == Primitive.GRASP else ()
+    # Collisions stay out: hand and camera against the walls change within a centimetre, which the batch
+    # check's points resolve and a nearest-cell lookup would not; the exact check sees the arm's links.
+    return isinstance(validator.arm_path(plan, legs, descent_samples=grid.descent_samples, collisions=False), list)
+
+
+_WORKER = {}
+
+
+def _worker_init(scenario, grid):
+    from picking.validation import Validator
+
+    _WORKER["validator"], _WORKER["grid"] = Validator(scenario), grid
+
+
+def _worker_chunk(args):
+    primitive, indices = args
+    return [_answer(_WORKER["validator"], _WORKER["grid"], primitive, i) for i in indices]
+
+
+def build(validator, grid: ReachGrid | None = None, processes: int | None = None,
+          progress: bool = True) -> ReachabilityMap:
+    """Runs :meth:`Validator.arm_path` at every cell (a few minutes on two cores for the default grid)."""
+    from tqdm import tqdm
+
+    grid = grid or ReachGrid()
+    processes = processes or os.cpu_count() or 1
+    work = [(p, _cells(grid, p)) for p in (Primitive.GRASP, Primitive.SHIFT)]
+    total = sum(len(c) for _, c in work)
+    bar = tqdm(total=total, desc="reachability map", unit="cell", file=sys.stderr, disable=not progress)
+    reach = {}
+    chunk = 256
+    if processes > 1:
+        import multiprocessing
+
+        pool = multiprocessing.get_context("spawn").Pool(processes, _worker_init, (validator.scenario, grid))
+    else:
+        pool = None
+    try:
+        for p, cells in work:
+            chunks = [(p, cells[i:i + chunk]) for i in range(0, len(cells), chunk)]
+            results = []
+            answers = pool.imap(_worker_chunk, chunks) if pool else \
+                ([_answer(validator, grid, p, i) for i in c] for _, c in chunks)
+            for part in answers:
+                results += part
+                bar.update(len(part))
+            reach[p] = np.array(results, bool).reshape(grid.shape(p))
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+        bar.close()
+    return ReachabilityMap(grid, reach, cell_key(validator, grid))
+
+
+def save(m: ReachabilityMap, path: Path) -> None:
+    atomic.savez(path, key=np.array(m.key), grasp=m.reach[Primitive.GRASP], shift=m.reach[Primitive.SHIFT])
+
+
+def load(path: Path, grid: ReachGrid, key: str) -> ReachabilityMap | None:
+    """The map in ``path`` if it is the one for ``key`` and has the grid's shape, else None."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["key"]) != key:
+                return None
+            reach = {Primitive.GRASP: data["grasp"].astype(bool), Primitive.SHIFT: data["shift"].astype(bool)}
+    except (OSError, KeyError, ValueError):
+        return None
+    if any(reach[p].shape != grid.shape(p) for p in reach):
+        return None
+    return ReachabilityMap(grid, reach, key)
+
+
+def for_validator(validator, grid: ReachGrid | None = None, progress: bool = True) -> ReachabilityMap | None:
+    """The map of this validator's cell: shipped, cached, or built now (and cached). None when switched
+    off with ``PICKING_REACHABILITY=off``."""
+    setting = os.environ.get("PICKING_REACHABILITY", "on").lower()
+    if setting not in ("on", "off"):
+        raise ValueError(f"PICKING_REACHABILITY must be 'on' or 'off', got {setting!r}")
+    if setting == "off":
+        return None
+    grid = grid or ReachGrid()
+    key = cell_key(validator, grid)
+    for folder in (SHIPPED_DIR, cache_dir()):
+        found = load(folder / f"{key}.npz", grid, key)
+        if found is not None:
+            return found
+    print(f"reachability map: no map for this cell (key {key}); building it once, cached in {cache_dir()}",
+          file=sys.stderr)
+    m = build(validator, grid, progress=progress)
+    cache_dir().mkdir(parents=True, exist_ok=True)
+    save(m, cache_dir() / f"{key}.npz")
+    return m
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m picking.reachability [--scene S] [--processes N]``: builds the map of a scene's cell into
+    models/reachability/ (the shipped copy that fresh checkouts use)."""
+    import argparse
+
+    from picking.scenario import load_scenario
+    from picking.validation import Validator
+
+    p = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
+    p.add_argument("--scene", default="scenes/random.yaml")
+    p.add_argument("--processes", type=int, default=None)
+    args = p.parse_args(argv)
+    validator = Validator(load_scenario(args.scene))
+    m = build(validator, processes=args.processes)
+    SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
+    save(m, SHIPPED_DIR / f"{m.key}.npz")
+    print(f"{SHIPPED_DIR / (m.key + '.npz')}: reachable share grasp {m.reach[Primitive.GRASP].mean():.3f}, "
+          f"shift {m.reach[Primitive.SHIFT].mean():.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

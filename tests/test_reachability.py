@@ -1,0 +1,152 @@
+"""The reachability map: built with the exact check's own arm test, looked up by nearest cell on both yaw
+branches, cached by a key of the cell's geometry, and only ever used to skip exact checks."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from picking import action_space as A
+from picking import reachability as R
+from picking.action_space import Primitive
+from picking.primitives import Action
+
+TINY = R.ReachGrid(x=(-0.05, 0.05), y=(-0.08, 0.08), z=(0.05,), yaw=(-np.pi / 2, 0.0, np.pi / 2, np.pi),
+                   grasp_pitch=(0.0,), shift_roll=(0.0,), shift_pitch=(0.0,))
+
+
+@pytest.fixture(scope="module")
+def env(make_env):
+    return make_env("scenes/random.yaml", mode="train")
+
+
+@pytest.fixture(scope="module")
+def tiny(env):
+    return R.build(env.validator, TINY, processes=1, progress=False)
+
+
+def test_cells_are_the_exact_checks_arm_test(env, tiny):
+    v = env.validator
+    for prim in Primitive:
+        assert tiny.reach[prim].shape == TINY.shape(prim)
+        for index in np.ndindex(*TINY.shape(prim)):
+            ix, iy, iz, _, _, iw = index
+            p = v.X_W_bin @ np.array([TINY.x[ix], TINY.y[iy], 0.0])
+            p[2] = TINY.z[iz]
+            plan = R.cell_plan(prim, 0.0, 0.0, TINY.yaw[iw], p, R.CELL_WIDTH[prim])
+            legs = ("end",) if prim == Primitive.GRASP else ()
+            assert tiny.reach[prim][index] == isinstance(
+                v.arm_path(plan, legs, descent_samples=1, collisions=False), list)
+    # The hand can reach somewhere over the bin, and not everywhere with every yaw (the test can fail).
+    assert tiny.reach[Primitive.GRASP].any()
+
+
+def test_lookup_takes_the_nearest_cell_of_either_branch():
+    reach = {p: np.zeros(TINY.shape(p), bool) for p in Primitive}
+    reach[Primitive.GRASP][1, 0, 0, 0, 0, 1] = True  # x = 0.05, y = -0.08, yaw = 0
+    m = R.ReachabilityMap(TINY, reach, "k")
+    p = np.array([[0.04, -0.07, 0.03], [0.04, -0.07, 0.03], [0.04, -0.07, 0.03], [-0.04, -0.07, 0.03]])
+    yaw = np.array([0.2, np.pi - 0.1, np.pi / 2, 0.0])  # near 0; near pi (the other branch); far; other x
+    out = m.lookup(Primitive.GRASP, np.zeros(4), np.zeros(4), yaw, p)
+    assert out.tolist() == [True, True, False, False]
+
+
+def test_key_follows_the_cell_geometry_and_the_grid(env):
+    from picking.scenario import load_scenario
+    from picking.validation import Validator
+
+    key = R.cell_key(env.validator, TINY)
+    assert key == R.cell_key(env.validator, TINY)
+    assert key != R.cell_key(env.validator, dataclasses.replace(TINY, z=(0.06,)))
+    scenario = load_scenario("scenes/random.yaml")
+    camera = dataclasses.replace(scenario.camera, extrinsic=dataclasses.replace(
+        scenario.camera.extrinsic, xyz=[0.075, 0.0, 0.04]))  # the camera (and its housing) 1 cm further out
+    assert R.cell_key(Validator(dataclasses.replace(scenario, camera=camera)), TINY) != key
+
+
+def test_built_once_then_loaded_from_the_cache(env, tiny, tmp_path, monkeypatch):
+    monkeypatch.setenv("PICKING_CACHE", str(tmp_path))
+    monkeypatch.setenv("PICKING_REACHABILITY", "on")
+    monkeypatch.setattr(R, "SHIPPED_DIR", tmp_path / "none")
+    monkeypatch.setattr(R, "build", lambda validator, grid, progress=True: tiny)
+    first = R.for_validator(env.validator, TINY, progress=False)
+    assert (R.cache_dir() / f"{tiny.key}.npz").exists()
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("rebuilt although cached")
+
+    monkeypatch.setattr(R, "build", no_build)
+    again = R.for_validator(env.validator, TINY, progress=False)
+    for p in Primitive:
+        assert np.array_equal(first.reach[p], again.reach[p])
+
+
+def test_switch_is_checked(env, monkeypatch):
+    monkeypatch.setenv("PICKING_REACHABILITY", "maybe")
+    with pytest.raises(ValueError, match="PICKING_REACHABILITY must be 'on' or 'off'"):
+        R.for_validator(env.validator, TINY)
+
+
+@pytest.mark.parametrize("scene", ["scenes/random.yaml", "scenes/close_to_wall.yaml", "scenes/train.yaml"])
+def test_the_shipped_map_is_the_one_for_our_scenes(make_env, scene):
+    """A change of the cell's geometry must come with a rebuilt map in models/ (else every fresh checkout
+    builds it): ``python -m picking.reachability`` rebuilds it."""
+    validator = make_env(scene, mode="train").validator
+    key = R.cell_key(validator, R.ReachGrid())
+    assert R.load(R.SHIPPED_DIR / f"{key}.npz", R.ReachGrid(), key) is not None, key
+
+
+def test_first_feasible_skips_what_the_map_rejects(env, tiny, monkeypatch):
+    v = env.validator
+    obs, _ = env.reset(1000)
+    actions = [Action(Primitive.GRASP, 30, 40, A.normalize(Primitive.GRASP, np.array([0.0, yaw, 0.06])))
+               for yaw in (0.0, 0.5, -0.5)]
+    plain = next((a for a in actions if v.check(a, obs.heightmap).feasible), None)
+    for a in actions:
+        a.validation = None
+    monkeypatch.setattr(type(v), "reachability", property(lambda self: None))
+    assert v.first_feasible(actions, obs.heightmap) is plain  # no map: a loop of exact checks
+    reject_all = R.ReachabilityMap(tiny.grid, {p: np.zeros_like(a) for p, a in tiny.reach.items()}, "none")
+    monkeypatch.setattr(type(v), "reachability", property(lambda self: reject_all))
+    asked = []
+    v.listeners.append(lambda kind, **kw: asked.append(kind))
+    try:
+        assert v.first_feasible(actions, obs.heightmap) is None
+    finally:
+        v.listeners.pop()
+    assert "exact" not in asked
+
+
+@pytest.mark.parametrize("policy_name", ["models/policies/default.pt", "heuristic", "models/policies/berscheid.pt"])
+def test_the_map_does_not_change_what_a_policy_chooses(env, policy_name):
+    """Golden: on seeded first observations, the choice with the shipped map is the choice without it,
+    wherever the choice without it passes the exact check (the map only skips exact checks)."""
+    from pathlib import Path
+
+    from picking.policies import make_policy
+
+    if policy_name.endswith(".pt") and not Path(policy_name).exists():
+        pytest.skip(f"{policy_name} is not shipped")
+    v = env.validator
+    key = R.cell_key(v, R.ReachGrid())
+    shipped = R.load(R.SHIPPED_DIR / f"{key}.npz", R.ReachGrid(), key)
+    assert shipped is not None
+    policy = make_policy(policy_name, env, seed=0)
+    compared = 0
+    for seed in range(1000, 1004):
+        obs, _ = env.reset(seed)
+        chosen = {}
+        for name, m in (("without", None), ("with", shipped)):
+            v._reachability = m
+            policy.reset(seed)
+            chosen[name] = policy.act(obs)
+        del v._reachability
+        before, after = chosen["without"], chosen["with"]
+        if not v.check(before, obs.heightmap).feasible:
+            continue
+        compared += 1
+        assert (before.primitive, before.row, before.col) == (after.primitive, after.row, after.col), seed
+        np.testing.assert_array_equal(before.params, after.params)
+    assert compared >= 3
