@@ -41,7 +41,7 @@ def main() -> int:
             checks.append(bool(kw["result"].feasible))
 
     env.validator.listeners.append(listener)
-    env.validator.reachability  # noqa: B018  (loaded, or built, before the clock runs)
+    reachability = getattr(env.validator, "reachability", None)  # loaded, or built, before the clock runs
     times, per_decision, first_ok = [], [], []
     for seed in range(args.seed, args.seed + args.episodes):
         obs, _ = env.reset(seed)
@@ -60,7 +60,7 @@ def main() -> int:
             done = terminated or truncated
     t = np.array(times)
     result = {"policy": args.policy, "scene": args.scene, "seeds": [args.seed, args.seed + args.episodes - 1],
-              "threads": args.threads, "reachability_map": env.validator.reachability is not None,
+              "threads": args.threads, "reachability_map": reachability is not None,
               "decisions": len(t), "min_s": float(t.min()), "median_s": float(np.median(t)),
               "p90_s": float(np.percentile(t, 90)), "max_s": float(t.max()),
               "exact_checks_per_decision": float(np.mean(per_decision)),

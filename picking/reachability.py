@@ -5,11 +5,14 @@ against the bin and the heightmap, but not the arm: most candidates the exact ch
 for the arm (no IK within the joint limits at the target, or a joint jump on the lift). This map answers
 that part ahead of time. For every cell of a grid over the TCP target (x, y over the bin, z above the
 floor) and the gripper's orientation (roll, pitch, yaw over the full turn, so the hand's half-turn branch
-is a lookup too) it stores whether :meth:`Validator.arm_path` (the exact check's own IK, joint limits
-and continuity test) finds a joint path through the primitive's waypoints at that pose: pre-pose, target
-and, for a grasp, the lift. Collisions are not in it: hand and camera against the walls are the batch
-check's, and the arm's links against the cell stay with the exact check. A shift's push is not in the
-map either (it depends on distance and direction).
+is a lookup too) it stores two answers of :meth:`Validator.arm_path`, the exact check's own IK, joint
+limits and continuity test: whether the arm has a joint path through the primitive's waypoints at that
+pose (pre-pose, target and, for a grasp, the lift), and whether on that path the arm's links touch
+nothing of the cell (its collision queries, for the links only). Hand, fingers and camera against the walls
+and the objects are the batch check's. A shift's push is not in the map (it depends on distance and
+direction). A lookup accepts a candidate when, among the nearest cell and the cells beside it in x and
+y, one has a joint path and one has the links clear: both end within a centimetre or two, finer than the
+grid, and there the exact check decides.
 
 The map only orders and prunes candidates: a candidate it rejects is not given to the exact check, and
 the exact check stays the final word before anything moves. Its false-accept and false-reject rates
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import os
 import sys
 from pathlib import Path
@@ -38,7 +42,7 @@ from picking import atomic
 from picking.action_space import Primitive
 from picking.primitives import LIFT_HEIGHT, Plan, approach_offsets
 
-FORMAT = 2  # bump when the meaning of a cell changes
+FORMAT = 4  # bump when the meaning of a cell changes
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models" / "reachability"
 
 
@@ -51,9 +55,10 @@ class ReachGrid:
     """Cell centres of the map: TCP target in the bin frame (x, y, m) and above the table (z, m), gripper
     angles (rad) per primitive. Lookups take the nearest cell (yaw wraps around the full turn)."""
 
-    x: tuple[float, ...] = tuple(np.linspace(-0.14, 0.14, 8).round(4))
+    # finer near the walls, where the arm's links meet them
+    x: tuple[float, ...] = (-0.14, -0.12, -0.10, -0.07, -0.03, 0.01, 0.05, 0.09, 0.12, 0.14)
     y: tuple[float, ...] = tuple(np.linspace(-0.19, 0.19, 10).round(4))
-    z: tuple[float, ...] = (0.013, 0.05, 0.09, 0.14)
+    z: tuple[float, ...] = (0.013, 0.04, 0.08, 0.14)
     yaw: tuple[float, ...] = tuple(np.linspace(-np.pi, np.pi, 24, endpoint=False).round(6))
     grasp_pitch: tuple[float, ...] = tuple(np.radians([-40, -20, 0, 20, 40]).round(6))
     shift_roll: tuple[float, ...] = tuple(np.radians([-30, 0, 30]).round(6))
@@ -83,24 +88,34 @@ def _nearest_yaw(yaw: np.ndarray, centres: tuple[float, ...]) -> np.ndarray:
 
 
 class ReachabilityMap:
-    """Per primitive a bool array over :meth:`ReachGrid.shape`: the arm reaches the cell's pose."""
+    """Per primitive two bool arrays over :meth:`ReachGrid.shape`: ``path`` (the arm has a joint path through
+    the cell's waypoints) and ``clear`` (on that path its links touch nothing of the cell)."""
 
-    def __init__(self, grid: ReachGrid, reach: dict[Primitive, np.ndarray], key: str):
-        self.grid, self.reach, self.key = grid, reach, key
+    def __init__(self, grid: ReachGrid, path: dict[Primitive, np.ndarray], clear: dict[Primitive, np.ndarray],
+                 key: str):
+        self.grid, self.path, self.clear, self.key = grid, path, clear, key
 
     def lookup(self, primitive: Primitive, roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray,
                p_target_bin: np.ndarray) -> np.ndarray:
-        """(N,) bool: the nearest cell of either yaw branch of the hand is reachable. ``p_target_bin``
-        (N, 3): x, y in the bin frame, z above the table."""
+        """(N,) bool, for either yaw branch of the hand: among the nearest cell and the cells beside it in x
+        and y, one has a joint path and one has the arm's links clear. The grid is coarser than where a
+        link meets a wall or the joint path ends, and a rejected candidate is not checked at all, so only a
+        neighbourhood without a single good cell rejects. ``p_target_bin`` (N, 3): x, y in the bin frame,
+        z above the table."""
         g, prim = self.grid, Primitive(primitive)
         rolls, pitches = g.angles(prim)
-        table = self.reach[prim]
         ix, iy, iz = (_nearest(p_target_bin[:, k], c) for k, c in enumerate((g.x, g.y, g.z)))
         out = np.zeros(len(p_target_bin), bool)
         # The half turn about the tool axis: (roll, pitch, yaw) -> (-roll, -pitch, yaw + pi).
         for sign, turn in ((1.0, 0.0), (-1.0, np.pi)):
             ir, ip = _nearest(sign * np.asarray(roll), rolls), _nearest(sign * np.asarray(pitch), pitches)
-            out |= table[ix, iy, iz, ir, ip, _nearest_yaw(np.asarray(yaw) + turn, g.yaw)]
+            iw = _nearest_yaw(np.asarray(yaw) + turn, g.yaw)
+            path, clear = np.zeros(len(out), bool), np.zeros(len(out), bool)
+            for dx, dy in itertools.product((-1, 0, 1), repeat=2):
+                jx, jy = np.clip(ix + dx, 0, len(g.x) - 1), np.clip(iy + dy, 0, len(g.y) - 1)
+                path |= self.path[prim][jx, jy, iz, ir, ip, iw]
+                clear |= self.clear[prim][jx, jy, iz, ir, ip, iw]
+            out |= path & clear
         return out
 
 
@@ -153,25 +168,46 @@ def _cells(grid: ReachGrid, primitive: Primitive) -> list[tuple[int, ...]]:
     return list(np.ndindex(*grid.shape(primitive)))
 
 
-def _answer(validator, grid: ReachGrid, primitive: Primitive, index: tuple[int, ...]) -> bool:
+def _answer(validator, grid: ReachGrid, primitive: Primitive, index: tuple[int, ...]) -> tuple[bool, bool]:
+    """(joint path, clear): the arm has a joint path through the cell's waypoints; and, on it, its links
+    touch nothing (``validator`` sees only the arm's links, :func:`arm_links_validator`)."""
     ix, iy, iz, ir, ip, iw = index
     rolls, pitches = grid.angles(primitive)
     p = validator.X_W_bin @ np.array([grid.x[ix], grid.y[iy], 0.0])
     p[2] = grid.z[iz]
-    plan = cell_plan(primitive, rolls[ir], pitches[ip], grid.yaw[iw], p, CELL_WIDTH[Primitive(primitive)])
+    width = CELL_WIDTH[Primitive(primitive)]
+    plan = cell_plan(primitive, rolls[ir], pitches[ip], grid.yaw[iw], p, width)
     legs = ("end",) if Primitive(primitive) == Primitive.GRASP else ()
-    # Collisions stay out: hand and camera against the walls change within a centimetre, which the batch
-    # check's points resolve and a nearest-cell lookup would not; the exact check sees the arm's links.
-    return isinstance(validator.arm_path(plan, legs, descent_samples=grid.descent_samples, collisions=False), list)
+    path = validator.arm_path(plan, legs, descent_samples=grid.descent_samples, collisions=False)
+    if not isinstance(path, list):
+        return False, False
+    openings = (width, width) + (0.0,) * len(legs)
+    return True, not any(validator.arm_collides(q, w) for q, w in zip(path, openings))
+
+
+def arm_links_validator(scenario):
+    """A validator whose collision queries see only the arm's links against the cell: hand, fingers and
+    camera against the walls change within a centimetre, which the batch check's points resolve and a
+    nearest-cell lookup would not."""
+    from pydrake.all import CollisionFilterDeclaration, GeometrySet
+
+    from picking.validation import Validator
+
+    v = Validator(scenario)
+    plant, inspector = v.plant, v.scene_graph.model_inspector()
+    hand = [g for m in (v.models.hand, v.models.camera) for b in plant.GetBodyIndices(m)
+            for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))]
+    everything = inspector.GetAllGeometryIds()
+    v.scene_graph.collision_filter_manager(v.sg_context).Apply(
+        CollisionFilterDeclaration().ExcludeBetween(GeometrySet(hand), GeometrySet(everything)))
+    return v
 
 
 _WORKER = {}
 
 
 def _worker_init(scenario, grid):
-    from picking.validation import Validator
-
-    _WORKER["validator"], _WORKER["grid"] = Validator(scenario), grid
+    _WORKER["validator"], _WORKER["grid"] = arm_links_validator(scenario), grid
 
 
 def _worker_chunk(args):
@@ -189,34 +225,37 @@ def build(validator, grid: ReachGrid | None = None, processes: int | None = None
     work = [(p, _cells(grid, p)) for p in (Primitive.GRASP, Primitive.SHIFT)]
     total = sum(len(c) for _, c in work)
     bar = tqdm(total=total, desc="reachability map", unit="cell", file=sys.stderr, disable=not progress)
-    reach = {}
+    path, clear = {}, {}
     chunk = 256
     if processes > 1:
         import multiprocessing
 
         pool = multiprocessing.get_context("spawn").Pool(processes, _worker_init, (validator.scenario, grid))
     else:
-        pool = None
+        pool, arm_links = None, arm_links_validator(validator.scenario)
     try:
         for p, cells in work:
             chunks = [(p, cells[i:i + chunk]) for i in range(0, len(cells), chunk)]
             results = []
             answers = pool.imap(_worker_chunk, chunks) if pool else \
-                ([_answer(validator, grid, p, i) for i in c] for _, c in chunks)
+                ([_answer(arm_links, grid, p, i) for i in c] for _, c in chunks)
             for part in answers:
                 results += part
                 bar.update(len(part))
-            reach[p] = np.array(results, bool).reshape(grid.shape(p))
+            answers_ = np.array(results, bool).reshape(*grid.shape(p), 2)
+            path[p], clear[p] = answers_[..., 0], answers_[..., 1]
     finally:
         if pool is not None:
             pool.close()
             pool.join()
         bar.close()
-    return ReachabilityMap(grid, reach, cell_key(validator, grid))
+    return ReachabilityMap(grid, path, clear, cell_key(validator, grid))
 
 
 def save(m: ReachabilityMap, path: Path) -> None:
-    atomic.savez(path, key=np.array(m.key), grasp=m.reach[Primitive.GRASP], shift=m.reach[Primitive.SHIFT])
+    atomic.savez(path, key=np.array(m.key), **{f"{name}_{kind}": getattr(m, kind)[p] for p, name in
+                                               ((Primitive.GRASP, "grasp"), (Primitive.SHIFT, "shift"))
+                                               for kind in ("path", "clear")})
 
 
 def load(path: Path, grid: ReachGrid, key: str) -> ReachabilityMap | None:
@@ -225,12 +264,13 @@ def load(path: Path, grid: ReachGrid, key: str) -> ReachabilityMap | None:
         with np.load(path, allow_pickle=False) as data:
             if str(data["key"]) != key:
                 return None
-            reach = {Primitive.GRASP: data["grasp"].astype(bool), Primitive.SHIFT: data["shift"].astype(bool)}
+            arrays = {kind: {p: data[f"{name}_{kind}"].astype(bool) for p, name in
+                             ((Primitive.GRASP, "grasp"), (Primitive.SHIFT, "shift"))} for kind in ("path", "clear")}
     except (OSError, KeyError, ValueError):
         return None
-    if any(reach[p].shape != grid.shape(p) for p in reach):
+    if any(a.shape != grid.shape(p) for kind in arrays.values() for p, a in kind.items()):
         return None
-    return ReachabilityMap(grid, reach, key)
+    return ReachabilityMap(grid, arrays["path"], arrays["clear"], key)
 
 
 def for_validator(validator, grid: ReachGrid | None = None, progress: bool = True) -> ReachabilityMap | None:
@@ -271,8 +311,9 @@ def main(argv: list[str] | None = None) -> int:
     m = build(validator, processes=args.processes)
     SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
     save(m, SHIPPED_DIR / f"{m.key}.npz")
-    print(f"{SHIPPED_DIR / (m.key + '.npz')}: reachable share grasp {m.reach[Primitive.GRASP].mean():.3f}, "
-          f"shift {m.reach[Primitive.SHIFT].mean():.3f}")
+    share = {p.name.lower(): (round(float(m.path[p].mean()), 3), round(float((m.path[p] & m.clear[p]).mean()), 3))
+             for p in Primitive}
+    print(f"{SHIPPED_DIR / (m.key + '.npz')}: share of cells with a joint path, and with it clear: {share}")
     return 0
 
 

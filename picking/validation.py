@@ -367,7 +367,7 @@ class Validator:
     def arm_path(self, p: Plan, legs: tuple[str, ...] = ("end", "retreat"),
                  descent_samples: int = DESCENT_SAMPLES, collisions: bool = True) -> list[np.ndarray] | str:
         """The arm's part of the exact check: joint positions at pre-pose, target and ``legs`` (within the
-        limits, a continuous path between neighbours, and with ``collisions`` no collision with the cell), or
+        limits, a continuous path between neighbours, with ``collisions`` no collision with the cell), or
         why not. The reachability map (:mod:`picking.reachability`) is built with this very function."""
         # IK for the target first (the hardest pose), then outwards from it along the path, each seeded by
         # its neighbour so the joint path is continuous for differential IK to follow.

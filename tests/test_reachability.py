@@ -1,5 +1,6 @@
-"""The reachability map: built with the exact check's own arm test, looked up by nearest cell on both yaw
-branches, cached by a key of the cell's geometry, and only ever used to skip exact checks."""
+"""The reachability map: built with the exact check's own arm test (the arm's links only in its collision
+queries), looked up by nearest cell on both yaw branches, cached by a key of the cell's geometry, and only
+ever used to skip exact checks."""
 
 from __future__ import annotations
 
@@ -29,28 +30,35 @@ def tiny(env):
 
 def test_cells_are_the_exact_checks_arm_test(env, tiny):
     v = env.validator
+    arm = R.arm_links_validator(v.scenario)  # its collision queries see the arm's links only
     for prim in Primitive:
-        assert tiny.reach[prim].shape == TINY.shape(prim)
+        assert tiny.path[prim].shape == tiny.clear[prim].shape == TINY.shape(prim)
         for index in np.ndindex(*TINY.shape(prim)):
             ix, iy, iz, _, _, iw = index
             p = v.X_W_bin @ np.array([TINY.x[ix], TINY.y[iy], 0.0])
             p[2] = TINY.z[iz]
             plan = R.cell_plan(prim, 0.0, 0.0, TINY.yaw[iw], p, R.CELL_WIDTH[prim])
             legs = ("end",) if prim == Primitive.GRASP else ()
-            assert tiny.reach[prim][index] == isinstance(
-                v.arm_path(plan, legs, descent_samples=1, collisions=False), list)
+            assert tiny.path[prim][index] == isinstance(
+                arm.arm_path(plan, legs, descent_samples=1, collisions=False), list)
+            if tiny.path[prim][index]:
+                assert tiny.clear[prim][index] == isinstance(arm.arm_path(plan, legs, descent_samples=1), list)
     # The hand can reach somewhere over the bin, and not everywhere with every yaw (the test can fail).
-    assert tiny.reach[Primitive.GRASP].any()
+    assert tiny.path[Primitive.GRASP].any() and not tiny.path[Primitive.GRASP].all()
 
 
 def test_lookup_takes_the_nearest_cell_of_either_branch():
-    reach = {p: np.zeros(TINY.shape(p), bool) for p in Primitive}
-    reach[Primitive.GRASP][1, 0, 0, 0, 0, 1] = True  # x = 0.05, y = -0.08, yaw = 0
-    m = R.ReachabilityMap(TINY, reach, "k")
-    p = np.array([[0.04, -0.07, 0.03], [0.04, -0.07, 0.03], [0.04, -0.07, 0.03], [-0.04, -0.07, 0.03]])
-    yaw = np.array([0.2, np.pi - 0.1, np.pi / 2, 0.0])  # near 0; near pi (the other branch); far; other x
-    out = m.lookup(Primitive.GRASP, np.zeros(4), np.zeros(4), yaw, p)
-    assert out.tolist() == [True, True, False, False]
+    path = {p: np.zeros(TINY.shape(p), bool) for p in Primitive}
+    clear = {p: np.zeros(TINY.shape(p), bool) for p in Primitive}
+    path[Primitive.GRASP][1, 0, 0, 0, 0, 1] = True  # x = 0.05, y = -0.08, yaw = 0
+    clear[Primitive.GRASP][1, 1, 0, 0, 0, 1] = True  # the cell beside it (y = 0.08) is clear: enough
+    m = R.ReachabilityMap(TINY, path, clear, "k")
+    p = np.array([[0.04, -0.07, 0.03]] * 3)
+    yaw = np.array([0.2, np.pi - 0.1, np.pi / 2])  # near 0; near pi (the other branch); far from both
+    out = m.lookup(Primitive.GRASP, np.zeros(3), np.zeros(3), yaw, p)
+    assert out.tolist() == [True, True, False]
+    clear[Primitive.GRASP][:] = False  # no clear cell near: rejected
+    assert not m.lookup(Primitive.GRASP, np.zeros(3), np.zeros(3), yaw, p).any()
 
 
 def test_key_follows_the_cell_geometry_and_the_grid(env):
@@ -80,7 +88,7 @@ def test_built_once_then_loaded_from_the_cache(env, tiny, tmp_path, monkeypatch)
     monkeypatch.setattr(R, "build", no_build)
     again = R.for_validator(env.validator, TINY, progress=False)
     for p in Primitive:
-        assert np.array_equal(first.reach[p], again.reach[p])
+        assert np.array_equal(first.path[p], again.path[p]) and np.array_equal(first.clear[p], again.clear[p])
 
 
 def test_switch_is_checked(env, monkeypatch):
@@ -108,7 +116,8 @@ def test_first_feasible_skips_what_the_map_rejects(env, tiny, monkeypatch):
         a.validation = None
     monkeypatch.setattr(type(v), "reachability", property(lambda self: None))
     assert v.first_feasible(actions, obs.heightmap) is plain  # no map: a loop of exact checks
-    reject_all = R.ReachabilityMap(tiny.grid, {p: np.zeros_like(a) for p, a in tiny.reach.items()}, "none")
+    nowhere = {p: np.zeros_like(a) for p, a in tiny.path.items()}
+    reject_all = R.ReachabilityMap(tiny.grid, nowhere, nowhere, "none")
     monkeypatch.setattr(type(v), "reachability", property(lambda self: reject_all))
     asked = []
     v.listeners.append(lambda kind, **kw: asked.append(kind))

@@ -265,18 +265,29 @@ class HeuristicPolicy:
             order = np.argsort(-along)
             starts = gap_starts + list(region[order[np.unique((np.array([0.1, 0.25, 0.4, 0.6])
                                                                 * (len(order) - 1)).astype(int))]])
+            rows_ = []  # (yaw before wrapping, roll, pitch, distance, direction), in the order tried
             for distance, (pitch_deg, sign), roll_deg, turn in itertools.product(
                     SHIFT_DISTANCES, tilts, SHIFT_ROLL_DEG, SHIFT_TURNS):
                 direction = A.wrap_angle(base + turn)
                 # yaw = push direction: the housing's long side faces the push (and runs along the wall it is
                 # leaving); or, for the straight push, parallel to a near wall.
                 yaws = [direction] + [w for w in wall_angles if abs(np.sin(w - direction)) > 0.3 and turn == 0.0]
-                for yaw_choice in yaws:
-                    yaw, roll, pitch = A.wrap_yaw(yaw_choice, np.radians(roll_deg), sign * np.radians(pitch_deg))
-                    params = A.normalize(Primitive.SHIFT, [roll, pitch, yaw, distance, direction])
-                    candidates += [params] * len(starts)
-                    cand_pixels += starts
-        return np.array(candidates), np.array(cand_pixels)
+                rows_ += [(y, np.radians(roll_deg), sign * np.radians(pitch_deg), distance, direction) for y in yaws]
+            params = _shift_params(np.array(rows_))
+            candidates.append(np.repeat(params, len(starts), axis=0))
+            cand_pixels.append(np.tile(np.array(starts), (len(params), 1)))
+        return np.concatenate(candidates), np.concatenate(cand_pixels)
+
+
+def _shift_params(rows: np.ndarray) -> np.ndarray:
+    """Normalized shift parameters of (yaw, roll, pitch, distance, direction) rows (N, 5): :func:`A.wrap_yaw`
+    and :func:`A.normalize` on all rows at once, the same numbers as one row at a time."""
+    yaw, roll, pitch, distance, direction = rows.T
+    yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
+    turned = (yaw >= np.pi / 2) | (yaw < -np.pi / 2)  # the hand's half turn brings yaw into [-pi/2, pi/2)
+    yaw = np.where(yaw >= np.pi / 2, yaw - np.pi, np.where(yaw < -np.pi / 2, yaw + np.pi, yaw))
+    roll, pitch = np.where(turned, -roll, roll), np.where(turned, -pitch, pitch)
+    return A.normalize(Primitive.SHIFT, np.stack([roll, pitch, yaw, distance, direction], 1))
 
 
 GAP_MIN_WALL = 0.02  # m from the wall a gap start pixel keeps (the tilted fingertips need it)
