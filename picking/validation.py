@@ -370,11 +370,31 @@ class Validator:
         limits, a continuous path between neighbours, with ``collisions`` no collision with the cell), or
         why not. The reachability map (:mod:`picking.reachability`) is built with this very function."""
         # IK for the target first (the hardest pose), then outwards from it along the path, each seeded by
-        # its neighbour so the joint path is continuous for differential IK to follow.
+        # its neighbour so the joint path is continuous for differential IK to follow. The answer is the
+        # conjunction of every test, so they run cheapest and most often failing first (the target's
+        # collisions, the lift or push, then the four IKs of the descent): a rejection costs a few IKs.
+        openings = {"pre": p.width, "target": p.width, "end": 0.0, "retreat": 0.0}
+
+        def collides(name: str) -> bool:
+            return collisions and self._in_collision(path[name], openings[name])
+
         target = solve_arm_ik(self.control_plant, TCP_FRAME, p.target, self._q_seed, READY_Q, IK_LIMIT_MARGIN)
         if target is None:
             return "target: out of reach (no IK within the joint limits)"
         path = {"target": target}
+        if collides("target"):
+            return "target: the robot would collide with the cell"
+        q, X_previous = target, p.target
+        for name in legs:
+            X = getattr(p, name)
+            if not X.IsExactlyEqualTo(X_previous):  # a grasp's retreat is its lift: the same joints
+                q_next = solve_arm_ik(self.control_plant, TCP_FRAME, X, q, limit_margin=IK_LIMIT_MARGIN)
+                if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
+                    return f"{name}: no continuous joint path within the limits"
+                q = q_next
+            path[name], X_previous = q, X
+            if collides(name):
+                return f"{name}: the robot would collide with the cell"
         q = target
         for s in np.linspace(1, 0, descent_samples + 1)[1:]:  # back up the descent to the pre-pose
             q_next = solve_arm_ik(self.control_plant, TCP_FRAME, interpolate(p.pre, p.target, s), q,
@@ -383,16 +403,8 @@ class Validator:
                 return "descent: no continuous joint path within the limits"
             q = q_next
         path["pre"] = q
-        q = target
-        for name in legs:
-            q_next = solve_arm_ik(self.control_plant, TCP_FRAME, getattr(p, name), q, limit_margin=IK_LIMIT_MARGIN)
-            if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
-                return f"{name}: no continuous joint path within the limits"
-            path[name] = q = q_next
-        openings = {"pre": p.width, "target": p.width, "end": 0.0, "retreat": 0.0}
-        for name in ("pre", "target", *legs) if collisions else ():
-            if self._in_collision(path[name], openings[name]):
-                return f"{name}: the robot would collide with the cell"
+        if collides("pre"):
+            return "pre: the robot would collide with the cell"
         return [path[name] for name in ("pre", "target", *legs)]
 
 
