@@ -206,9 +206,10 @@ class Validator:
         hit |= z_world < 0.0
         if padded is not None:
             rows, cols = A.HEIGHTMAP_SHAPE
-            i = np.clip(np.floor((x + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION), -1, rows).astype(np.intp) + 1
-            j = np.clip(np.floor((y + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION), -1, cols).astype(np.intp) + 1
-            hit |= z_world < padded[i, j] - HEIGHTMAP_MARGIN
+            i = np.clip(np.floor((x + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION), -1, rows).astype(np.int32)
+            j = np.clip(np.floor((y + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION), -1, cols).astype(np.int32)
+            flat = (i + 1) * np.int32(cols + 2) + (j + 1)  # one gather from the padded map
+            hit |= z_world < padded.ravel().take(flat) - HEIGHTMAP_MARGIN
         return hit.any(1)
 
     # ----------------------------------------------------------------- batch form
