@@ -12,7 +12,9 @@ nothing of the cell (its collision queries, for the links only). Hand, fingers a
 and the objects are the batch check's. A shift's push is not in the map (it depends on distance and
 direction). A lookup accepts a candidate when, among the nearest cell and the cells beside it in x and
 y, one has a joint path and one has the links clear: both end within a centimetre or two, finer than the
-grid, and there the exact check decides.
+grid. The map also stores joint 7's angle at the target; :meth:`Validator.reachable` poses the sixth link
+with it (the links after it are rigid with the hand) and tests its points against the walls like the
+batch check's: the link that meets the near wall most.
 
 The map only orders and prunes candidates: a candidate it rejects is not given to the exact check, and
 the exact check stays the final word before anything moves. Its false-accept and false-reject rates
@@ -42,7 +44,7 @@ from picking import atomic
 from picking.action_space import Primitive
 from picking.primitives import LIFT_HEIGHT, Plan, approach_offsets
 
-FORMAT = 4  # bump when the meaning of a cell changes
+FORMAT = 5  # bump when the meaning of a cell changes
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models" / "reachability"
 
 
@@ -88,34 +90,58 @@ def _nearest_yaw(yaw: np.ndarray, centres: tuple[float, ...]) -> np.ndarray:
 
 
 class ReachabilityMap:
-    """Per primitive two bool arrays over :meth:`ReachGrid.shape`: ``path`` (the arm has a joint path through
-    the cell's waypoints) and ``clear`` (on that path its links touch nothing of the cell)."""
+    """Per primitive over :meth:`ReachGrid.shape`: ``path`` (bool: the arm has a joint path through the
+    cell's waypoints), ``clear`` (bool: on it the arm's links touch nothing of the cell) and ``q7`` (float32:
+    joint 7 at the target, NaN without a path)."""
 
     def __init__(self, grid: ReachGrid, path: dict[Primitive, np.ndarray], clear: dict[Primitive, np.ndarray],
-                 key: str):
+                 key: str, q7: dict[Primitive, np.ndarray] | None = None):
         self.grid, self.path, self.clear, self.key = grid, path, clear, key
+        self.q7 = q7 if q7 is not None else {p: np.full(a.shape, np.nan, np.float32) for p, a in path.items()}
 
-    def lookup(self, primitive: Primitive, roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray,
-               p_target_bin: np.ndarray) -> np.ndarray:
-        """(N,) bool, for either yaw branch of the hand: among the nearest cell and the cells beside it in x
-        and y, one has a joint path and one has the arm's links clear. The grid is coarser than where a
-        link meets a wall or the joint path ends, and a rejected candidate is not checked at all, so only a
-        neighbourhood without a single good cell rejects. ``p_target_bin`` (N, 3): x, y in the bin frame,
-        z above the table."""
+    def branches(self, primitive: Primitive, roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray,
+                 p_target_bin: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per yaw branch of the hand (as given, then turned half a turn about the tool axis): (ok, q7), each
+        (N,). ``ok``: among the nearest cell and the cells beside it in x and y, one has a joint path and
+        one has the arm's links clear (the grid is coarser than where a link meets a wall or the joint path
+        ends, and a rejected candidate is not checked at all, so only a neighbourhood without a single good
+        cell rejects). ``q7``: joint 7 at the nearest cell, interpolated between its two neighbours in yaw.
+        ``p_target_bin`` (N, 3): x, y in the bin frame, z above the table."""
         g, prim = self.grid, Primitive(primitive)
         rolls, pitches = g.angles(prim)
         ix, iy, iz = (_nearest(p_target_bin[:, k], c) for k, c in enumerate((g.x, g.y, g.z)))
-        out = np.zeros(len(p_target_bin), bool)
+        out = []
         # The half turn about the tool axis: (roll, pitch, yaw) -> (-roll, -pitch, yaw + pi).
         for sign, turn in ((1.0, 0.0), (-1.0, np.pi)):
             ir, ip = _nearest(sign * np.asarray(roll), rolls), _nearest(sign * np.asarray(pitch), pitches)
-            iw = _nearest_yaw(np.asarray(yaw) + turn, g.yaw)
-            path, clear = np.zeros(len(out), bool), np.zeros(len(out), bool)
+            branch_yaw = np.asarray(yaw) + turn
+            iw = _nearest_yaw(branch_yaw, g.yaw)
+            path, clear = np.zeros(len(ix), bool), np.zeros(len(ix), bool)
             for dx, dy in itertools.product((-1, 0, 1), repeat=2):
                 jx, jy = np.clip(ix + dx, 0, len(g.x) - 1), np.clip(iy + dy, 0, len(g.y) - 1)
                 path |= self.path[prim][jx, jy, iz, ir, ip, iw]
                 clear |= self.clear[prim][jx, jy, iz, ir, ip, iw]
-            out |= path & clear
+            out.append((path & clear, self._q7(prim, ix, iy, iz, ir, ip, branch_yaw)))
+        return out
+
+    def _q7(self, prim, ix, iy, iz, ir, ip, yaw) -> np.ndarray:
+        centres = np.asarray(self.grid.yaw)
+        step = 2 * np.pi / len(centres)
+        u = (np.angle(np.exp(1j * (yaw - centres[0]))) % (2 * np.pi)) / step  # yaw in cells from the first
+        lo = np.floor(u).astype(int) % len(centres)
+        hi = (lo + 1) % len(centres)
+        t = (u - np.floor(u)).astype(np.float32)
+        a, b = self.q7[prim][ix, iy, iz, ir, ip, lo], self.q7[prim][ix, iy, iz, ir, ip, hi]
+        near = np.where(t < 0.5, a, b)
+        smooth = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) < 0.6)  # the same IK branch on both
+        return np.where(smooth, a + t * (b - a), near)
+
+    def lookup(self, primitive: Primitive, roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray,
+               p_target_bin: np.ndarray) -> np.ndarray:
+        """(N,) bool: either branch of :meth:`branches` is ok."""
+        out = np.zeros(len(p_target_bin), bool)
+        for ok, _ in self.branches(primitive, roll, pitch, yaw, p_target_bin):
+            out |= ok
         return out
 
 
@@ -168,9 +194,10 @@ def _cells(grid: ReachGrid, primitive: Primitive) -> list[tuple[int, ...]]:
     return list(np.ndindex(*grid.shape(primitive)))
 
 
-def _answer(validator, grid: ReachGrid, primitive: Primitive, index: tuple[int, ...]) -> tuple[bool, bool]:
-    """(joint path, clear): the arm has a joint path through the cell's waypoints; and, on it, its links
-    touch nothing (``validator`` sees only the arm's links, :func:`arm_links_validator`)."""
+def _answer(validator, grid: ReachGrid, primitive: Primitive, index: tuple[int, ...]) -> tuple[float, float, float]:
+    """(joint path, clear, q7): the arm has a joint path through the cell's waypoints; on it, its links touch
+    nothing (``validator`` sees only the arm's links, :func:`arm_links_validator`); and joint 7's angle at the
+    target (NaN without a path), which poses the sixth link against the hand (:meth:`Validator.reachable`)."""
     ix, iy, iz, ir, ip, iw = index
     rolls, pitches = grid.angles(primitive)
     p = validator.X_W_bin @ np.array([grid.x[ix], grid.y[iy], 0.0])
@@ -180,9 +207,10 @@ def _answer(validator, grid: ReachGrid, primitive: Primitive, index: tuple[int, 
     legs = ("end",) if Primitive(primitive) == Primitive.GRASP else ()
     path = validator.arm_path(plan, legs, descent_samples=grid.descent_samples, collisions=False)
     if not isinstance(path, list):
-        return False, False
+        return 0.0, 0.0, float("nan")
     openings = (width, width) + (0.0,) * len(legs)
-    return True, not any(validator.arm_collides(q, w) for q, w in zip(path, openings))
+    clear = not any(validator.arm_collides(q, w) for q, w in zip(path, openings))
+    return 1.0, float(clear), float(path[1][6])
 
 
 def arm_links_validator(scenario):
@@ -225,7 +253,7 @@ def build(validator, grid: ReachGrid | None = None, processes: int | None = None
     work = [(p, _cells(grid, p)) for p in (Primitive.GRASP, Primitive.SHIFT)]
     total = sum(len(c) for _, c in work)
     bar = tqdm(total=total, desc="reachability map", unit="cell", file=sys.stderr, disable=not progress)
-    path, clear = {}, {}
+    path, clear, q7 = {}, {}, {}
     chunk = 256
     if processes > 1:
         import multiprocessing
@@ -242,20 +270,21 @@ def build(validator, grid: ReachGrid | None = None, processes: int | None = None
             for part in answers:
                 results += part
                 bar.update(len(part))
-            answers_ = np.array(results, bool).reshape(*grid.shape(p), 2)
-            path[p], clear[p] = answers_[..., 0], answers_[..., 1]
+            answers_ = np.array(results, np.float64).reshape(*grid.shape(p), 3)
+            path[p], clear[p] = answers_[..., 0] > 0.5, answers_[..., 1] > 0.5
+            q7[p] = answers_[..., 2].astype(np.float32)
     finally:
         if pool is not None:
             pool.close()
             pool.join()
         bar.close()
-    return ReachabilityMap(grid, path, clear, cell_key(validator, grid))
+    return ReachabilityMap(grid, path, clear, cell_key(validator, grid), q7)
 
 
 def save(m: ReachabilityMap, path: Path) -> None:
     atomic.savez(path, key=np.array(m.key), **{f"{name}_{kind}": getattr(m, kind)[p] for p, name in
                                                ((Primitive.GRASP, "grasp"), (Primitive.SHIFT, "shift"))
-                                               for kind in ("path", "clear")})
+                                               for kind in ("path", "clear", "q7")})
 
 
 def load(path: Path, grid: ReachGrid, key: str) -> ReachabilityMap | None:
@@ -264,13 +293,14 @@ def load(path: Path, grid: ReachGrid, key: str) -> ReachabilityMap | None:
         with np.load(path, allow_pickle=False) as data:
             if str(data["key"]) != key:
                 return None
-            arrays = {kind: {p: data[f"{name}_{kind}"].astype(bool) for p, name in
-                             ((Primitive.GRASP, "grasp"), (Primitive.SHIFT, "shift"))} for kind in ("path", "clear")}
+            arrays = {kind: {p: data[f"{name}_{kind}"].astype(np.float32 if kind == "q7" else bool) for p, name in
+                             ((Primitive.GRASP, "grasp"), (Primitive.SHIFT, "shift"))}
+                      for kind in ("path", "clear", "q7")}
     except (OSError, KeyError, ValueError):
         return None
     if any(a.shape != grid.shape(p) for kind in arrays.values() for p, a in kind.items()):
         return None
-    return ReachabilityMap(grid, arrays["path"], arrays["clear"], key)
+    return ReachabilityMap(grid, arrays["path"], arrays["clear"], key, arrays["q7"])
 
 
 def for_validator(validator, grid: ReachGrid | None = None, progress: bool = True) -> ReachabilityMap | None:

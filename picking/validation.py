@@ -44,6 +44,11 @@ HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before
 DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
 IK_LIMIT_MARGIN = 0.05  # rad kept from every joint limit, so differential IK has room to move
 MAX_JOINT_STEP = 0.6  # rad: a larger jump between neighbouring waypoints is not a continuous path
+# m of clearance the reachability test keeps between the sixth link's points and the walls: none, since
+# joint 7 comes from the map's nearest cell (up to 2 cm away) and the link's pose is known to about a cm. On
+# held-out candidates 0 gave 2.2 % / 5.1 % false rejects (grasp / shift) and 17 % / 63 % false accepts;
+# the batch check's 5 mm, 5.3 % / 8 % and 7 % / 58 %; -1 cm, 2.2 % / 3.6 % and 33 % / 72 %.
+SIXTH_LINK_MARGIN = 0.0
 
 
 @dataclasses.dataclass
@@ -162,6 +167,28 @@ class Validator:
         # whole_map=).
         self.listeners: list = []
         self._arm_joints = [plant.GetJointByName(f"panda_joint{i}", self.models.arm) for i in range(1, 8)]
+        self._link6_q7, self._link6_points = self._sixth_link_points(default, tcp, inspector)
+
+    def _sixth_link_points(self, context, tcp, inspector) -> tuple[np.ndarray, np.ndarray]:
+        """Points on the sixth link's collision shapes in the TCP frame, per joint-7 angle (a table over the
+        joint's range, 1 degree apart): the links after it are rigid with the hand, so joint 7 alone poses it
+        against the hand. The link most often met against the near wall (:meth:`reachable`)."""
+        plant = self.plant
+        link6 = self._arm_joints[6].parent_body()
+        pts_L6 = np.vstack([_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g))
+                            for g in plant.GetCollisionGeometriesForBody(link6)])
+        joint = self._arm_joints[6]
+        angles = np.arange(joint.position_lower_limits()[0], joint.position_upper_limits()[0] + 1e-9,
+                           np.radians(1.0))
+        ctx = plant.CreateDefaultContext()
+        q = READY_Q.copy()
+        table = []
+        for angle in angles:
+            q[6] = angle
+            plant.SetPositions(ctx, self.models.arm, q)
+            X_TL = tcp.CalcPoseInWorld(ctx).inverse() @ plant.EvalBodyPoseInWorld(ctx, link6)
+            table.append((X_TL.rotation().matrix() @ pts_L6.T).T + X_TL.translation())
+        return angles, np.array(table, np.float32)
 
     # ----------------------------------------------------------------- point models
     def gripper_points(self, width: float, with_fingers: bool = True) -> np.ndarray:
@@ -191,19 +218,20 @@ class Validator:
             hit |= points_W[..., 2] < h - HEIGHTMAP_MARGIN
         return hit
 
-    def _any_hit(self, R: np.ndarray, offsets: np.ndarray, points: np.ndarray, padded: np.ndarray | None) -> np.ndarray:
-        """(N,) bool: does any of ``points`` (P, 3, TCP frame), turned by ``R`` (N, 3, 3) and moved by
-        ``offsets`` (N, 3, TCP in the bin frame), hit what :meth:`_points_hit` tests? float32 throughout
-        and one coordinate at a time: the batch check's inner loop."""
+    def _any_hit(self, R: np.ndarray, offsets: np.ndarray, points: np.ndarray, padded: np.ndarray | None,
+                 margin: float = WALL_MARGIN) -> np.ndarray:
+        """(N,) bool: does any of ``points`` ((P, 3), or (N, P, 3) per candidate; TCP frame), turned by ``R``
+        (N, 3, 3) and moved by ``offsets`` (N, 3, TCP in the bin frame), hit what :meth:`_points_hit` tests?
+        float32 throughout and one coordinate at a time: the batch check's inner loop."""
         if len(R) == 0:
             return np.zeros(0, bool)
-        turned = np.matmul(R, points.T)  # (N, 3, P)
+        turned = np.matmul(R, points.T if points.ndim == 2 else points.transpose(0, 2, 1))  # (N, 3, P)
         off = offsets.astype(np.float32)
         x, y, z = (turned[:, k, :] + off[:, k, None] for k in range(3))
-        hx, hy = A.BIN_INNER_SIZE[0] / 2 - WALL_MARGIN, A.BIN_INNER_SIZE[1] / 2 - WALL_MARGIN
+        hx, hy = A.BIN_INNER_SIZE[0] / 2 - margin, A.BIN_INNER_SIZE[1] / 2 - margin
         z_world = z + np.float32(self.X_W_bin.translation()[2])
-        hit = ~((np.abs(x) < hx) & (np.abs(y) < hy)) & (z < BIN_WALL_HEIGHT + WALL_MARGIN)
-        hit |= z_world < 0.0
+        hit = ~((np.abs(x) < hx) & (np.abs(y) < hy)) & (z < BIN_WALL_HEIGHT + margin)
+        hit |= z_world < min(margin, 0.0)
         if padded is not None:
             rows, cols = A.HEIGHTMAP_SHAPE
             i = np.clip(np.floor((x + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION), -1, rows).astype(np.int32)
@@ -279,14 +307,29 @@ class Validator:
     def reachable(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
                   pixels: np.ndarray | None = None) -> np.ndarray:
         """Per candidate (arguments as in :meth:`batch_feasible`): whether the reachability map expects the
-        arm to get through the primitive's waypoints; all True without a map. A policy skips the exact
-        check of a candidate the map rejects; the exact check stays the final word on what runs."""
+        arm to get through the primitive's waypoints on either yaw branch, with the sixth link, posed by the
+        map's joint-7 angle, clear of walls, floor and table; all True without a map. A policy skips the
+        exact check of a candidate this rejects; the exact check stays the final word on what runs."""
         poses = self.candidate_poses(primitive, params, heightmap, pixels)
         if self.reachability is None:
             return np.ones(len(poses.pixels), bool)
-        p_bin = poses.p_target.copy()
-        p_bin[:, :2] -= self.X_W_bin.translation()[:2]
-        return self.reachability.lookup(primitive, poses.roll, poses.pitch, poses.yaw, p_bin)
+        p_bin = poses.p_target - self.X_W_bin.translation()
+        p_bin[:, 2] = poses.p_target[:, 2]
+        out = np.zeros(len(p_bin), bool)
+        half_turn = np.diag([-1.0, -1.0, 1.0])  # about the tool axis: the hand's other yaw branch
+        for (ok, q7), R in zip(self.reachability.branches(primitive, poses.roll, poses.pitch, poses.yaw, p_bin),
+                               (poses.R, poses.R @ half_turn)):
+            # The sixth link at the joint-7 angle the map found, against walls, floor and table: it meets
+            # the near wall within a centimetre, finer than the map's grid.
+            ask = np.flatnonzero(ok & np.isfinite(q7))
+            k = np.clip(np.searchsorted(self._link6_q7, q7[ask]), 0, len(self._link6_q7) - 1)
+            points = self._link6_points[k]  # (n, P, 3)
+            hits = self._any_hit(R[ask].astype(np.float32), poses.p_target[ask] - self.X_W_bin.translation(),
+                                 points, None, margin=SIXTH_LINK_MARGIN)
+            ok = ok & np.isfinite(q7)
+            ok[ask[hits]] = False
+            out |= ok
+        return out
 
     def reachable_actions(self, actions, heightmap: np.ndarray) -> np.ndarray:
         """:meth:`reachable` for a list of actions (any primitives), in their order."""

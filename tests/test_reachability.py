@@ -43,6 +43,10 @@ def test_cells_are_the_exact_checks_arm_test(env, tiny):
                 arm.arm_path(plan, legs, descent_samples=1, collisions=False), list)
             if tiny.path[prim][index]:
                 assert tiny.clear[prim][index] == isinstance(arm.arm_path(plan, legs, descent_samples=1), list)
+                q = arm.arm_path(plan, legs, descent_samples=1, collisions=False)[1]  # at the target
+                assert tiny.q7[prim][index] == np.float32(q[6])
+            else:
+                assert np.isnan(tiny.q7[prim][index])
     # The hand can reach somewhere over the bin, and not everywhere with every yaw (the test can fail).
     assert tiny.path[Primitive.GRASP].any() and not tiny.path[Primitive.GRASP].all()
 
@@ -129,9 +133,10 @@ def test_first_feasible_skips_what_the_map_rejects(env, tiny, monkeypatch):
 
 
 @pytest.mark.parametrize("policy_name", ["models/policies/default.pt", "heuristic", "models/policies/berscheid.pt"])
-def test_the_map_does_not_change_what_a_policy_chooses(env, policy_name):
+def test_the_map_changes_a_choice_only_by_its_own_false_reject(env, policy_name):
     """Golden: on seeded first observations, the choice with the shipped map is the choice without it,
-    wherever the choice without it passes the exact check (the map only skips exact checks)."""
+    wherever the choice without it passes the exact check, except where the map rejects that very choice
+    (a false reject: it skips candidates and nothing else), and that at most once in the four."""
     from pathlib import Path
 
     from picking.policies import make_policy
@@ -143,7 +148,7 @@ def test_the_map_does_not_change_what_a_policy_chooses(env, policy_name):
     shipped = R.load(R.SHIPPED_DIR / f"{key}.npz", R.ReachGrid(), key)
     assert shipped is not None
     policy = make_policy(policy_name, env, seed=0)
-    compared = 0
+    compared, changed = 0, 0
     for seed in range(1000, 1004):
         obs, _ = env.reset(seed)
         chosen = {}
@@ -151,11 +156,44 @@ def test_the_map_does_not_change_what_a_policy_chooses(env, policy_name):
             v._reachability = m
             policy.reset(seed)
             chosen[name] = policy.act(obs)
-        del v._reachability
         before, after = chosen["without"], chosen["with"]
-        if not v.check(before, obs.heightmap).feasible:
+        if v.check(before, obs.heightmap).feasible:
+            compared += 1
+            same = (before.primitive, before.row, before.col) == (after.primitive, after.row, after.col) and \
+                np.array_equal(before.params, after.params)
+            if not same:
+                changed += 1
+                assert not v.reachable_actions([before], obs.heightmap)[0], seed  # the map skipped it
+        del v._reachability
+    assert compared >= 3 and changed <= 1
+
+
+def test_the_sixth_link_table_poses_the_link_as_the_arm_does(env):
+    """Validator.reachable tests the sixth link's points at the map's joint-7 angle: the table of those points
+    in the TCP frame must put them where the arm's own kinematics does, whatever the other joints."""
+    from picking.cell import TCP_FRAME
+    from picking.robot import READY_Q, solve_arm_ik
+    from picking.validation import _shape_points
+
+    v = env.validator
+    plant, context = v.plant, v.plant.CreateDefaultContext()
+    tcp = plant.GetFrameByName(TCP_FRAME, v.models.hand)
+    link6 = v._arm_joints[6].parent_body()
+    inspector = v.scene_graph.model_inspector()
+    pts = np.vstack([_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g))
+                     for g in plant.GetCollisionGeometriesForBody(link6)])
+    checked = 0
+    for yaw in np.linspace(-3.0, 3.0, 7):
+        p = v.X_W_bin @ np.array([0.05, -0.1, 0.0])
+        p[2] = 0.04
+        q = solve_arm_ik(v.control_plant, TCP_FRAME, R.cell_plan(Primitive.GRASP, 0.0, 0.2, yaw, p, 0.05).target,
+                         READY_Q, READY_Q, 0.05)
+        if q is None:
             continue
-        compared += 1
-        assert (before.primitive, before.row, before.col) == (after.primitive, after.row, after.col), seed
-        np.testing.assert_array_equal(before.params, after.params)
-    assert compared >= 3
+        plant.SetPositions(context, v.models.arm, q)
+        X_TL = tcp.CalcPoseInWorld(context).inverse() @ plant.EvalBodyPoseInWorld(context, link6)
+        true = (X_TL.rotation().matrix() @ pts.T).T + X_TL.translation()
+        k = np.clip(np.searchsorted(v._link6_q7, q[6]), 0, len(v._link6_q7) - 1)
+        assert np.abs(v._link6_points[k] - true).max() < 0.004  # the table is 1 degree apart
+        checked += 1
+    assert checked >= 4
