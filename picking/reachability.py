@@ -317,9 +317,11 @@ def for_validator(validator, grid: ReachGrid | None = None, progress: bool = Tru
         found = load(folder / f"{key}.npz", grid, key)
         if found is not None:
             return found
-    print(f"reachability map: no map for this cell (key {key}); building it once, cached in {cache_dir()}",
-          file=sys.stderr)
-    m = build(validator, grid, progress=progress)
+    print(f"reachability map: no map for this cell (key {key}); building it once (about 12 min on one core; "
+          f"`python -m picking.reachability --scene ...` uses every core), cached in {cache_dir()}", file=sys.stderr)
+    # In this process: worker processes would re-import the caller's main module, which not every caller
+    # guards (``python -m picking.reachability`` uses both cores).
+    m = build(validator, grid, processes=1, progress=progress)
     cache_dir().mkdir(parents=True, exist_ok=True)
     save(m, cache_dir() / f"{key}.npz")
     return m
