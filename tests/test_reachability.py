@@ -82,7 +82,7 @@ def test_built_once_then_loaded_from_the_cache(env, tiny, tmp_path, monkeypatch)
     monkeypatch.setenv("PICKING_CACHE", str(tmp_path))
     monkeypatch.setenv("PICKING_REACHABILITY", "on")
     monkeypatch.setattr(R, "SHIPPED_DIR", tmp_path / "none")
-    monkeypatch.setattr(R, "build", lambda validator, grid, progress=True: tiny)
+    monkeypatch.setattr(R, "build", lambda validator, grid, processes=None, progress=True: tiny)
     first = R.for_validator(env.validator, TINY, progress=False)
     assert (R.cache_dir() / f"{tiny.key}.npz").exists()
 
