@@ -113,6 +113,14 @@ def wrap_yaw(yaw: float, roll: float = 0.0, pitch: float = 0.0) -> tuple[float, 
     return yaw, roll, pitch
 
 
+def wrap_yaws(yaw: np.ndarray, roll: np.ndarray, pitch: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`wrap_yaw` on arrays, element by element the same numbers."""
+    yaw = (np.asarray(yaw, dtype=np.float64) + math.pi) % (2 * math.pi) - math.pi
+    turned = (yaw >= math.pi / 2) | (yaw < -math.pi / 2)
+    yaw = np.where(yaw >= math.pi / 2, yaw - math.pi, np.where(yaw < -math.pi / 2, yaw + math.pi, yaw))
+    return yaw, np.where(turned, -np.asarray(roll), roll), np.where(turned, -np.asarray(pitch), pitch)
+
+
 def rotate_parameters(primitive: Primitive, values: np.ndarray, theta: float) -> np.ndarray:
     """Physical parameters of the same action after the scene is rotated by ``theta`` about world z."""
     primitive = Primitive(primitive)

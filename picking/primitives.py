@@ -112,6 +112,14 @@ def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan
     z = target_height(heightmap, action.row, action.col, depth, float(A.min_tcp_height(R.matrix(), width)))
     p_target = X_W_bin @ np.array([x, y, 0.0])
     p_target[2] = z  # heights are above the table, which is world z = 0
+    return plan_at(prim, R, p_target, width, named)
+
+
+def plan_at(primitive: Primitive, R: RotationMatrix, p_target: np.ndarray, width: float,
+            named: dict[str, float]) -> Plan:
+    """The waypoints of a primitive with the gripper at rotation ``R`` and the TCP target at ``p_target``
+    (world); a shift reads its ``distance`` and ``direction`` from ``named``."""
+    prim = Primitive(primitive)
     target = RigidTransform(R, p_target)
     pre = RigidTransform(R, p_target + approach_offsets(R.matrix()))
     if prim == Primitive.GRASP:

@@ -37,12 +37,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pydrake.all import RigidTransform, Role, RotationMatrix
+from pydrake.all import Role, RotationMatrix
 
 from picking import action_space as A
 from picking import atomic
 from picking.action_space import Primitive
-from picking.primitives import LIFT_HEIGHT, Plan, approach_offsets
+from picking.primitives import LIFT_HEIGHT, Plan, plan_at
 
 FORMAT = 5  # bump when the meaning of a cell changes
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models" / "reachability"
@@ -136,14 +136,6 @@ class ReachabilityMap:
         smooth = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) < 0.6)  # the same IK branch on both
         return np.where(smooth, a + t * (b - a), near)
 
-    def lookup(self, primitive: Primitive, roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray,
-               p_target_bin: np.ndarray) -> np.ndarray:
-        """(N,) bool: either branch of :meth:`branches` is ok."""
-        out = np.zeros(len(p_target_bin), bool)
-        for ok, _ in self.branches(primitive, roll, pitch, yaw, p_target_bin):
-            out |= ok
-        return out
-
 
 def cell_key(validator, grid: ReachGrid) -> str:
     """Hash of what the map's answers depend on: every proximity geometry of the cell and robot (shape and
@@ -178,13 +170,10 @@ def cell_key(validator, grid: ReachGrid) -> str:
 
 def cell_plan(primitive: Primitive, roll: float, pitch: float, yaw: float, p_target_world: np.ndarray,
               width: float) -> Plan:
-    """The waypoints of a primitive at one cell's pose (a shift without its push)."""
+    """The waypoints of a primitive at one cell's pose (a shift without its push: only its pre-pose and
+    target are in the map)."""
     R = RotationMatrix(A.gripper_rotation(roll, pitch, yaw))
-    target = RigidTransform(R, p_target_world)
-    pre = RigidTransform(R, p_target_world + approach_offsets(R.matrix()))
-    end = RigidTransform(R, p_target_world + [0.0, 0.0, LIFT_HEIGHT]) if Primitive(primitive) == Primitive.GRASP \
-        else target
-    return Plan(Primitive(primitive), pre, target, end, end, width, {})
+    return plan_at(primitive, R, np.asarray(p_target_world, float), width, {"distance": 0.0, "direction": 0.0})
 
 
 CELL_WIDTH = {Primitive.GRASP: 0.05, Primitive.SHIFT: 0.0}  # finger opening of a cell's plan

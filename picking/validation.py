@@ -167,9 +167,9 @@ class Validator:
         # whole_map=).
         self.listeners: list = []
         self._arm_joints = [plant.GetJointByName(f"panda_joint{i}", self.models.arm) for i in range(1, 8)]
-        self._link6_q7, self._link6_points = self._sixth_link_points(default, tcp, inspector)
+        self._link6_q7, self._link6_points = self._sixth_link_points(tcp, inspector)
 
-    def _sixth_link_points(self, context, tcp, inspector) -> tuple[np.ndarray, np.ndarray]:
+    def _sixth_link_points(self, tcp, inspector) -> tuple[np.ndarray, np.ndarray]:
         """Points on the sixth link's collision shapes in the TCP frame, per joint-7 angle (a table over the
         joint's range, 1 degree apart): the links after it are rigid with the hand, so joint 7 alone poses it
         against the hand. The link most often met against the near wall (:meth:`reachable`)."""

@@ -59,10 +59,11 @@ def test_lookup_takes_the_nearest_cell_of_either_branch():
     m = R.ReachabilityMap(TINY, path, clear, "k")
     p = np.array([[0.04, -0.07, 0.03]] * 3)
     yaw = np.array([0.2, np.pi - 0.1, np.pi / 2])  # near 0; near pi (the other branch); far from both
-    out = m.lookup(Primitive.GRASP, np.zeros(3), np.zeros(3), yaw, p)
+    lookup = lambda: np.logical_or(*[ok for ok, _ in m.branches(Primitive.GRASP, np.zeros(3), np.zeros(3), yaw, p)])
+    out = lookup()
     assert out.tolist() == [True, True, False]
     clear[Primitive.GRASP][:] = False  # no clear cell near: rejected
-    assert not m.lookup(Primitive.GRASP, np.zeros(3), np.zeros(3), yaw, p).any()
+    assert not lookup().any()
 
 
 def test_key_follows_the_cell_geometry_and_the_grid(env):

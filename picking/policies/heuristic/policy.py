@@ -280,13 +280,9 @@ class HeuristicPolicy:
 
 
 def _shift_params(rows: np.ndarray) -> np.ndarray:
-    """Normalized shift parameters of (yaw, roll, pitch, distance, direction) rows (N, 5): :func:`A.wrap_yaw`
-    and :func:`A.normalize` on all rows at once, the same numbers as one row at a time."""
+    """Normalized shift parameters of (yaw, roll, pitch, distance, direction) rows (N, 5), all at once."""
     yaw, roll, pitch, distance, direction = rows.T
-    yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
-    turned = (yaw >= np.pi / 2) | (yaw < -np.pi / 2)  # the hand's half turn brings yaw into [-pi/2, pi/2)
-    yaw = np.where(yaw >= np.pi / 2, yaw - np.pi, np.where(yaw < -np.pi / 2, yaw + np.pi, yaw))
-    roll, pitch = np.where(turned, -roll, roll), np.where(turned, -pitch, pitch)
+    yaw, roll, pitch = A.wrap_yaws(yaw, roll, pitch)
     return A.normalize(Primitive.SHIFT, np.stack([roll, pitch, yaw, distance, direction], 1))
 
 
