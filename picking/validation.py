@@ -203,42 +203,38 @@ class Validator:
         """Per point: would it hit a wall, the floor (unless ``floor`` is False), the table, or what the
         heightmap shows? ``points_W`` is (..., 3) in world; returns (...) bool."""
         p = points_W - self.X_W_bin.translation()
-        hx, hy = A.BIN_INNER_SIZE[0] / 2 - WALL_MARGIN, A.BIN_INNER_SIZE[1] / 2 - WALL_MARGIN
-        inside_xy = (np.abs(p[..., 0]) < hx) & (np.abs(p[..., 1]) < hy)
-        below_rim = p[..., 2] < BIN_WALL_HEIGHT + WALL_MARGIN
-        hit = ~inside_xy & below_rim
-        if floor:
-            hit |= points_W[..., 2] < 0.0
-        if heightmap is not None:
-            i = np.floor((p[..., 0] + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION).astype(np.int64)
-            j = np.floor((p[..., 1] + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION).astype(np.int64)
-            rows, cols = A.HEIGHTMAP_SHAPE
-            ok = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
-            h = np.where(ok, heightmap[3][np.clip(i, 0, rows - 1), np.clip(j, 0, cols - 1)], -np.inf)
-            hit |= points_W[..., 2] < h - HEIGHTMAP_MARGIN
-        return hit
+        padded = None if heightmap is None else _padded_height(heightmap)
+        return self._hits(p[..., 0], p[..., 1], points_W[..., 2], padded, floor=floor)
 
-    def _any_hit(self, R: np.ndarray, offsets: np.ndarray, points: np.ndarray, padded: np.ndarray | None,
-                 margin: float = WALL_MARGIN) -> np.ndarray:
-        """(N,) bool: does any of ``points`` ((P, 3), or (N, P, 3) per candidate; TCP frame), turned by ``R``
-        (N, 3, 3) and moved by ``offsets`` (N, 3, TCP in the bin frame), hit what :meth:`_points_hit` tests?
-        float32 throughout and one coordinate at a time: the batch check's inner loop."""
-        if len(R) == 0:
-            return np.zeros(0, bool)
-        turned = np.matmul(R, points.T if points.ndim == 2 else points.transpose(0, 2, 1))  # (N, 3, P)
-        off = offsets.astype(np.float32)
-        x, y, z = (turned[:, k, :] + off[:, k, None] for k in range(3))
+    def _hits(self, x: np.ndarray, y: np.ndarray, z_world: np.ndarray, padded: np.ndarray | None,
+              margin: float = WALL_MARGIN, floor: bool = True) -> np.ndarray:
+        """Per point at ``x``, ``y`` (bin frame) and ``z_world``: inside a wall (``margin`` kept from its
+        inner face and rim), below the table (and ``margin``, where it is negative) unless ``floor`` is
+        False, or below what the heightmap (``padded``, :func:`_padded_height`) shows."""
         hx, hy = A.BIN_INNER_SIZE[0] / 2 - margin, A.BIN_INNER_SIZE[1] / 2 - margin
-        z_world = z + np.float32(self.X_W_bin.translation()[2])
-        hit = ~((np.abs(x) < hx) & (np.abs(y) < hy)) & (z < BIN_WALL_HEIGHT + margin)
-        hit |= z_world < min(margin, 0.0)
+        z_bin = z_world - float(self.X_W_bin.translation()[2])  # a Python float keeps float32 points float32
+        hit = ~((np.abs(x) < hx) & (np.abs(y) < hy)) & (z_bin < BIN_WALL_HEIGHT + margin)
+        if floor:
+            hit |= z_world < min(margin, 0.0)
         if padded is not None:
             rows, cols = A.HEIGHTMAP_SHAPE
             i = np.clip(np.floor((x + A.BIN_INNER_SIZE[0] / 2) / A.RESOLUTION), -1, rows).astype(np.int32)
             j = np.clip(np.floor((y + A.BIN_INNER_SIZE[1] / 2) / A.RESOLUTION), -1, cols).astype(np.int32)
             flat = (i + 1) * np.int32(cols + 2) + (j + 1)  # one gather from the padded map
             hit |= z_world < padded.ravel().take(flat) - HEIGHTMAP_MARGIN
-        return hit.any(1)
+        return hit
+
+    def _any_hit(self, R: np.ndarray, offsets: np.ndarray, points: np.ndarray, padded: np.ndarray | None,
+                 margin: float = WALL_MARGIN) -> np.ndarray:
+        """(N,) bool: does any of ``points`` ((P, 3), or (N, P, 3) per candidate; TCP frame), turned by ``R``
+        (N, 3, 3) and moved by ``offsets`` (N, 3, TCP in the bin frame), hit what :meth:`_hits` tests?
+        float32 throughout and one coordinate at a time: the batch check's inner loop."""
+        if len(R) == 0:
+            return np.zeros(0, bool)
+        turned = np.matmul(R, points.T if points.ndim == 2 else points.transpose(0, 2, 1))  # (N, 3, P)
+        off = offsets.astype(np.float32)
+        x, y, z = (turned[:, k, :] + off[:, k, None] for k in range(3))
+        return self._hits(x, y, z + np.float32(self.X_W_bin.translation()[2]), padded, margin).any(1)
 
     # ----------------------------------------------------------------- batch form
     def candidate_poses(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
