@@ -76,6 +76,22 @@ class RejectRows:
     def first_feasible(self, actions, heightmap):  # Validator.first_feasible without a reachability map
         return next((a for a in actions if self.check(a, heightmap).feasible), None)
 
+    def reachable_actions(self, actions, heightmap):  # no reachability map: every action may be reachable
+        return np.ones(len(actions), bool)
+
+
+class ExactRejectsRows(RejectRows):
+    """The batch check passes everything; the exact check rejects rows >= ``row`` (the arm, which the batch
+    check does not see), and counts its calls."""
+
+    def batch_feasible(self, primitive, params, heightmap, pixels):
+        self.calls += 1
+        return np.ones(len(pixels), bool)
+
+    def check(self, action, heightmap):
+        self.exact = getattr(self, "exact", 0) + 1
+        return super().check(action, heightmap)
+
 
 # ---------------------------------------------------------------------- shapes
 def test_network_and_map_shapes():
@@ -229,6 +245,32 @@ def test_decision_rule_and_masking(monkeypatch):
     obs.mask[40:46, 40:46] = True  # only in the infeasible half: random feasible actions elsewhere
     a = learner.act(obs, env_step=0, episode_step=0, explore=True)
     assert a.row < 30
+
+
+def test_the_search_goes_past_exact_rejections_and_then_to_the_other_primitive(monkeypatch):
+    # The best grasps form a blob the arm cannot reach (rows >= 30): more of them than the exact check's
+    # budget. The search skips the blob's neighbours of a failed candidate and finds the feasible grasp below
+    # them in score order; the code before ran the blob's best one, which the env rejected, again and again.
+    cfg = small_config(grasp_threshold=0.5, act_on_objects=False, exact_checks=3)
+    validator = ExactRejectsRows(30)
+    learner = BerscheidLearner(cfg, validator, seed=0)
+    obs = random_obs(np.random.default_rng(2))
+    g = np.full((48, H, W), 0.1, np.float32)
+    g[7, 34:37, 40:43] = 0.99  # 9 unreachable candidates of one class (more than the budget), above the threshold
+    g[9, 10, 12] = 0.8  # the best reachable grasp
+    s = np.zeros((8, H, W), np.float32)
+    s[2, 5, 6] = 0.7
+    monkeypatch.setattr(learner, "score_maps", lambda hm: {Primitive.GRASP: g, Primitive.SHIFT: s})
+    a = learner.act(obs, 0, 0, explore=False)
+    assert (a.primitive, a.row, a.col) == (Primitive.GRASP, 10, 12)
+    assert validator.exact <= 2  # the blob cost one exact check (its neighbours within 2 cells are skipped)
+    # Three places of unreachable grasps use up the budget (3): no grasp passes, so the best shift runs.
+    g[9, 10, 12] = 0.1
+    g[11, 40, 20] = g[12, 44, 60] = 0.98
+    a = learner.act(obs, 0, 0, explore=False)
+    assert (a.primitive, a.row, a.col) == (Primitive.SHIFT, 5, 6)
+    a = learner.act(obs, 0, 0, explore=False, grasp_only=True)  # grasp only: nothing passes, the best grasp
+    assert a.primitive == Primitive.GRASP and a.row >= 30
 
 
 def test_object_pixels_are_ranked_first(monkeypatch):

@@ -43,7 +43,9 @@ class BerscheidConfig:
     shift_reward_feasible_only: bool = True  # ours: that max only over batch-feasible grasps (walls matter here)
     act_on_objects: bool = True  # ours: rank pixels of the change-detection mask (+margin) before the rest
     object_margin_cells: int = 1  # cells the mask is grown by for that ranking
-    exact_checks: int = 8  # batch-feasible candidates per decision given to the exact (IK + collision) check
+    exact_checks: int = 8  # grasps per decision given to the exact (IK + collision) check (those the map passes)
+    shift_exact_checks: int = 40  # the same for shifts: at walls they pass the batch check far more often than the
+    #                               exact one (the heuristic's budget too); 11 checks found one where 8 did not
     candidate_chunk: int = 512  # candidates per batch feasibility call while searching in score order
     max_candidates: int = 8192  # stop searching for a feasible candidate after this many
     # --- exploration (training only) ---

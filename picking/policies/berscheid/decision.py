@@ -19,6 +19,7 @@ from .model import BerscheidNetworks
 POLICY_FORMAT = "picking.berscheid"
 VERSION = 1
 PRIMITIVES = (Primitive.GRASP, Primitive.SHIFT)
+FAILED_RADIUS = 2  # cells: a candidate this close to one of its class that failed the exact check is skipped
 
 
 # ---------------------------------------------------------------------- shared decision logic
@@ -109,24 +110,46 @@ class _Scorer:
         return found
 
     def pick(self, primitive: Primitive, order: np.ndarray, heightmap: np.ndarray, count: int = 1) -> int | None:
-        """A feasible flat index from the candidates ``order`` (best first).
+        """A feasible flat index from the candidates ``order`` (best first), None when none passes.
 
-        ``count == 1``: the first candidate that passes the batch check and the exact check (the first
-        ``exact_checks`` batch-feasible ones are tried). ``count > 1`` (top-k sampling): the first ``count``
-        batch-feasible candidates, tried in random order. None when nothing passes the batch check; the
-        first batch-feasible one when none passes the exact check (the env then rejects it cheaply).
+        The batch-feasible candidates are searched in score order (``count > 1``, top-k sampling: the first
+        ``count`` of them in random order first). Those the reachability map rejects are skipped without an
+        exact check, and so are those of a class that failed it within FAILED_RADIUS cells (its neighbours
+        mostly fail for the same reason: the checks go to other places); the exact check is given at most
+        ``exact_checks`` (``shift_exact_checks``) of the rest. Before, the first
+        ``exact_checks`` batch-feasible candidates were all it tried, and when none passed, the first of them
+        ran anyway: the env rejected it, nothing moved, and the next decision chose it again until the
+        episode's failure limit (30 of 33 decisions of the trained baseline on 3 randomized bins).
         """
-        tries = max(self.config.exact_checks, 1)
-        found = self.feasible_in_order(primitive, order, heightmap, tries if count == 1 else count)
-        if not found:
-            return None
-        if count > 1:
-            found = [found[i] for i in torch.randperm(len(found), generator=self.generator).tolist()]
-        if self.validator is None:
-            return found[0]
-        actions = [self._action(primitive, flat, heightmap.shape[-2:]) for flat in found[:tries]]
-        chosen = self.validator.first_feasible(actions, heightmap)  # skips what the reachability map rejects
-        return next((flat for flat, a in zip(found, actions) if a is chosen), found[0])
+        cfg = self.config
+        shape = heightmap.shape[-2:]
+        checks = max(cfg.exact_checks if primitive == Primitive.GRASP else cfg.shift_exact_checks, 1)
+        failed: list[tuple[int, int, int]] = []  # (class, row, col) that failed the exact check
+        shuffle = count > 1
+        limit = min(len(order), cfg.max_candidates)
+        for start in range(0, limit, cfg.candidate_chunk):
+            chunk = order[start:min(start + cfg.candidate_chunk, limit)]
+            flats = chunk[self._batch_ok(primitive, chunk, heightmap)]
+            if shuffle and len(flats):
+                k = min(count, len(flats))
+                flats = np.concatenate([flats[:k][torch.randperm(k, generator=self.generator).numpy()], flats[k:]])
+                shuffle = False
+            if self.validator is None:
+                if len(flats):
+                    return int(flats[0])
+                continue
+            actions = [self._action(primitive, flat, shape) for flat in flats]
+            for flat, action, reachable in zip(flats, actions, self.validator.reachable_actions(actions, heightmap)):
+                k = int(flat) // (shape[0] * shape[1])
+                if not reachable or any(k == k2 and max(abs(action.row - r), abs(action.col - c)) <= FAILED_RADIUS
+                                        for k2, r, c in failed):
+                    continue
+                if self.validator.check(action, heightmap).feasible:
+                    return int(flat)
+                failed.append((k, action.row, action.col))
+                if len(failed) == checks:
+                    return None
+        return None
 
     def random_order(self, primitive: Primitive, mask: np.ndarray | None) -> np.ndarray:
         """All flat candidates in random order, restricted to ``mask`` pixels when it has any."""
@@ -178,8 +201,11 @@ class _Scorer:
             return self.pick(p, order(p), heightmap)
 
         flat = choose(primitive)
-        if flat is None and primitive == Primitive.SHIFT:  # no feasible shift: grasp after all
-            primitive, flat = Primitive.GRASP, choose(Primitive.GRASP)
+        if flat is None and not grasp_only:  # nothing of this primitive passes: the other one
+            other = Primitive.GRASP if primitive == Primitive.SHIFT else Primitive.SHIFT
+            flat_other = choose(other)
+            if flat_other is not None:
+                primitive, flat = other, flat_other
         if flat is None:  # nothing feasible at all: the best-scoring grasp (the env will reject it)
             primitive, flat = Primitive.GRASP, int(order(Primitive.GRASP)[0])
         q = float(scores[primitive].ravel()[flat])
