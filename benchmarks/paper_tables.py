@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 from pathlib import Path
 
 from picking import atomic
@@ -36,6 +37,20 @@ PAPER = {
     ("close_to_wall", "U", "Berscheid et al."): (33.7, 0.9, 11.6, 80),
     ("close_to_wall", "U", "Ours"): (77, 49, 39, 62),
 }
+
+
+def code_version() -> str | None:
+    """The commit the cells run with (``+dirty`` when the work tree differs), None outside a git checkout:
+    a cell's JSON names the code as well as the policy file."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).parent).stdout.strip()
+
+    try:
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+        return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 def cells(policies: list[str], variants: tuple[str, ...] = VARIANTS):
@@ -87,6 +102,7 @@ def main() -> int:
         print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
         result = evaluate(scene, POLICIES[name], episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
                           workers=args.workers)
+        result["code"] = code_version()
         atomic.write_text(path, json.dumps(result, indent=1))
         results[(setting, variant, name)] = result
     lines = [f"Seeds from {args.seed}, episodes per cell in the last column; "
