@@ -47,7 +47,8 @@ def code_version() -> str | None:
                               cwd=Path(__file__).parent).stdout.strip()
 
     try:
-        dirty = git("status", "--porcelain", "--untracked-files=no")
+        # the policy files are named by their own SHA-256; a freshly copied one does not make the code dirty
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ":/", ":(exclude,top)models/policies")
         return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return None
