@@ -49,6 +49,11 @@ MAX_JOINT_STEP = 0.6  # rad: a larger jump between neighbouring waypoints is not
 # held-out candidates 0 gave 2.2 % / 5.1 % false rejects (grasp / shift) and 17 % / 63 % false accepts;
 # the batch check's 5 mm, 5.3 % / 8 % and 7 % / 58 %; -1 cm, 2.2 % / 3.6 % and 33 % / 72 %.
 SIXTH_LINK_MARGIN = 0.0
+# m kept from the walls by hand, camera and closed fingers at a shift's push end, in the map's lookup. On 405
+# held-out batch-feasible shifts (benchmarks/reachability_rates.py) it took the map's false accepts from 63 %
+# to 16 % with its false rejects unchanged (5.1 %); 5 mm (the batch check's WALL_MARGIN) made them 12 %.
+# Looking the push end up in the map itself, or its sixth link, added false rejects (to 9-13 %).
+PUSH_END_MARGIN = 0.0
 
 
 @dataclasses.dataclass
@@ -168,6 +173,7 @@ class Validator:
         self.listeners: list = []
         self._arm_joints = [plant.GetJointByName(f"panda_joint{i}", self.models.arm) for i in range(1, 8)]
         self._link6_q7, self._link6_points = self._sixth_link_points(tcp, inspector)
+        self._push_points = self.gripper_points(0.0).astype(np.float32)  # at a shift's end: fingers closed
 
     def _sixth_link_points(self, tcp, inspector) -> tuple[np.ndarray, np.ndarray]:
         """Points on the sixth link's collision shapes in the TCP frame, per joint-7 angle (a table over the
@@ -304,25 +310,36 @@ class Validator:
                   pixels: np.ndarray | None = None) -> np.ndarray:
         """Per candidate (arguments as in :meth:`batch_feasible`): whether the reachability map expects the
         arm to get through the primitive's waypoints on either yaw branch, with the sixth link, posed by the
-        map's joint-7 angle, clear of walls, floor and table; all True without a map. A policy skips the
-        exact check of a candidate this rejects; the exact check stays the final word on what runs."""
+        map's joint-7 angle, clear of walls, floor and table; for a shift, with hand, camera and fingers
+        clear of the walls at the push's end too, on the same branch; all True without a map. A policy skips
+        the exact check of a candidate this rejects; the exact check stays the final word on what runs."""
         poses = self.candidate_poses(primitive, params, heightmap, pixels)
         if self.reachability is None:
             return np.ones(len(poses.pixels), bool)
-        p_bin = poses.p_target - self.X_W_bin.translation()
+        t_bin = self.X_W_bin.translation()
+        p_bin = poses.p_target - t_bin
         p_bin[:, 2] = poses.p_target[:, 2]
+        push_end = None
+        if Primitive(primitive) == Primitive.SHIFT:
+            names = [q.name for q in A.PARAMETERS[Primitive.SHIFT]]
+            distance, direction = (poses.values[:, names.index(n)] for n in ("distance", "direction"))
+            push = np.stack([np.cos(direction), np.sin(direction), np.zeros_like(direction)], 1)
+            push_end = poses.p_target - t_bin + distance[:, None] * push
         out = np.zeros(len(p_bin), bool)
         half_turn = np.diag([-1.0, -1.0, 1.0])  # about the tool axis: the hand's other yaw branch
         for (ok, q7), R in zip(self.reachability.branches(primitive, poses.roll, poses.pitch, poses.yaw, p_bin),
                                (poses.R, poses.R @ half_turn)):
             # The sixth link at the joint-7 angle the map found, against walls, floor and table: it meets
             # the near wall within a centimetre, finer than the map's grid.
-            ask = np.flatnonzero(ok & np.isfinite(q7))
-            k = np.clip(np.searchsorted(self._link6_q7, q7[ask]), 0, len(self._link6_q7) - 1)
-            points = self._link6_points[k]  # (n, P, 3)
-            hits = self._any_hit(R[ask].astype(np.float32), poses.p_target[ask] - self.X_W_bin.translation(),
-                                 points, None, margin=SIXTH_LINK_MARGIN)
             ok = ok & np.isfinite(q7)
+            ask = np.flatnonzero(ok)
+            k = np.clip(np.searchsorted(self._link6_q7, q7[ask]), 0, len(self._link6_q7) - 1)
+            hits = self._any_hit(R[ask].astype(np.float32), poses.p_target[ask] - t_bin,
+                                 self._link6_points[k], None, margin=SIXTH_LINK_MARGIN)
+            if push_end is not None:  # the push's end: the batch check tests the hand at the target only
+                rest = ask[~hits]
+                hits[~hits] = self._any_hit(R[rest].astype(np.float32), push_end[rest], self._push_points, None,
+                                            margin=PUSH_END_MARGIN)
             ok[ask[hits]] = False
             out |= ok
         return out
