@@ -44,10 +44,12 @@ HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before
 DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
 IK_LIMIT_MARGIN = 0.05  # rad kept from every joint limit, so differential IK has room to move
 MAX_JOINT_STEP = 0.6  # rad: a larger jump between neighbouring waypoints is not a continuous path
-# m of clearance the reachability test keeps between the sixth link's points and the walls: none, since
-# joint 7 comes from the map's nearest cell (up to 2 cm away) and the link's pose is known to about a cm. On
-# held-out candidates 0 gave 2.2 % / 5.1 % false rejects (grasp / shift) and 17 % / 63 % false accepts;
-# the batch check's 5 mm, 5.3 % / 8 % and 7 % / 58 %; -1 cm, 2.2 % / 3.6 % and 33 % / 72 %.
+# m of clearance the reachability test keeps between the sixth link's points (1 cm apart) and the walls:
+# none, since joint 7 comes from the map's nearest cell (up to 2 cm away) and the link's pose is known to a few
+# degrees. On held-out candidates (benchmarks/reachability_rates.py, grasp / shift) 0 gives 4.0 % / 5.8 % false
+# rejects and 7.7 % / 14 % false accepts; +3 mm 7.1 % / 9.5 % and 6.2 % / 13 %; -3 mm 2.2 % / 5.8 % and 17 % /
+# 15 %. Points 3 cm apart (before) missed the link's edge dipping a few mm over a wall's top: 2.2 % / 5.1 % and
+# 16.5 % / 16 %.
 SIXTH_LINK_MARGIN = 0.0
 # m kept from the walls by hand, camera and closed fingers at a shift's push end, in the map's lookup. On 405
 # held-out batch-feasible shifts (benchmarks/reachability_rates.py) it took the map's false accepts from 63 %
@@ -101,11 +103,22 @@ def _shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndar
         pts = grid[on_surface]
     elif isinstance(shape, (Cylinder, Capsule)):
         r, length = shape.radius(), shape.length()
-        theta = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        theta = np.linspace(0, 2 * np.pi, max(12, int(np.ceil(2 * np.pi * r / spacing))), endpoint=False)
         zs = np.linspace(-length / 2, length / 2, max(2, int(np.ceil(length / spacing)) + 1))
-        pts = np.array([[r * np.cos(t), r * np.sin(t), z] for z in zs for t in theta])
-        if isinstance(shape, Capsule):
-            pts = np.vstack([pts, [[0, 0, length / 2 + r], [0, 0, -length / 2 - r]]])
+        pts = [[r * np.cos(t), r * np.sin(t), z] for z in zs for t in theta]
+        # The ends too: a cylinder's flat faces and a capsule's half spheres, as rings.
+        n_rings = max(1, int(np.ceil(r / spacing)) - 1)
+        for side in (1.0, -1.0):
+            if isinstance(shape, Capsule):
+                angles = np.linspace(0.0, np.pi / 2, n_rings + 2)[1:-1]
+                rings = [(r * np.cos(a), length / 2 + r * np.sin(a)) for a in angles]
+                tip = length / 2 + r
+            else:
+                rings = [(r * (1 - k / (n_rings + 1)), length / 2) for k in range(1, n_rings + 1)]
+                tip = length / 2
+            pts += [[rho * np.cos(t), rho * np.sin(t), side * z] for rho, z in rings for t in theta]
+            pts.append([0.0, 0.0, side * tip])
+        pts = np.array(pts)
     elif isinstance(shape, Sphere):
         r = shape.radius()
         pts = np.array([[r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0], [0, 0, r], [0, 0, -r]])
@@ -181,7 +194,8 @@ class Validator:
         against the hand. The link most often met against the near wall (:meth:`reachable`)."""
         plant = self.plant
         link6 = self._arm_joints[6].parent_body()
-        pts_L6 = np.vstack([_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g))
+        # 1 cm apart: the link meets a wall's top edge at a corner, a few millimetres deep
+        pts_L6 = np.vstack([_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g), spacing=0.01)
                             for g in plant.GetCollisionGeometriesForBody(link6)])
         joint = self._arm_joints[6]
         angles = np.arange(joint.position_lower_limits()[0], joint.position_upper_limits()[0] + 1e-9,

@@ -181,7 +181,7 @@ def test_the_sixth_link_table_poses_the_link_as_the_arm_does(env):
     tcp = plant.GetFrameByName(TCP_FRAME, v.models.hand)
     link6 = v._arm_joints[6].parent_body()
     inspector = v.scene_graph.model_inspector()
-    pts = np.vstack([_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g))
+    pts = np.vstack([_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g), spacing=0.01)
                      for g in plant.GetCollisionGeometriesForBody(link6)])
     checked = 0
     for yaw in np.linspace(-3.0, 3.0, 7):
@@ -198,3 +198,29 @@ def test_the_sixth_link_table_poses_the_link_as_the_arm_does(env):
         assert np.abs(v._link6_points[k] - true).max() < 0.004  # the table is 1 degree apart
         checked += 1
     assert checked >= 4
+
+
+@pytest.mark.parametrize("kind", ["cylinder", "capsule"])
+def test_shape_points_cover_sides_and_ends(kind):
+    """The sixth link's points (a cylinder and a capsule) cover the whole surface, ends included: a wall's top
+    edge meets the link's end or rim a few millimetres deep, between points 3 cm apart on the side only."""
+    from pydrake.all import Capsule, Cylinder, RigidTransform
+
+    from picking.validation import _shape_points
+
+    r, length, spacing = 0.05, 0.12, 0.01
+    shape = Cylinder(r, length) if kind == "cylinder" else Capsule(r, length)
+    pts = _shape_points(shape, RigidTransform(), spacing=spacing)
+    rng = np.random.default_rng(0)
+    u, t = rng.uniform(0, 1, 2000), rng.uniform(0, 2 * np.pi, 2000)
+    if kind == "cylinder":  # a flat end: uniform over the disk
+        rho, z = r * np.sqrt(u), np.full(2000, length / 2)
+    else:  # a half sphere
+        a = np.arcsin(u)
+        rho, z = r * np.cos(a), length / 2 + r * np.sin(a)
+    ends = np.stack([rho * np.cos(t), rho * np.sin(t), z], 1)
+    gap = np.linalg.norm(ends[:, None] - pts[None], axis=-1).min(1)
+    assert gap.max() < spacing
+    radial = np.hypot(pts[:, 0], pts[:, 1])
+    inside = (radial < r - 1e-9) & (np.abs(pts[:, 2]) < length / 2 - 1e-9)
+    assert not inside.any()  # every point on the surface
