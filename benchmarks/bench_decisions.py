@@ -32,7 +32,7 @@ def main() -> int:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     env = PickingEnv(args.scene, mode="train")
-    policy = make_policy(args.policy, env, seed=args.seed)
+    policy = make_policy(args.policy, env, seed=args.seed, warm_up=True)  # as a controller starts
     checks: list[bool] = []  # exact-check answers within the decision being timed
     deciding = [False]
 

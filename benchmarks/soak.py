@@ -41,7 +41,7 @@ def soak(scene: str, policy_spec: str, episodes: int, seed: int, every: int, pro
 
     start = time.perf_counter()
     env = PickingEnv(scene, mode="train")
-    policy = make_policy(policy_spec, env, seed=seed)
+    policy = make_policy(policy_spec, env, seed=seed, warm_up=True)
     records, samples = [], []
     for i in range(episodes):
         records.append(run_episode(env, policy, seed + i))

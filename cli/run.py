@@ -133,7 +133,7 @@ def _main(args: argparse.Namespace) -> int:
             print(f"picking-cli run: cannot start the real cell: {e}", file=sys.stderr)
             return 3
     try:
-        policy = make_policy(policy_spec, env, seed=args.seed)
+        policy = make_policy(policy_spec, env, seed=args.seed, warm_up=True)
     except (FileNotFoundError, ValueError) as e:
         print(f"picking-cli run: {e}", file=sys.stderr)
         return 2

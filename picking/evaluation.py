@@ -212,7 +212,7 @@ def _worker_init(scene: str, policy_spec: str, seed: int, threads: int) -> None:
 
         env = PickingEnv(scene, mode="train")
         _WORKER["env"] = env
-        _WORKER["policy"] = make_policy(policy_spec, env, seed=seed)
+        _WORKER["policy"] = make_policy(policy_spec, env, seed=seed, warm_up=True)
     except Exception as exc:
         _WORKER["error"] = f"a worker could not start: {_one_line(exc)}"
 
@@ -299,7 +299,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
             from picking.policies import make_policy
 
             env = PickingEnv(scene, mode="train")
-            policy = make_policy(policy_spec, env, seed=seed)
+            policy = make_policy(policy_spec, env, seed=seed, warm_up=True)
             for s, g in tasks:
                 collect(run_episode(env, policy, s, g))
         else:

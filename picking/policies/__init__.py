@@ -27,9 +27,18 @@ class Policy(Protocol):
     def act(self, observation: Observation, step: int = 0, grasp_only: bool = False) -> Action: ...
 
 
-def make_policy(spec: str | Path, env, seed: int = 0) -> Policy:
+def make_policy(spec: str | Path, env, seed: int = 0, warm_up: bool = False) -> Policy:
     """``heuristic``, ``random``, or a policy file written by ``picking-cli train`` (hybrid SAC or the
-    Berscheid baseline, told apart by the format marker inside)."""
+    Berscheid baseline, told apart by the format marker inside). ``warm_up``: run the policy's networks once
+    at the shapes its decisions use (where it has a ``warm_up``), so that no decision pays for building
+    kernels; what a controller does at start."""
+    policy = _make_policy(spec, env, seed)
+    if warm_up and hasattr(policy, "warm_up"):
+        policy.warm_up()
+    return policy
+
+
+def _make_policy(spec: str | Path, env, seed: int) -> Policy:
     from picking.policies.heuristic import HeuristicPolicy, RandomPolicy
 
     if str(spec) == "heuristic":

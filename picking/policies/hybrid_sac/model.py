@@ -40,6 +40,10 @@ HEIGHTMAP_CHANNELS = 4  # R, G, B in [0, 1], height above the table in m
 # fewer than 16 rows, and the last M mod 16 rows, with other kernels than whole blocks, 1 ulp apart from the
 # whole map's rows (measured; bf16's oneDNN kernels gave equal rows either way). Equal rows, equal choices.
 ROW_BLOCK = 16
+# ... and, at a decision's gathered pixels, to a multiple of this (itself a multiple of ROW_BLOCK): oneDNN
+# builds a bf16 kernel for every new matrix shape (~9 ms the first time, measured), and the object pixels of a
+# decision take a new count every time; a few shapes serve them all, at most 127 spare rows (~1 ms).
+ROW_BUCKET = 128
 PRIMITIVES = (Primitive.GRASP, Primitive.SHIFT)
 _NAMES = {Primitive.GRASP: "grasp", Primitive.SHIFT: "shift"}
 
@@ -307,7 +311,7 @@ class FCN(nn.Module):
 
         At every pixel the heads cost more than the encoder; a decision that needs them at a few hundred
         pixels runs them only there. Every row is computed on its own (pointwise layers, sampling at the
-        row's pixel), and with the rows padded to whole GEMM blocks (ROW_BLOCK) the numbers are bit for bit
+        row's pixel), and with the rows padded to whole GEMM blocks (ROW_BUCKET) the numbers are bit for bit
         the whole map's at that pixel, when the map's H*W is itself a multiple of ROW_BLOCK (60 x 80 is).
         """
         b, _, h, w = embedding.shape
@@ -315,7 +319,7 @@ class FCN(nn.Module):
             points = self.to_points(embedding)
         else:
             k = pixels.shape[1]
-            pad = -k % ROW_BLOCK
+            pad = -k % ROW_BUCKET
             pixels = torch.cat([pixels, pixels[:, -1:].expand(b, pad, 2)], dim=1) if pad else pixels
             points = self.gather(embedding, pixels)
         mean, log_std = self.actor_points(points)

@@ -23,6 +23,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import torch
 
 from picking import action_space as A
 from picking.action_space import Primitive
@@ -32,6 +33,7 @@ from picking.primitives import SHIFT_MOVED_CELLS, Action
 from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .files import load_policy
+from .model import ROW_BUCKET
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
@@ -110,6 +112,19 @@ class HybridSACPolicy:
     @classmethod
     def from_file(cls, path, validator, seed: int = 0) -> HybridSACPolicy:
         return cls(load_policy(path), validator, seed)
+
+    def warm_up(self, max_pixels: int = 1024) -> None:
+        """Runs the heads at every row count a decision pads to (``model.ROW_BUCKET``) up to ``max_pixels``
+        candidate pixels, and once at every pixel, on a blank heightmap: oneDNN builds a kernel the first
+        time it meets a matrix shape (~9 ms each, measured), which would otherwise fall on the first
+        decisions of a session. Changes no state a decision reads."""
+        heightmap = np.zeros((4, *A.HEIGHTMAP_SHAPE), np.float32)
+        pixels = np.argwhere(np.ones(A.HEIGHTMAP_SHAPE, bool))
+        with torch.random.fork_rng(devices=[]):
+            maps = self.agent.predict_maps(heightmap, t=0, keep_embedding=True)
+            embeddings = {p: m["embedding"] for p, m in maps.items()}
+            for n in range(ROW_BUCKET, max_pixels + 1, ROW_BUCKET):
+                self.agent.predict_maps(heightmap, t=0, pixels=pixels[:n], embeddings=embeddings)
 
     def reset(self, seed: int) -> None:
         self.agent.act_generator.manual_seed(int(seed))
