@@ -25,7 +25,7 @@ from picking.policies.hybrid_sac import (
     save_training_state,
 )
 from picking.policies.hybrid_sac.configuration import PAPER
-from picking.policies.hybrid_sac.model import PRIMITIVES
+from picking.policies.hybrid_sac.model import FCN, PRIMITIVES, encode_actions
 from picking.policies.hybrid_sac.policy import HybridSACPolicy
 from picking.primitives import Action
 
@@ -273,7 +273,10 @@ def test_replay_save_load_round_trip(tmp_path):
     assert not (tmp_path / "replay.npz.tmp").exists()
     loaded = ReplayMemory.load(path)
     assert len(loaded) == len(memory) == 12
-    for key in ("rgb", "height", "next_mask", "primitive", "pixel", "params", "reward", "done", "step"):
+    memory.demo[3] = True
+    memory.save(path)
+    loaded = ReplayMemory.load(path)
+    for key in ("rgb", "height", "next_mask", "primitive", "pixel", "params", "reward", "done", "step", "demo"):
         np.testing.assert_array_equal(getattr(loaded, key), getattr(memory, key))
     assert loaded.ptr == memory.ptr == 2
     a, b = memory.sample(6), loaded.sample(6)  # the sampling RNG travels with the file
@@ -900,3 +903,41 @@ def test_exploration_with_sparse_heads_samples_as_the_whole_maps():
         np.testing.assert_array_equal(a.params, b.params)
     assert np.isnan(learners[0].last_q_maps[Primitive.GRASP]).any()
     assert not np.isnan(learners[1].last_q_maps[Primitive.GRASP]).any()
+
+
+def test_behaviour_cloning_pulls_the_grasp_actor_toward_the_heuristics_successes():
+    """bc_weight (ours, off by default): the grasp actor's mean at the stored pixel of the heuristic's
+    successful grasps moves toward the stored parameters (in the periodic code), and the weight decays to
+    0 over bc_updates; failed or the policy's own grasps, and shifts, are not cloned."""
+    rng = np.random.default_rng(5)
+    memory = ReplayMemory(capacity=8, heightmap_shape=SMALL, seed=0)
+    target = np.array([0.5, -0.6, 0.4])  # pitch, yaw, width (normalized)
+    for _ in range(8):
+        memory.add(random_heightmap(rng, SMALL), Primitive.GRASP, (5, 6), target, 1.0, random_heightmap(rng, SMALL),
+                   True, 0, demo=True)
+    batch = memory.sample(4, balanced=False)
+    config = dict(use_bf16=False, rotation_augmentation=False)
+
+    def distance(agent):
+        fcn = agent.networks.fcn(1, Primitive.GRASP)
+        with torch.no_grad():
+            x = agent._heightmaps(batch["heightmap"])
+            mean, _ = fcn.actor_points(FCN.gather(fcn.embed(x), torch.as_tensor(batch["pixel"])))
+        ours = encode_actions(Primitive.GRASP, torch.tanh(mean), "periodic")
+        theirs = encode_actions(Primitive.GRASP, torch.as_tensor(np.tile(target, (4, 1)), dtype=torch.float32), "periodic")
+        return float(((ours - theirs) ** 2).sum(-1).mean())
+
+    cloned, plain = HybridSAC(small_config(bc_weight=5.0, **config)), HybridSAC(small_config(**config))
+    start = distance(cloned)
+    assert start == pytest.approx(distance(plain))  # the same seed, the same initial actor
+    for _ in range(20):
+        metrics = cloned.update(batch)
+        assert "bc_loss/t1/grasp" in metrics and "bc_loss/t0/shift" not in metrics
+        assert "bc_loss/t1/grasp" not in plain.update(batch)
+    assert distance(cloned) < 0.5 * start and distance(cloned) < 0.5 * distance(plain)
+    decaying = HybridSAC(small_config(bc_weight=5.0, bc_updates=3, **config))
+    assert ["bc_loss/t1/grasp" in decaying.update(batch) for _ in range(4)] == [True, True, True, False]
+    not_demo = {**batch, "demo": np.zeros(4, bool)}
+    assert "bc_loss/t1/grasp" not in HybridSAC(small_config(bc_weight=5.0, **config)).update(not_demo)
+    failed = {**batch, "reward": np.zeros(4, np.float32)}
+    assert "bc_loss/t1/grasp" not in HybridSAC(small_config(bc_weight=5.0, **config)).update(failed)

@@ -44,7 +44,7 @@ from picking.perception import MASK_HEIGHT_THRESHOLD
 from ..numerics import adam as _adam
 from .configuration import HybridSACConfig
 from .decision import Decision, decide
-from .model import FCN, PRIMITIVES, HybridPolicyNetworks, primitive_name, squashed_gaussian
+from .model import FCN, PRIMITIVES, HybridPolicyNetworks, encode_actions, primitive_name, squashed_gaussian
 from .processing import augment_batch
 
 POLICY_FORMAT = "picking.hybrid_sac"
@@ -204,6 +204,7 @@ class HybridSAC:
         b = out["reward"].shape[0]
         out["done"] = torch.as_tensor(np.asarray(batch.get("done", np.zeros(b)), dtype=bool))
         out["step"] = torch.as_tensor(np.asarray(batch.get("step", np.zeros(b)))).long()
+        out["demo"] = torch.as_tensor(np.asarray(batch.get("demo", np.zeros(b)), dtype=bool))
         mask = batch.get("next_mask")
         out["next_mask"] = None if mask is None else torch.as_tensor(np.asarray(mask, dtype=bool))
         prior = float(batch.get("grasp_prior", np.nan))
@@ -310,7 +311,8 @@ class HybridSAC:
             if len(rows) == 0:
                 return torch.zeros((), device=self.device), {}, None
             batch = {"heightmap": batch["heightmap"][rows.to(batch["heightmap"].device)], "pixel": batch["pixel"][rows],
-                     "params": batch["params"][rows], "primitive": batch["primitive"][rows]}
+                     "params": batch["params"][rows], "primitive": batch["primitive"][rows],
+                     "reward": batch["reward"][rows], "demo": batch["demo"][rows]}
             y, train = y[rows], train[rows]
         heightmap = self._heightmaps(batch["heightmap"])
         shape = tuple(heightmap.shape[-2:])
@@ -352,10 +354,33 @@ class HybridSAC:
                 q_pi = self.networks.q_value(t, fcn.query(emb, pixels, action, detach_params=True,
                                                           detach_embedding=True))
                 actor_loss = (alpha * log_prob - q_pi).mean()
+                bc = self._bc_loss(fcn, primitive, embedding, batch, states)
+                if bc is not None:
+                    actor_loss = actor_loss + bc
+                    metrics["bc_loss"] = float(bc.detach())
                 metrics["actor_loss"] = float(actor_loss.detach())
                 metrics["entropy"] = float(-log_prob.detach().mean())
                 log_prob = log_prob.detach()
         return critic_loss + actor_loss, metrics, log_prob
+
+    def _bc_loss(self, fcn: FCN, primitive: Primitive, embedding: torch.Tensor, batch: dict[str, torch.Tensor],
+                 states: torch.Tensor) -> torch.Tensor | None:
+        """Behaviour cloning (ours, ``bc_weight``): the grasp actor's mean at the stored pixel of the heuristic's
+        successful grasps, pulled toward the stored parameters; squared distance in the periodic code (the
+        hand's half turn is the same grasp), weighted by bc_weight decaying to 0 over bc_updates."""
+        cfg = self.config
+        weight = cfg.bc_weight * max(0.0, 1.0 - self.num_updates / max(cfg.bc_updates, 1))
+        if weight <= 0.0 or primitive != Primitive.GRASP:
+            return None
+        rows = states.cpu() & batch["demo"] & (batch["primitive"] == int(primitive)) & (batch["reward"] > 0.5)
+        if not bool(rows.any()):
+            return None
+        d = ACTION_DIMS[primitive]
+        points = FCN.gather(embedding[rows.to(self.device)], batch["pixel"][rows].to(self.device))
+        mean, _ = fcn.actor_points(points if cfg.actor_updates_encoder else points.detach())
+        ours = encode_actions(primitive, torch.tanh(mean), "periodic")
+        theirs = encode_actions(primitive, batch["params"][rows, :d].to(self.device), "periodic")
+        return weight * ((ours.float() - theirs.float()) ** 2).sum(-1).mean()
 
     def update(self, batch: dict[str, Any]) -> dict[str, float]:
         """One gradient step on a mini-batch from :meth:`ReplayMemory.sample`; returns scalar metrics.

@@ -26,6 +26,10 @@ class HybridSACConfig:
     target_entropy_grasp: float | None = None  # target entropy of the grasp actor; None -> -|a^g| = -3
     target_entropy_shift: float | None = None  # target entropy of the shift actor; None -> -|a^s| = -5
     grad_clip_norm: float | None = None  # clip each network's gradient norm (ours; the paper does not clip)
+    bc_weight: float = 0.0  # ours, off by default: weight of a behaviour-cloning term in the grasp actor's loss,
+    #                         the actor's mean at the stored pixel pulled toward the heuristic's successful
+    #                         grasps (squared distance in the critic's periodic code); 0: none (the paper)
+    bc_updates: int = 2000  # updates over which bc_weight decays linearly to 0 ("early in training")
     # --- exploration (paper appendix): epsilon-greedy between the heuristic policy and this policy ---
     epsilon_start: float = 0.9  # probability of a heuristic exploration step at env step 0
     epsilon_end: float = 0.2  # probability reached after epsilon_decay_steps and kept afterwards

@@ -96,7 +96,8 @@ class HybridSACLearner:
         self.replay.add(transition["heightmap"], transition["primitive"], transition["pixel"],
                         transition["params"], transition["reward"], transition["next_heightmap"],
                         transition["done"], transition["step"], next_masks=transition.get("next_mask"),
-                        episode=transition.get("episode", -1), effective=transition.get("effective", False))
+                        episode=transition.get("episode", -1), effective=transition.get("effective", False),
+                        demo=transition.get("source") == "heuristic")
 
     def ready(self) -> bool:
         return len(self.replay) >= self.config.batch_size

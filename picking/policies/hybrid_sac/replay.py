@@ -1,8 +1,9 @@
 """Replay memory of hybrid-SAC transitions, with the paper's balanced mini-batch sampling.
 
 A transition is (s_t, primitive, pixel, normalized params, r_t, s_{t+1}, done, t, next feasibility masks),
-plus its episode number and, for a shift, whether it moved the objects (``effective``, ours: the shift
-critics' balanced batches need a success that exists; a shift's reward is always 0).
+plus its episode number, for a shift whether it moved the objects (``effective``, ours: the shift
+critics' balanced batches need a success that exists; a shift's reward is always 0), and whether the
+heuristic chose it (``demo``, for the optional behaviour-cloning term).
 Heightmaps are stored compactly: colour as uint8 (0..255), height as float16 (m; ~0.06 mm resolution at
 10 cm), so a 60x80 transition costs ~48 KB. Parameters are padded to the longest primitive (5 values,
 zeros after a grasp's 3). ``save``/``load`` use a plain ``.npz`` (no pickle) written atomically.
@@ -23,8 +24,8 @@ MAX_ACTION_DIM = max(ACTION_DIMS.values())
 FORMAT = "picking.hybrid_sac.replay"
 VERSION = 1
 _ARRAYS = ("rgb", "height", "next_rgb", "next_height", "next_mask", "primitive", "pixel", "params", "reward", "done", "step",
-           "episode", "effective")
-_OPTIONAL = {"episode": -1, "effective": False}  # absent in files written before they existed
+           "episode", "effective", "demo")
+_OPTIONAL = {"episode": -1, "effective": False, "demo": False}  # absent in files written before they existed
 
 
 def as_chw(heightmap: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
@@ -63,6 +64,7 @@ class ReplayMemory:
         self.step = np.zeros(n, np.int64)
         self.episode = np.full(n, -1, np.int64)
         self.effective = np.zeros(n, np.bool_)
+        self.demo = np.zeros(n, np.bool_)
 
     def __len__(self) -> int:
         return self.size
@@ -84,6 +86,7 @@ class ReplayMemory:
         next_masks: np.ndarray | None = None,
         episode: int = -1,
         effective: bool = False,
+        demo: bool = False,
     ) -> int:
         """Stores one transition; returns its slot. ``params`` are normalized, length |a^primitive|.
 
@@ -113,6 +116,7 @@ class ReplayMemory:
         self.step[i] = int(step)
         self.episode[i] = int(episode)
         self.effective[i] = bool(effective)
+        self.demo[i] = bool(demo)
         self.ptr = (self.ptr + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         return i
@@ -188,6 +192,7 @@ class ReplayMemory:
             "done": self.done[idx].copy(),
             "step": self.step[idx].copy(),
             "effective": self.effective[idx].copy(),
+            "demo": self.demo[idx].copy(),
         }
 
     def sample(self, batch_size: int, balanced: bool = True, rng: np.random.Generator | None = None,
