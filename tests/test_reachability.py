@@ -133,7 +133,7 @@ def test_first_feasible_skips_what_the_map_rejects(env, tiny, monkeypatch):
     assert "exact" not in asked
 
 
-@pytest.mark.parametrize("policy_name", ["models/policies/default.pt", "heuristic", "models/policies/berscheid.pt"])
+@pytest.mark.parametrize("policy_name", ["models/policies/default.pt", "heuristic"])
 def test_the_map_changes_a_choice_only_by_its_own_false_reject(env, policy_name):
     """Golden: on seeded first observations, the choice with the shipped map is the choice without it,
     wherever the choice without it passes the exact check, except where the map rejects that very choice
@@ -167,6 +167,40 @@ def test_the_map_changes_a_choice_only_by_its_own_false_reject(env, policy_name)
                 assert not v.reachable_actions([before], obs.heightmap)[0], seed  # the map skipped it
         del v._reachability
     assert compared >= 3 and changed <= 1
+
+
+def test_with_the_map_the_baseline_still_chooses_what_can_run(env):
+    """Golden for the Berscheid baseline, whose search gives a budget of exact checks in score order and skips
+    the neighbours of a candidate that failed one: the map's rejections use none of that budget and skip no
+    neighbours, so with the map the search reaches further, and its choice may differ from the one without
+    the map (on seed 1001: a grasp one cell from it, scored 0.978 against 0.994). On seeded first
+    observations, wherever the choice without the map passes the exact check, the choice with it does too,
+    and is of the same primitive, or a grasp where without the map the grasp search ran out."""
+    from pathlib import Path
+
+    from picking.policies import make_policy
+
+    if not Path("models/policies/berscheid.pt").exists():
+        pytest.skip("models/policies/berscheid.pt is not shipped")
+    v = env.validator
+    key = R.cell_key(v, R.ReachGrid())
+    shipped = R.load(R.SHIPPED_DIR / f"{key}.npz", R.ReachGrid(), key)
+    policy = make_policy("models/policies/berscheid.pt", env, seed=0)
+    compared = 0
+    for seed in range(1000, 1004):
+        obs, _ = env.reset(seed)
+        chosen = {}
+        for name, m in (("without", None), ("with", shipped)):
+            v._reachability = m
+            policy.reset(seed)
+            chosen[name] = policy.act(obs)
+        del v._reachability
+        before, after = chosen["without"], chosen["with"]
+        if v.check(before, obs.heightmap).feasible:
+            compared += 1
+            assert v.check(after, obs.heightmap).feasible, seed
+            assert after.primitive in (before.primitive, Primitive.GRASP), seed
+    assert compared >= 3
 
 
 def test_the_sixth_link_table_poses_the_link_as_the_arm_does(env):
