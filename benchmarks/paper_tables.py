@@ -101,9 +101,10 @@ def main() -> int:
         if not run_here:
             continue
         print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
+        code = code_version()  # before the run: its workers import the code as it is now
         result = evaluate(scene, POLICIES[name], episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
                           workers=args.workers)
-        result["code"] = code_version()
+        result["code"] = code
         atomic.write_text(path, json.dumps(result, indent=1))
         results[(setting, variant, name)] = result
     lines = [f"Seeds from {args.seed}, episodes per cell in the last column; "
