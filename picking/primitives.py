@@ -115,6 +115,12 @@ def plan(action: Action, heightmap: np.ndarray, X_W_bin: RigidTransform) -> Plan
     return plan_at(prim, R, p_target, width, named)
 
 
+def push_offsets(distance, direction) -> np.ndarray:
+    """A shift's push from target to end (m, world; the hand keeps its height): (3,), or (N, 3) for arrays."""
+    distance, direction = np.asarray(distance, float), np.asarray(direction, float)
+    return np.stack([distance * np.cos(direction), distance * np.sin(direction), np.zeros_like(direction)], -1)
+
+
 def plan_at(primitive: Primitive, R: RotationMatrix, p_target: np.ndarray, width: float,
             named: dict[str, float]) -> Plan:
     """The waypoints of a primitive with the gripper at rotation ``R`` and the TCP target at ``p_target``
@@ -126,8 +132,7 @@ def plan_at(primitive: Primitive, R: RotationMatrix, p_target: np.ndarray, width
         end = RigidTransform(R, p_target + [0.0, 0.0, LIFT_HEIGHT])
         retreat = end
     else:
-        k = named["direction"]
-        end = RigidTransform(R, p_target + named["distance"] * np.array([np.cos(k), np.sin(k), 0.0]))
+        end = RigidTransform(R, p_target + push_offsets(named["distance"], named["direction"]))
         retreat = RigidTransform(R, end.translation() + [0.0, 0.0, SHIFT_LIFT])
     return Plan(prim, pre, target, end, retreat, width, named)
 

@@ -1,20 +1,20 @@
 """Where the arm can put the hand: a precomputed map for the batch check (issue 17).
 
-The batch check (:meth:`picking.validation.Validator.batch_feasible`) tests hand, fingers and camera
-against the bin and the heightmap, but not the arm: most candidates the exact check then rejects fail
-for the arm (no IK within the joint limits at the target, or a joint jump on the lift). This map answers
-that part ahead of time. For every cell of a grid over the TCP target (x, y over the bin, z above the
-floor) and the gripper's orientation (roll, pitch, yaw over the full turn, so the hand's half-turn branch
-is a lookup too) it stores two answers of :meth:`Validator.arm_path`, the exact check's own IK, joint
-limits and continuity test: whether the arm has a joint path through the primitive's waypoints at that
-pose (pre-pose, target and, for a grasp, the lift), and whether on that path the arm's links touch
-nothing of the cell (its collision queries, for the links only). Hand, fingers and camera against the walls
-and the objects are the batch check's. A shift's push is not in the map (it depends on distance and
-direction). A lookup accepts a candidate when, among the nearest cell and the cells beside it in x and
-y, one has a joint path and one has the links clear: both end within a centimetre or two, finer than the
-grid. The map also stores joint 7's angle at the target; :meth:`Validator.reachable` poses the sixth link
-with it (the links after it are rigid with the hand) and tests its points against the walls like the
-batch check's: the link that meets the near wall most.
+The batch check (:meth:`picking.validation.Validator.batch_feasible`) tests hand, fingers and camera against
+the bin and the heightmap, but not the arm: most candidates the exact check then rejects fail for the arm
+(no IK within the joint limits at the target, or a joint jump on the lift). This map answers that part ahead
+of time. For every cell of a grid over the TCP target (x, y over the bin, z above the floor) and the
+gripper's orientation (roll, pitch, yaw over the full turn, so the hand's half-turn branch is a lookup too)
+it stores two answers of :meth:`Validator.arm_path`, the exact check's own IK, joint limits and continuity
+test: whether the arm has a joint path through the primitive's waypoints at that pose (pre-pose, target and,
+for a grasp, the lift), and whether on that path the arm's links touch nothing of the cell (its collision
+queries, for the links only). Hand, fingers and camera against the walls and the objects are the batch
+check's. A shift's push is not in the map (it depends on distance and direction); the lookup tests hand,
+camera and fingers against the walls at its end instead. A lookup accepts a candidate when, among the
+nearest cell and the cells beside it in x and y, one has a joint path and one has the links clear: both end
+within a centimetre or two, finer than the grid. The map also stores joint 7's angle at the target;
+:meth:`Validator.reachable` poses the sixth link with it (the links after it are rigid with the hand) and
+tests its points against the walls like the batch check's: the link that meets the near wall most.
 
 The map only orders and prunes candidates: a candidate it rejects is not given to the exact check, and
 the exact check stays the final word before anything moves. Its false-accept and false-reject rates

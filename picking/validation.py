@@ -35,7 +35,7 @@ from pydrake.all import (
 from picking import action_space as A
 from picking.action_space import Primitive
 from picking.cell import BIN_WALL_HEIGHT, FINGER_JOINTS, TCP_FRAME, add_cell
-from picking.primitives import Action, Plan, approach_offsets, interpolate, plan
+from picking.primitives import Action, Plan, approach_offsets, interpolate, plan, push_offsets
 from picking.robot import READY_Q, make_control_plant, solve_arm_ik
 from picking.scenario import Scenario
 
@@ -337,8 +337,7 @@ class Validator:
         if Primitive(primitive) == Primitive.SHIFT:
             names = [q.name for q in A.PARAMETERS[Primitive.SHIFT]]
             distance, direction = (poses.values[:, names.index(n)] for n in ("distance", "direction"))
-            push = np.stack([np.cos(direction), np.sin(direction), np.zeros_like(direction)], 1)
-            push_end = poses.p_target - t_bin + distance[:, None] * push
+            push_end = poses.p_target - t_bin + push_offsets(distance, direction)
         out = np.zeros(len(p_bin), bool)
         half_turn = np.diag([-1.0, -1.0, 1.0])  # about the tool axis: the hand's other yaw branch
         for (ok, q7), R in zip(self.reachability.branches(primitive, poses.roll, poses.pitch, poses.yaw, p_bin),

@@ -133,11 +133,10 @@ def test_first_feasible_skips_what_the_map_rejects(env, tiny, monkeypatch):
     assert "exact" not in asked
 
 
-@pytest.mark.parametrize("policy_name", ["models/policies/default.pt", "heuristic"])
-def test_the_map_changes_a_choice_only_by_its_own_false_reject(env, policy_name):
-    """Golden: on seeded first observations, the choice with the shipped map is the choice without it,
-    wherever the choice without it passes the exact check, except where the map rejects that very choice
-    (a false reject: it skips candidates and nothing else), and that at most once in the four."""
+def _choices_without_and_with_the_map(env, policy_name: str):
+    """(seed, observation, choice without the map, choice with the shipped map) on the first observations
+    of seeds 1000-1003, the policy reset to the seed before each choice; the map stays set while the caller
+    looks at them (``Validator.reachable`` answers with it)."""
     from pathlib import Path
 
     from picking.policies import make_policy
@@ -149,15 +148,25 @@ def test_the_map_changes_a_choice_only_by_its_own_false_reject(env, policy_name)
     shipped = R.load(R.SHIPPED_DIR / f"{key}.npz", R.ReachGrid(), key)
     assert shipped is not None
     policy = make_policy(policy_name, env, seed=0)
-    compared, changed = 0, 0
     for seed in range(1000, 1004):
         obs, _ = env.reset(seed)
-        chosen = {}
-        for name, m in (("without", None), ("with", shipped)):
+        chosen = []
+        for m in (None, shipped):
             v._reachability = m
             policy.reset(seed)
-            chosen[name] = policy.act(obs)
-        before, after = chosen["without"], chosen["with"]
+            chosen.append(policy.act(obs))
+        yield seed, obs, *chosen
+        del v._reachability
+
+
+@pytest.mark.parametrize("policy_name", ["models/policies/default.pt", "heuristic"])
+def test_the_map_changes_a_choice_only_by_its_own_false_reject(env, policy_name):
+    """Golden: on seeded first observations, the choice with the shipped map is the choice without it,
+    wherever the choice without it passes the exact check, except where the map rejects that very choice
+    (a false reject: it skips candidates and nothing else), and that at most once in the four."""
+    v = env.validator
+    compared, changed = 0, 0
+    for seed, obs, before, after in _choices_without_and_with_the_map(env, policy_name):
         if v.check(before, obs.heightmap).feasible:
             compared += 1
             same = (before.primitive, before.row, before.col) == (after.primitive, after.row, after.col) and \
@@ -165,7 +174,6 @@ def test_the_map_changes_a_choice_only_by_its_own_false_reject(env, policy_name)
             if not same:
                 changed += 1
                 assert not v.reachable_actions([before], obs.heightmap)[0], seed  # the map skipped it
-        del v._reachability
     assert compared >= 3 and changed <= 1
 
 
@@ -176,26 +184,9 @@ def test_with_the_map_the_baseline_still_chooses_what_can_run(env):
     the map (on seed 1001: a grasp one cell from it, scored 0.978 against 0.994). On seeded first
     observations, wherever the choice without the map passes the exact check, the choice with it does too,
     and is of the same primitive, or a grasp where without the map the grasp search ran out."""
-    from pathlib import Path
-
-    from picking.policies import make_policy
-
-    if not Path("models/policies/berscheid.pt").exists():
-        pytest.skip("models/policies/berscheid.pt is not shipped")
     v = env.validator
-    key = R.cell_key(v, R.ReachGrid())
-    shipped = R.load(R.SHIPPED_DIR / f"{key}.npz", R.ReachGrid(), key)
-    policy = make_policy("models/policies/berscheid.pt", env, seed=0)
     compared = 0
-    for seed in range(1000, 1004):
-        obs, _ = env.reset(seed)
-        chosen = {}
-        for name, m in (("without", None), ("with", shipped)):
-            v._reachability = m
-            policy.reset(seed)
-            chosen[name] = policy.act(obs)
-        del v._reachability
-        before, after = chosen["without"], chosen["with"]
+    for seed, obs, before, after in _choices_without_and_with_the_map(env, "models/policies/berscheid.pt"):
         if v.check(before, obs.heightmap).feasible:
             compared += 1
             assert v.check(after, obs.heightmap).feasible, seed

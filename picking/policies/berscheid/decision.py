@@ -20,6 +20,7 @@ POLICY_FORMAT = "picking.berscheid"
 VERSION = 1
 PRIMITIVES = (Primitive.GRASP, Primitive.SHIFT)
 FAILED_RADIUS = 2  # cells: a candidate this close to one of its class that failed the exact check is skipped
+REACH_SLICE = 32  # candidates per reachability lookup in the search (512 cost ~15 ms, 32 ~1 ms)
 
 
 # ---------------------------------------------------------------------- shared decision logic
@@ -138,17 +139,19 @@ class _Scorer:
                 if len(flats):
                     return int(flats[0])
                 continue
-            actions = [self._action(primitive, flat, shape) for flat in flats]
-            for flat, action, reachable in zip(flats, actions, self.validator.reachable_actions(actions, heightmap)):
-                k = int(flat) // (shape[0] * shape[1])
-                if not reachable or any(k == k2 and max(abs(action.row - r), abs(action.col - c)) <= FAILED_RADIUS
-                                        for k2, r, c in failed):
-                    continue
-                if self.validator.check(action, heightmap).feasible:
-                    return int(flat)
-                failed.append((k, action.row, action.col))
-                if len(failed) == checks:
-                    return None
+            for lo in range(0, len(flats), REACH_SLICE):  # the first few usually decide: look up no more
+                part = flats[lo:lo + REACH_SLICE]
+                actions = [self._action(primitive, flat, shape) for flat in part]
+                for flat, action, reachable in zip(part, actions, self.validator.reachable_actions(actions, heightmap)):
+                    k = int(flat) // (shape[0] * shape[1])
+                    if not reachable or any(k == k2 and max(abs(action.row - r), abs(action.col - c)) <= FAILED_RADIUS
+                                            for k2, r, c in failed):
+                        continue
+                    if self.validator.check(action, heightmap).feasible:
+                        return int(flat)
+                    failed.append((k, action.row, action.col))
+                    if len(failed) == checks:
+                        return None
         return None
 
     def random_order(self, primitive: Primitive, mask: np.ndarray | None) -> np.ndarray:
