@@ -83,7 +83,7 @@ def _flop_count(fn) -> float:
 def _decision_networks(agent: HybridSAC, heightmap: np.ndarray, pixels: np.ndarray) -> dict:
     """One decision's network passes, both primitives: sparse heads (today's), encoders alone, whole maps."""
     x = agent._heightmaps(heightmap)
-    encoders = torch.no_grad()(lambda: [agent.inference_networks().fcn(0, p).embed(x) for p in PRIMITIVES])
+    encoders = torch.no_grad()(lambda: agent.inference_networks().embeddings(x, 0))
     return {
         "sparse_heads": lambda: agent.predict_maps(heightmap, t=0, keep_embedding=True, pixels=pixels),
         "encoders_only": encoders,

@@ -835,7 +835,7 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
     grasp-only, objects off, and the fallback to the feasibility masks (nothing near the objects feasible).
     One encoder pass per primitive and decision either way. In bf16 (where the CPU has it) and fp32."""
     from picking.policies import DEFAULT_POLICY
-    from picking.policies.hybrid_sac.model import FCN
+    from picking.policies.hybrid_sac.model import FCN, HybridPolicyNetworks
 
     agent = load_policy(DEFAULT_POLICY, use_bf16=bf16)
     assert agent.config.critic_search and agent.config.act_on_objects
@@ -854,7 +854,7 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
               (crowded, False, None, (), False, "whole"),
               (crowded, False, object_pixels(crowded.mask, 3), (), True, "sparse, whole")]
     runs, embeds = [], []
-    predict_maps, embed = agent.predict_maps, FCN.embed
+    predict_maps, embed, embeddings = agent.predict_maps, FCN.embed, HybridPolicyNetworks.embeddings
 
     def spy_predict(*args, **kwargs):
         runs.append("sparse" if kwargs.get("pixels") is not None else "whole")
@@ -864,8 +864,16 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
         embeds.append(1)
         return embed(self, heightmap)
 
+    def spy_embeddings(self, heightmap, t):  # both primitives' encoders, in one stacked pass without autograd
+        before = len(embeds)
+        out = embeddings(self, heightmap, t)
+        if len(embeds) == before:
+            embeds.extend([1] * len(out))
+        return out
+
     monkeypatch.setattr(agent, "predict_maps", spy_predict)
     monkeypatch.setattr(FCN, "embed", spy_embed)
+    monkeypatch.setattr(HybridPolicyNetworks, "embeddings", spy_embeddings)
     for k, (obs, grasp_only, forbidden, refused, on_objects, expected) in enumerate(cases):
         validator.forbidden, validator.refused = forbidden, refused
         agent.config.act_on_objects = on_objects
@@ -941,3 +949,24 @@ def test_behaviour_cloning_pulls_the_grasp_actor_toward_the_heuristics_successes
     assert "bc_loss/t1/grasp" not in HybridSAC(small_config(bc_weight=5.0, **config)).update(not_demo)
     failed = {**batch, "reward": np.zeros(4, np.float32)}
     assert "bc_loss/t1/grasp" not in HybridSAC(small_config(bc_weight=5.0, **config)).update(failed)
+
+
+@pytest.mark.parametrize("bf16", [True, False])
+def test_stacked_encoders_embed_as_each_primitives_own(bf16):
+    """Without autograd both primitives' encoders run as one stacked, grouped encoder (prepacked oneDNN
+    weights in bf16), with the orientation channels computed once: the same embeddings bit for bit as each
+    FCN's own pass, and rebuilt after an update changes the weights."""
+    agent = HybridSAC(HybridSACConfig(use_bf16=bf16))
+    rng = np.random.default_rng(3)
+    x = agent._heightmaps(np.stack([random_heightmap(rng) for _ in range(2)]))
+    for _ in range(2):
+        networks = agent.inference_networks()
+        with torch.no_grad():
+            stacked = networks.embeddings(x, 0)
+            for p in PRIMITIVES:
+                own = networks.fcn(0, p).embed(x)
+                assert torch.equal(stacked[p], own), p
+                assert stacked[p].is_contiguous(memory_format=torch.channels_last)
+        with torch.no_grad():  # an optimizer step writes the weights in place
+            for q in agent.networks.fcn(0, Primitive.SHIFT).encoder.parameters():
+                q.add_(0.01)

@@ -3,6 +3,7 @@ sampling pattern of the steered critic laid out in the gripper's frame."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -63,9 +64,14 @@ def steered_offsets(yaw: torch.Tensor, along: tuple[int, ...] = steered_along(2)
     tool y = (sin yaw, -cos yaw) and the hand's long axis is tool x = (cos yaw, sin yaw). The pattern is
     symmetric under the hand's half turn, so the sampled set does not jump at the yaw wrap.
     """
-    across = torch.tensor(STEERED_ACROSS, dtype=torch.float32, device=yaw.device)
-    along = torch.tensor(along, dtype=torch.float32, device=yaw.device)
-    u, v = torch.meshgrid(across, along, indexing="ij")
-    u, v = u.reshape(1, -1), v.reshape(1, -1)
+    u, v = _pattern(tuple(along), yaw.device)
     cos, sin = torch.cos(yaw.float())[:, None], torch.sin(yaw.float())[:, None]
     return torch.stack([u * sin + v * cos, -u * cos + v * sin], dim=-1)
+
+
+@functools.lru_cache(maxsize=8)
+def _pattern(along: tuple[int, ...], device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """(1, P) cells across and along the hand of the sampling points (built once: read-only)."""
+    across = torch.tensor(STEERED_ACROSS, dtype=torch.float32, device=device)
+    u, v = torch.meshgrid(across, torch.tensor(along, dtype=torch.float32, device=device), indexing="ij")
+    return u.reshape(1, -1), v.reshape(1, -1)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -92,17 +93,64 @@ def encode_actions(primitive: Primitive, actions: torch.Tensor, encoding: str) -
     return torch.stack(columns, dim=-1).to(actions.dtype)
 
 
+ConvRunner = Callable[[nn.Conv2d, torch.Tensor, bool], torch.Tensor]  # (layer, input, then ReLU?) -> output
+
+
+def run_conv(layer: nn.Conv2d, x: torch.Tensor, relu: bool) -> torch.Tensor:
+    """The layer, then a ReLU if ``relu``."""
+    y = layer(x)
+    return F.relu(y, inplace=True) if relu else y
+
+
+class PrepackedConvs:
+    """A :data:`ConvRunner` for bf16 inference on oneDNN: each layer's weight reordered once into oneDNN's
+    own layout (per input shape), and ReLU fused into the convolution.
+
+    PyTorch reorders a convolution's weight on every call; at batch 1 that is up to half of a layer's time
+    (e.g. 0.28 -> 0.14 ms for the 256 -> 512 grouped layer at 15 x 20). The same numbers bit for bit
+    (measured; the fused ReLU acts before the one rounding to bf16, which keeps signs). The layers' weights
+    must not change afterwards: build a new one with the layers (see :meth:`HybridPolicyNetworks.embeddings`).
+    """
+
+    def __init__(self):
+        self._packed: dict[tuple, torch.Tensor] = {}
+
+    @staticmethod
+    def available(x: torch.Tensor, weight: torch.Tensor) -> bool:
+        return (not torch.is_grad_enabled() and x.device.type == "cpu" and x.dtype == torch.bfloat16
+                and weight.dtype == torch.bfloat16 and torch.backends.mkldnn.is_available()
+                and hasattr(torch.ops.mkldnn, "_reorder_convolution_weight")
+                and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
+                and x.is_contiguous(memory_format=torch.channels_last))
+
+    def __call__(self, layer: nn.Conv2d, x: torch.Tensor, relu: bool) -> torch.Tensor:
+        geometry = (list(layer.padding), list(layer.stride), list(layer.dilation), layer.groups)
+        key = (id(layer), tuple(x.shape))
+        weight = self._packed.get(key)
+        if weight is None:
+            weight = torch.ops.mkldnn._reorder_convolution_weight(layer.weight, *geometry, list(x.shape))
+            self._packed[key] = weight
+        return torch.ops.mkldnn._convolution_pointwise(x, weight, layer.bias, *geometry,
+                                                       "relu" if relu else "none", [], "")
+
+
 class ResBlock(nn.Module):
-    """RB(c): two 3x3 convolutions with ReLU and a residual connection (1x1 projection if channels change)."""
+    """RB(c): two 3x3 convolutions with ReLU and a residual connection (1x1 projection if channels change).
 
-    def __init__(self, in_channels: int, out_channels: int):
+    ``groups`` > 1: that many independent blocks side by side, as grouped convolutions (channels x groups).
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, groups: int = 1):
         super().__init__()
-        self.conv1 = nn.Conv2d(in_channels, out_channels, 3, padding=1)
-        self.conv2 = nn.Conv2d(out_channels, out_channels, 3, padding=1)
-        self.proj = nn.Conv2d(in_channels, out_channels, 1) if in_channels != out_channels else nn.Identity()
+        i, o, g = in_channels * groups, out_channels * groups, groups
+        self.conv1 = nn.Conv2d(i, o, 3, padding=1, groups=g)
+        self.conv2 = nn.Conv2d(o, o, 3, padding=1, groups=g)
+        self.proj = nn.Conv2d(i, o, 1, groups=g) if in_channels != out_channels else nn.Identity()
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return F.relu(self.conv2(F.relu(self.conv1(x), inplace=True)) + self.proj(x), inplace=True)
+    def forward(self, x: torch.Tensor, conv: ConvRunner | None = None) -> torch.Tensor:
+        conv = conv or run_conv
+        skip = x if isinstance(self.proj, nn.Identity) else conv(self.proj, x, False)
+        return F.relu(conv(self.conv2, conv(self.conv1, x, True), False) + skip, inplace=True)
 
 
 class PixelEncoder(nn.Module):
@@ -113,26 +161,51 @@ class PixelEncoder(nn.Module):
     C(64) is a 3x3 conv without activation.
     """
 
-    def __init__(self, in_channels: int = HEIGHTMAP_CHANNELS, out_channels: int = EMBEDDING_CHANNELS):
+    def __init__(self, in_channels: int = HEIGHTMAP_CHANNELS, out_channels: int = EMBEDDING_CHANNELS,
+                 copies: int = 1):
         super().__init__()
-        self.conv_in = nn.Conv2d(in_channels, 64, 3, padding=1)
+        n = copies  # see stacked(): n encoders of one input side by side, their channels concatenated
+        self.conv_in = nn.Conv2d(in_channels, 64 * n, 3, padding=1)
         self.pool = nn.MaxPool2d(3, stride=2, padding=1)
-        self.rb1 = ResBlock(64, 128)
-        self.rb2 = ResBlock(128, 256)
-        self.rb3 = ResBlock(256, 128)
-        self.rb4 = ResBlock(128, 64)
-        self.conv_out = nn.Conv2d(64, out_channels, 3, padding=1)
+        self.rb1 = ResBlock(64, 128, n)
+        self.rb2 = ResBlock(128, 256, n)
+        self.rb3 = ResBlock(256, 128, n)
+        self.rb4 = ResBlock(128, 64, n)
+        self.conv_out = nn.Conv2d(64 * n, out_channels * n, 3, padding=1, groups=n)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    @classmethod
+    def stacked(cls, encoders: list[PixelEncoder]) -> PixelEncoder:
+        """One inference-only encoder computing all of ``encoders`` on the same input: (B, 4, H, W) ->
+        (B, n * 64, H, W), encoder i's embedding in channels [64 i, 64 (i+1)).
+
+        Grouped convolutions, so every kernel does n encoders' work: at batch 1 on 2 cores the two
+        primitives' encoders take 5.0 ms this way against 6.2-6.9 ms one after the other, with the same
+        numbers (bf16, channels_last: bit for bit, measured). Weights are copies: build again after an update.
+        """
+        first = encoders[0]
+        weight = first.conv_in.weight
+        out = cls(first.conv_in.in_channels, first.conv_out.out_channels, copies=len(encoders))
+        out = out.to(dtype=weight.dtype, device=weight.device).requires_grad_(False).eval()
+        if weight.is_contiguous(memory_format=torch.channels_last):
+            out = out.to(memory_format=torch.channels_last)
+        with torch.no_grad():
+            for name, target in out.named_parameters():
+                source = torch.cat([e.get_parameter(name) for e in encoders], 0)
+                target.copy_(source)
+        return out
+
+    def forward(self, x: torch.Tensor, conv: ConvRunner | None = None) -> torch.Tensor:
+        """``conv``: runs each convolution (:func:`run_conv`, or :class:`PrepackedConvs` for inference)."""
+        conv = conv or run_conv
         size0 = x.shape[-2:]
-        x = F.relu(self.conv_in(x), inplace=True)
-        x = self.rb1(self.pool(x))
+        x = conv(self.conv_in, x, True)
+        x = self.rb1(self.pool(x), conv)
         size1 = x.shape[-2:]
-        x = self.rb3(self.rb2(self.pool(x)))
+        x = self.rb3(self.rb2(self.pool(x), conv), conv)
         x = F.interpolate(x, size=size1, mode="bilinear", align_corners=False)
-        x = self.rb4(x)
+        x = self.rb4(x, conv)
         x = F.interpolate(x, size=size0, mode="bilinear", align_corners=False)
-        return self.conv_out(x)
+        return conv(self.conv_out, x, False)
 
 
 def _fused_linear_relu(x: torch.Tensor, weight: torch.Tensor) -> bool:
@@ -174,10 +247,10 @@ class PointwiseMLP(nn.Module):
             b = layer.bias
             if detach_params:
                 w, b = w.detach(), b.detach()
-            if i + 1 == len(self.layers):
+            if fuse:  # the last layer too: oneDNN's kernel is ~5x aten's bf16 addmm for a few outputs
+                x = torch.ops.mkldnn._linear_pointwise(x, w, b, "none" if i + 1 == len(self.layers) else "relu", [], "")
+            elif i + 1 == len(self.layers):
                 x = F.linear(x, w, b)
-            elif fuse:
-                x = torch.ops.mkldnn._linear_pointwise(x, w, b, "relu", [], "")
             else:
                 x = F.relu(F.linear(x, w, b), inplace=True)  # safe: linear's backward does not need its output
         return x
@@ -189,13 +262,17 @@ def squashed_gaussian(
     deterministic: bool,
     generator: torch.Generator | None = None,
     dim: int = -1,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """tanh(N(mean, std)) sample (or tanh(mean)) and its log-probability summed over ``dim``.
+    with_log_prob: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """tanh(N(mean, std)) sample (or tanh(mean)) and its log-probability summed over ``dim`` (None without
+    ``with_log_prob``: a greedy decision needs none).
 
     Uses the change-of-variables correction log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)).
     Computed in float32 whatever the input dtype.
     """
     mean, log_std = mean.float(), log_std.float()
+    if deterministic and not with_log_prob:
+        return torch.tanh(mean), None
     std = log_std.exp()
     if deterministic:
         u = mean
@@ -203,6 +280,8 @@ def squashed_gaussian(
         noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device="cpu").to(mean.device)
         u = mean + std * noise
     action = torch.tanh(u)
+    if not with_log_prob:
+        return action, None
     log_prob = -0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
     log_prob = log_prob - 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
     return action, log_prob.sum(dim)
@@ -250,14 +329,24 @@ class FCN(nn.Module):
     def embed(self, heightmap: torch.Tensor) -> torch.Tensor:
         """(B, 4, H, W) float heightmap (RGB in [0, 1], height in m) -> embedding (B, C, H, W): the Pixel
         Encoder's 64 channels (+ 3 orientation channels with ``orientation_features``)."""
-        x = (heightmap.float() - self.input_mean) / self.input_std  # in fp32 whatever the weights' dtype
-        embedding = self.encoder(x.to(self.encoder.conv_in.weight.dtype))
-        if self.orientation is None:
-            return embedding
-        features = self.orientation(heightmap[:, 3:4]).to(embedding.dtype)
-        out = torch.cat([embedding, features], dim=1)
-        return out.contiguous(memory_format=torch.channels_last) if embedding.is_contiguous(
-            memory_format=torch.channels_last) else out
+        return self.complete_embedding(self.encoder(self.encoder_input(heightmap)), heightmap)
+
+    def encoder_input(self, heightmap: torch.Tensor) -> torch.Tensor:
+        """The heightmap normalized (in fp32 whatever the weights' dtype), in the encoder's dtype."""
+        x = (heightmap.float() - self.input_mean) / self.input_std
+        return x.to(self.encoder.conv_in.weight.dtype)
+
+    def complete_embedding(self, embedding: torch.Tensor, heightmap: torch.Tensor,
+                           features: torch.Tensor | None = None) -> torch.Tensor:
+        """The encoder's output with the orientation channels appended (when configured); ``features``:
+        those channels of this heightmap already computed (they have no weights)."""
+        # channels last (channel stride 1) stays so, also for a channel slice of the stacked encoder's output
+        channels_last = embedding.stride(1) == 1
+        if self.orientation is not None:
+            if features is None:
+                features = self.orientation(heightmap[:, 3:4])
+            embedding = torch.cat([embedding, features.to(embedding.dtype)], dim=1)
+        return embedding.contiguous(memory_format=torch.channels_last) if channels_last else embedding
 
     def _mean_log_std(self, out: torch.Tensor, dim: int) -> tuple[torch.Tensor, torch.Tensor]:
         mean, log_std = out.float().chunk(2, dim=dim)
@@ -305,9 +394,10 @@ class FCN(nn.Module):
         return {"embedding": embedding, **self.heads(embedding, deterministic=deterministic, generator=generator)}
 
     def heads(self, embedding: torch.Tensor, pixels: torch.Tensor | None = None, deterministic: bool = True,
-              generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+              generator: torch.Generator | None = None, log_prob: bool = True) -> dict[str, torch.Tensor]:
         """Actor and critic on an embedding (B, C, H, W): action, log_prob, q, mean, log_std as in
         :meth:`forward`, as maps; with ``pixels`` (B, K, 2) only there, as rows (B*K, ...) (q (B*K,)).
+        ``log_prob`` False: none computed or returned.
 
         At every pixel the heads cost more than the encoder; a decision that needs them at a few hundred
         pixels runs them only there. Every row is computed on its own (pointwise layers, sampling at the
@@ -323,7 +413,7 @@ class FCN(nn.Module):
             pixels = torch.cat([pixels, pixels[:, -1:].expand(b, pad, 2)], dim=1) if pad else pixels
             points = self.gather(embedding, pixels)
         mean, log_std = self.actor_points(points)
-        action, log_prob = squashed_gaussian(mean, log_std, deterministic, generator, dim=-1)
+        action, log_prob = squashed_gaussian(mean, log_std, deterministic, generator, dim=-1, with_log_prob=log_prob)
         if pixels is None:
             steered = self._steered_map(embedding, action)
         else:
@@ -332,23 +422,26 @@ class FCN(nn.Module):
         if pixels is not None:
             rows = {"action": action, "log_prob": log_prob, "q": q, "mean": mean, "log_std": log_std}
             return {name: v.reshape(b, k + pad, *v.shape[1:])[:, :k].reshape(b * k, *v.shape[1:])
-                    for name, v in rows.items()}
-        return {
+                    for name, v in rows.items() if v is not None}
+        maps = {
             "action": self.to_map(action, b, h, w),
-            "log_prob": log_prob.reshape(b, h, w),
             "q": q.reshape(b, 1, h, w),
             "mean": self.to_map(mean, b, h, w),
             "log_std": self.to_map(log_std, b, h, w),
         }
+        return maps if log_prob is None else {**maps, "log_prob": log_prob.reshape(b, h, w)}
 
     # ----- single pixels -----
     @staticmethod
     def gather(embedding: torch.Tensor, pixels: torch.Tensor) -> torch.Tensor:
         """Pixel embeddings at ``pixels``: (B, 2) -> (B, C), or (B, K, 2) -> (B*K, C); pixels are (row, col)."""
-        b, c, _, w = embedding.shape
+        b, c, h, w = embedding.shape
         pixels = pixels.long()
-        flat = embedding.flatten(2)  # (B, C, H*W)
         index = pixels[..., 0] * w + pixels[..., 1]  # (B,) or (B, K)
+        if embedding.stride(1) == 1:  # channels last: rows of the pixel vectors (a view), one copy
+            rows = index + h * w * torch.arange(b, device=index.device).view(-1, *([1] * (index.dim() - 1)))
+            return FCN.to_points(embedding).index_select(0, rows.reshape(-1))
+        flat = embedding.flatten(2)  # (B, C, H*W)
         if index.dim() == 1:
             return flat[torch.arange(b, device=flat.device), :, index]
         k = index.shape[1]
@@ -398,15 +491,20 @@ class FCN(nn.Module):
         weight, bias = proj.weight, proj.bias
         if detach_params:
             weight, bias = weight.detach(), bias.detach()
-        projected = F.conv2d(embedding, weight.to(embedding.dtype), bias.to(embedding.dtype)).float()
+        if embedding.stride(1) == 1:  # channels last: a matmul on the pixel vectors (a view), ~3x the 1x1 conv
+            projected = self.steered_projection.forward_points(self.to_points(embedding), detach_params)
+            projected = self.to_map(projected.float(), b, h, w).contiguous()
+        else:
+            projected = F.conv2d(embedding, weight.to(embedding.dtype), bias.to(embedding.dtype)).float()
         sampled = F.grid_sample(projected, grid.reshape(b, k * n_points, 1, 2), mode="bilinear",
                                 padding_mode="border", align_corners=False)  # (B, S, K*P, 1)
-        sampled = sampled.reshape(b, self.steered_channels, k, n_points).permute(0, 2, 1, 3)  # (B, K, S, P)
+        sampled = sampled.reshape(b, self.steered_channels, k, n_points)  # (B, S, K, P), contiguous
         # The hand's half turn maps point i onto point P-1-i (the pattern is point-symmetric): sums and
         # absolute differences of the pairs do not change under it, so Q does not jump at the yaw wrap.
         mirrored = sampled.flip(-1)
-        features = torch.cat([sampled + mirrored, (sampled - mirrored).abs()], dim=-1).reshape(b * k, -1)
-        return self.steered_bridge.forward_points(features.to(weight.dtype), detach_params)
+        features = torch.cat([sampled + mirrored, (sampled - mirrored).abs_()], dim=-1)  # (B, S, K, 2P)
+        features = features.to(weight.dtype).permute(0, 2, 1, 3).reshape(b * k, -1)  # (B*K, S*2P)
+        return self.steered_bridge.forward_points(features, detach_params)
 
     def query(self, embedding: torch.Tensor, pixels: torch.Tensor, actions: torch.Tensor,
               detach_params: bool = False, detach_embedding: bool = False) -> torch.Tensor:
@@ -443,9 +541,36 @@ class HybridPolicyNetworks(nn.Module):
             nn.ModuleDict({primitive_name(p): FCN(ACTION_DIMS[p], self.config, p) for p in PRIMITIVES})
             for _ in range(self.horizon)
         )
+        # t -> (the encoders' parameter versions, their stacked copy), for inference (see embeddings())
+        self._stacked_encoders: dict[int, tuple] = {}
 
     def fcn(self, t: int, primitive: Primitive) -> FCN:
         return self.steps[t][primitive_name(primitive)]
+
+    def embeddings(self, heightmap: torch.Tensor, t: int) -> dict[Primitive, torch.Tensor]:
+        """Step network ``t``'s embedding of ``heightmap`` per primitive (:meth:`FCN.embed`).
+
+        Without autograd, both primitives' encoders run as one stacked encoder (:meth:`PixelEncoder.stacked`)
+        with prepacked weights in bf16 (:class:`PrepackedConvs`), the same numbers, and the weight-free
+        orientation channels are computed once."""
+        fcns = {p: self.fcn(t, p) for p in PRIMITIVES}
+        if torch.is_grad_enabled() or torch.is_autocast_enabled("cpu"):
+            return {p: fcn.embed(heightmap) for p, fcn in fcns.items()}
+        encoders = [fcn.encoder for fcn in fcns.values()]
+        params = [q for e in encoders for q in e.parameters()]
+        key = (tuple(q._version for q in params), tuple(q.data_ptr() for q in params))
+        cached = self._stacked_encoders.get(t)
+        if cached is None or cached[0] != key:
+            cached = (key, PixelEncoder.stacked(encoders), PrepackedConvs())
+            self._stacked_encoders[t] = cached
+        _, encoder, prepacked = cached
+        first = fcns[PRIMITIVES[0]]
+        x = first.encoder_input(heightmap)
+        out = encoder(x, prepacked if PrepackedConvs.available(x, encoder.conv_in.weight) else None)
+        features = first.orientation(heightmap[:, 3:4]) if first.orientation is not None else None
+        c = out.shape[1] // len(PRIMITIVES)
+        return {p: fcn.complete_embedding(out[:, i * c:(i + 1) * c], heightmap, features)
+                for i, (p, fcn) in enumerate(fcns.items())}
 
     def is_last(self, t: int) -> bool:
         return t == self.horizon - 1
@@ -468,15 +593,16 @@ class HybridPolicyNetworks(nn.Module):
         earlier call, so the encoders do not run again (the whole maps after a call with ``pixels``).
         """
         out = {}
+        embeddings = self.embeddings(heightmap, t) if embeddings is None else embeddings
         for p in PRIMITIVES:
             fcn = self.fcn(t, p)
-            embedding = fcn.embed(heightmap) if embeddings is None else embeddings[p]
+            embedding = embeddings[p]
             if pixels is None:
                 maps = fcn.heads(embedding)
             else:
                 b, _, h, w = embedding.shape
                 where = pixels.to(embedding.device).long().expand(b, -1, 2)
-                rows = fcn.heads(embedding, where)
+                rows = fcn.heads(embedding, where, log_prob=False)
                 rows["q"] = rows["q"][:, None]
                 maps = {name: _scatter(rows[name], where, h, w) for name in ("action", "q", "mean", "log_std")}
             out[p] = {
