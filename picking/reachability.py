@@ -105,7 +105,7 @@ class ReachabilityMap:
         (N,). ``ok``: among the nearest cell and the cells beside it in x and y, one has a joint path and
         one has the arm's links clear (the grid is coarser than where a link meets a wall or the joint path
         ends, and a rejected candidate is not checked at all, so only a neighbourhood without a single good
-        cell rejects). ``q7``: joint 7 at the nearest cell, interpolated between its two neighbours in yaw.
+        cell rejects). ``q7``: joint 7 at the target (:meth:`_q7`).
         ``p_target_bin`` (N, 3): x, y in the bin frame, z above the table."""
         g, prim = self.grid, Primitive(primitive)
         rolls, pitches = g.angles(prim)
@@ -121,20 +121,58 @@ class ReachabilityMap:
                 jx, jy = np.clip(ix + dx, 0, len(g.x) - 1), np.clip(iy + dy, 0, len(g.y) - 1)
                 path |= self.path[prim][jx, jy, iz, ir, ip, iw]
                 clear |= self.clear[prim][jx, jy, iz, ir, ip, iw]
-            out.append((path & clear, self._q7(prim, ix, iy, iz, ir, ip, branch_yaw)))
+            out.append((path & clear, self._q7(prim, p_target_bin, iz, ir, sign * np.asarray(pitch), branch_yaw)))
         return out
 
-    def _q7(self, prim, ix, iy, iz, ir, ip, yaw) -> np.ndarray:
-        centres = np.asarray(self.grid.yaw)
+    def _q7(self, prim, p_target_bin, iz, ir, pitch, yaw) -> np.ndarray:
+        """Joint 7 at the target: interpolated multilinearly in x, y, pitch and yaw between the 16 cells
+        around the candidate, over those with a path on one IK branch (within 0.6 rad of the heaviest one's)
+        when they hold at least half of the weight; else the nearest cell's, interpolated in yaw alone where
+        its two yaw neighbours agree. The nearest cell alone was off by 2-20 degrees, enough for the sixth
+        link to meet the near wall unseen (joint 7 turns by ~25 degrees from one pitch cell to the next)."""
+        g = self.grid
+        _, pitches = g.angles(prim)
+        fx, fy = (_fraction(p_target_bin[:, k], c) for k, c in enumerate((g.x, g.y)))
+        fp = _fraction(pitch, pitches)
+        centres = np.asarray(g.yaw)
         step = 2 * np.pi / len(centres)
         u = (np.angle(np.exp(1j * (yaw - centres[0]))) % (2 * np.pi)) / step  # yaw in cells from the first
-        lo = np.floor(u).astype(int) % len(centres)
+        fw = (np.floor(u).astype(int) % len(centres), (u - np.floor(u)))
+        table = self.q7[prim]
+        corners, weights = [], []
+        for cx, cy, cp, cw in itertools.product((0, 1), repeat=4):
+            jx, jy, jp = (np.minimum(f[0] + c, n - 1) for f, c, n in ((fx, cx, len(g.x)), (fy, cy, len(g.y)),
+                                                                    (fp, cp, len(pitches))))
+            jw = (fw[0] + cw) % len(centres)
+            corners.append(table[jx, jy, iz, ir, jp, jw])
+            weights.append(np.prod([t if c else 1.0 - t for t, c in ((fx[1], cx), (fy[1], cy), (fp[1], cp),
+                                                                     (fw[1], cw))], axis=0))
+        corners, weights = np.array(corners), np.array(weights)  # (16, N)
+        # The corners on the IK branch of the heaviest one with a path; the weights of the others (no path,
+        # or another branch) shared out among them, when they hold at least half of the weight.
+        finite = np.isfinite(corners)
+        heaviest = np.where(finite, weights, -1.0).argmax(0)
+        reference = np.take_along_axis(corners, heaviest[None], 0)[0]
+        same = finite & (np.abs(np.where(finite, corners, np.inf) - reference) < 0.6)
+        share = np.where(same, weights, 0.0).sum(0)
+        smooth = share >= 0.5
+        with np.errstate(invalid="ignore", divide="ignore"):
+            blended = (np.where(same, corners * weights, 0.0).sum(0) / share).astype(np.float32)
+        ix, iy, ip = _nearest(p_target_bin[:, 0], g.x), _nearest(p_target_bin[:, 1], g.y), _nearest(pitch, pitches)
+        lo, t = fw[0], fw[1].astype(np.float32)
         hi = (lo + 1) % len(centres)
-        t = (u - np.floor(u)).astype(np.float32)
-        a, b = self.q7[prim][ix, iy, iz, ir, ip, lo], self.q7[prim][ix, iy, iz, ir, ip, hi]
+        a, b = table[ix, iy, iz, ir, ip, lo], table[ix, iy, iz, ir, ip, hi]
         near = np.where(t < 0.5, a, b)
-        smooth = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) < 0.6)  # the same IK branch on both
-        return np.where(smooth, a + t * (b - a), near)
+        yaw_only = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) < 0.6)
+        return np.where(smooth, blended, np.where(yaw_only, a + t * (b - a), near))
+
+
+def _fraction(values: np.ndarray, centres: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(index of the centre at or below each value, fraction of the way to the next), clamped to the grid."""
+    c = np.asarray(centres)
+    v = np.clip(np.asarray(values, float), c[0], c[-1])
+    i = np.clip(np.searchsorted(c, v, side="right") - 1, 0, len(c) - 2)
+    return i, (v - c[i]) / (c[i + 1] - c[i])
 
 
 def cell_key(validator, grid: ReachGrid) -> str:

@@ -44,13 +44,14 @@ HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before
 DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
 IK_LIMIT_MARGIN = 0.05  # rad kept from every joint limit, so differential IK has room to move
 MAX_JOINT_STEP = 0.6  # rad: a larger jump between neighbouring waypoints is not a continuous path
-# m of clearance the reachability test keeps between the sixth link's points (1 cm apart) and the walls:
-# none, since joint 7 comes from the map's nearest cell (up to 2 cm away) and the link's pose is known to a few
-# degrees. On held-out candidates (benchmarks/reachability_rates.py, grasp / shift) 0 gives 4.0 % / 5.8 % false
-# rejects and 7.7 % / 14 % false accepts; +3 mm 7.1 % / 9.5 % and 6.2 % / 13 %; -3 mm 2.2 % / 5.8 % and 17 % /
-# 15 %. Points 3 cm apart (before) missed the link's edge dipping a few mm over a wall's top: 2.2 % / 5.1 % and
-# 16.5 % / 16 %.
-SIXTH_LINK_MARGIN = 0.0
+# m of clearance the reachability test keeps between the sixth link's points (1 cm apart) and the walls, per
+# primitive. Joint 7 is interpolated between the map's cells (ReachabilityMap._q7), a degree or two off. On held-out
+# candidates (benchmarks/reachability_rates.py), grasp false rejects / false accepts: 0 mm 2.2 % / 8.2 %, 1 mm 3.5 % /
+# 5.7 %, 2 mm 4.0 % / 4.1 %, 3 mm 5.8 % / 3.6 %; shifts: 0 mm 5.8 % / 14.2 %, 1 mm 7.3 % / 13.8 %, 2 mm 9.5 % /
+# 13.8 % (their misses are mostly at the push's end, where the margin does not act). With joint 7 from the nearest
+# cell (before), 0 mm gave 4.0 % / 7.7 % for grasps. Points 3 cm apart (before that) missed the link's edge
+# dipping a few mm over a wall's top.
+SIXTH_LINK_MARGIN = {Primitive.GRASP: 0.001, Primitive.SHIFT: 0.0}
 # m kept from the walls by hand, camera and closed fingers at a shift's push end, in the map's lookup. On 405
 # held-out batch-feasible shifts (benchmarks/reachability_rates.py) it took the map's false accepts from 63 %
 # to 16 % with its false rejects unchanged (5.1 %); 5 mm (the batch check's WALL_MARGIN) made them 12 %.
@@ -348,7 +349,7 @@ class Validator:
             ask = np.flatnonzero(ok)
             k = np.clip(np.searchsorted(self._link6_q7, q7[ask]), 0, len(self._link6_q7) - 1)
             hits = self._any_hit(R[ask].astype(np.float32), poses.p_target[ask] - t_bin,
-                                 self._link6_points[k], None, margin=SIXTH_LINK_MARGIN)
+                                 self._link6_points[k], None, margin=SIXTH_LINK_MARGIN[Primitive(primitive)])
             if push_end is not None:  # the push's end: the batch check tests the hand at the target only
                 rest = ask[~hits]
                 hits[~hits] = self._any_hit(R[rest].astype(np.float32), push_end[rest], self._push_points, None,

@@ -66,6 +66,37 @@ def test_lookup_takes_the_nearest_cell_of_either_branch():
     assert not lookup().any()
 
 
+def test_joint_7_is_interpolated_between_cells_on_one_ik_branch():
+    """q7 between the map's cells: multilinear in x, y, pitch and yaw where the surrounding cells agree (so a
+    q7 linear over the grid comes back exactly), without cells on another IK branch or without a path, and
+    from the nearest cell when those hold most of the weight."""
+    grid = R.ReachGrid(x=(-0.1, 0.0, 0.1), y=(-0.1, 0.1), z=(0.05,), yaw=tuple(np.linspace(-np.pi, np.pi, 8, endpoint=False)),
+                       grasp_pitch=(0.0, 0.4), shift_roll=(0.0,), shift_pitch=(0.0,))
+    shape = grid.shape(Primitive.GRASP)
+    ix, iy, _, _, ip, iw = np.meshgrid(*[np.arange(n) for n in shape], indexing="ij")
+    linear = (0.5 * np.asarray(grid.x)[ix] + 0.3 * np.asarray(grid.y)[iy] + 0.2 * np.asarray(grid.grasp_pitch)[ip]
+              + 0.1 * iw).astype(np.float32)
+    ones = {p: np.ones(grid.shape(p), bool) for p in Primitive}
+    q7 = {Primitive.GRASP: linear.copy(), Primitive.SHIFT: np.zeros(grid.shape(Primitive.SHIFT), np.float32)}
+    m = R.ReachabilityMap(grid, ones, ones, "k", q7)
+    step = 2 * np.pi / 8
+    x, y, pitch, yaw = -0.07, 0.02, 0.1, grid.yaw[2] + 0.25 * step  # between cells on every axis
+    expected = 0.5 * x + 0.3 * y + 0.2 * pitch + 0.1 * 2.25
+    (ok, got), _ = m.branches(Primitive.GRASP, np.zeros(1), np.array([pitch]), np.array([yaw]),
+                              np.array([[x, y, 0.05]]))
+    assert ok[0] and got[0] == pytest.approx(expected, abs=1e-5)
+    far = linear.copy()  # the lightest corner (x = 0, y = -0.1, pitch 0.4, yaw cell 3) on another branch
+    far[1, 0, 0, 0, 1, 3] += 2.0
+    m.q7[Primitive.GRASP] = far
+    (_, other), _ = m.branches(Primitive.GRASP, np.zeros(1), np.array([pitch]), np.array([yaw]), np.array([[x, y, 0.05]]))
+    assert abs(other[0] - expected) < 0.02  # left out: its weight shared among the others
+    sparse = np.full_like(linear, np.nan)  # only the nearest cell and its yaw neighbour have a path
+    sparse[0, 1, 0, 0, 0, 2:4] = linear[0, 1, 0, 0, 0, 2:4]
+    m.q7[Primitive.GRASP] = sparse
+    (_, near), _ = m.branches(Primitive.GRASP, np.zeros(1), np.array([pitch]), np.array([yaw]), np.array([[x, y, 0.05]]))
+    assert near[0] == pytest.approx(linear[0, 1, 0, 0, 0, 2] + 0.25 * 0.1, abs=1e-5)  # interpolated in yaw alone
+
+
 def test_key_follows_the_cell_geometry_and_the_grid(env):
     from picking.scenario import load_scenario
     from picking.validation import Validator
