@@ -29,6 +29,8 @@ README reports):
     picking-cli collect --out runs/dataset --steps 4000 --workers 2
     python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --updates 1500 --eval-every 250 \\
         --variants paper,product,ours,steered,steered_wide,rotated
+
+``--extra-replay`` adds a second dataset (``picking-cli collect --seed 1``) to the training split only.
 """
 
 from __future__ import annotations
@@ -194,6 +196,9 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--first", type=int, default=None,
                    help="use only the memory's first N transitions: the memory as it was at env step N (until it wraps)")
+    p.add_argument("--extra-replay", default=None,
+                   help="another dataset's replay memory whose grasps all join the training split (the held-out "
+                        "grasps stay those of --replay, so figures compare with a fit on --replay alone)")
     p.add_argument("--out", default=None, help="JSON file for the history")
     args = p.parse_args()
     variants = [e.strip() for e in args.variants.split(",") if e.strip()]
@@ -207,6 +212,10 @@ def main() -> int:
             p.error(f"--first: {args.first} is outside 1..{len(memory)}, the transitions in {args.replay}")
         memory.size = args.first  # slots fill in order, so the first N are the memory at step N
     train, test = split_episodes(memory, args.held_out, args.seed)
+    if args.extra_replay:
+        n = len(memory)
+        memory = ReplayMemory.concatenate([memory, ReplayMemory.load(args.extra_replay)])
+        train = np.concatenate([train, n + np.flatnonzero(memory.primitive[n:len(memory)] == int(Primitive.GRASP))])
     axes = {int(i): a for i in test
             if (a := long_axis(memory.height[i].astype(np.float32), memory.pixel[i], args.elongation)) is not None}
     print(json.dumps({"train_grasps": int(len(train)), "held_out_grasps": int(len(test)),

@@ -291,6 +291,18 @@ def test_replay_save_load_round_trip(tmp_path):
         ReplayMemory.load(bad)
 
 
+def test_replays_concatenate_with_their_episodes_apart():
+    a, b = filled_replay(5), filled_replay(3)
+    a.episode[:5], b.episode[:3] = [0, 0, 1, 1, 2], [0, 1, 1]
+    both = ReplayMemory.concatenate([a, b])
+    assert len(both) == 8
+    np.testing.assert_array_equal(both.episode, [0, 0, 1, 1, 2, 3, 4, 4])
+    for key in ("height", "primitive", "pixel", "params", "reward"):
+        np.testing.assert_array_equal(getattr(both, key), np.concatenate([getattr(a, key)[:5], getattr(b, key)[:3]]))
+    with pytest.raises(ValueError, match="shape"):
+        ReplayMemory.concatenate([a, ReplayMemory(2, (4, 4))])
+
+
 # ---------------------------------------------------------------------------------------------- files
 def test_policy_save_load_round_trip(tmp_path):
     agent = HybridSAC(small_config(use_bf16=False, seed=7))

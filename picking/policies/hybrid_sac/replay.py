@@ -204,6 +204,27 @@ class ReplayMemory:
         batch["grasp_prior"] = np.float32(np.nan if prior is None else prior)
         return batch
 
+    @classmethod
+    def concatenate(cls, memories: list[ReplayMemory]) -> ReplayMemory:
+        """One memory holding the transitions of ``memories``, one after the other (each one's slots in their
+        stored order), episodes renumbered so that they stay apart: e.g. two collected datasets for one offline
+        fit (``benchmarks/critic_fit.py --extra-replay``)."""
+        shapes = {m.shape for m in memories}
+        if len(shapes) != 1:
+            raise ValueError(f"memories of different heightmap shapes {sorted(shapes)} cannot be concatenated")
+        out = cls(sum(len(m) for m in memories), memories[0].shape, seed=None)
+        start, episodes = 0, 0
+        for m in memories:
+            n = len(m)
+            for name in _ARRAYS:
+                getattr(out, name)[start:start + n] = getattr(m, name)[:n]
+            own = m.episode[:n]
+            out.episode[start:start + n] = np.where(own >= 0, own + episodes, -1)
+            episodes += int(own.max()) + 1 if n and (own >= 0).any() else 0
+            start += n
+        out.size, out.ptr = start, 0
+        return out
+
     # ----- persistence -----
     def save(self, path: str | os.PathLike) -> None:
         """Writes ``path`` (npz, no pickle) atomically (:func:`picking.atomic.savez`).
