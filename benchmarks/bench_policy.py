@@ -192,6 +192,7 @@ def main() -> None:
         batches = [memory.sample(args.batch_size) for _ in range(args.update_repeats + 1)]
         it = iter(batches)
         result[f"update_{name}"] = _timed(lambda learner=learner, it=it: learner.update(next(it)), args.update_repeats, 1)
+    updates = {}
     for variant in [v.strip() for v in args.variants.split(",") if v.strip()]:
         if variant not in VARIANTS:
             parser.error(f"--variants: {variant!r} is not one of {sorted(VARIANTS)}")
@@ -202,7 +203,12 @@ def main() -> None:
         batches = [memory.sample(args.batch_size, rng=sampler, shift_share=share)
                    for _ in range(args.update_repeats + 1)]
         it = iter(batches)
-        result[f"update_bf16_{variant}"] = _timed(lambda learner=learner, it=it: learner.update(next(it)), args.update_repeats, 1)
+        updates[f"update_bf16_{variant}"] = lambda learner=learner, it=it: learner.update(next(it))
+    # in turns, one update of each variant after the other, so that each sees the same load of a shared CPU
+    result.update(_timed_together(updates, args.update_repeats, 1))
+    if "update_bf16_paper" in result and "update_bf16_ours" in result:
+        result["ours_updates_per_hour_over_paper"] = round(
+            result["update_bf16_paper"]["median_ms"] / result["update_bf16_ours"]["median_ms"], 2)
     print(json.dumps(result, indent=2))
 
 
