@@ -37,7 +37,6 @@ import torch
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
 from picking.policies.hybrid_sac import HybridSAC, HybridSACConfig, ReplayMemory, bf16_supported
 from picking.policies.hybrid_sac.configuration import PAPER
-from picking.policies.hybrid_sac.model import PRIMITIVES
 
 # learner variants for the update A/B: the paper's choices, with one of ours switched on, or all of ours
 VARIANTS = {
