@@ -45,6 +45,7 @@ from picking.action_space import Primitive
 from picking.primitives import LIFT_HEIGHT, Plan, plan_at
 
 FORMAT = 5  # bump when the meaning of a cell changes
+SAME_BRANCH = 0.6  # rad: joint-7 angles of neighbouring cells closer than this are on one IK branch
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models" / "reachability"
 
 
@@ -110,6 +111,7 @@ class ReachabilityMap:
         g, prim = self.grid, Primitive(primitive)
         rolls, pitches = g.angles(prim)
         ix, iy, iz = (_nearest(p_target_bin[:, k], c) for k, c in enumerate((g.x, g.y, g.z)))
+        fx, fy = _fraction(p_target_bin[:, 0], g.x), _fraction(p_target_bin[:, 1], g.y)  # for q7, both branches
         out = []
         # The half turn about the tool axis: (roll, pitch, yaw) -> (-roll, -pitch, yaw + pi).
         for sign, turn in ((1.0, 0.0), (-1.0, np.pi)):
@@ -121,58 +123,56 @@ class ReachabilityMap:
                 jx, jy = np.clip(ix + dx, 0, len(g.x) - 1), np.clip(iy + dy, 0, len(g.y) - 1)
                 path |= self.path[prim][jx, jy, iz, ir, ip, iw]
                 clear |= self.clear[prim][jx, jy, iz, ir, ip, iw]
-            out.append((path & clear, self._q7(prim, p_target_bin, iz, ir, sign * np.asarray(pitch), branch_yaw)))
+            q7 = self._q7(prim, (ix, iy, iz, ir, ip), fx, fy, sign * np.asarray(pitch), branch_yaw)
+            out.append((path & clear, q7))
         return out
 
-    def _q7(self, prim, p_target_bin, iz, ir, pitch, yaw) -> np.ndarray:
+    def _q7(self, prim, nearest, fx, fy, pitch, yaw) -> np.ndarray:
         """Joint 7 at the target: interpolated multilinearly in x, y, pitch and yaw between the 16 cells
-        around the candidate, over those with a path on one IK branch (within 0.6 rad of the heaviest one's)
-        when they hold at least half of the weight; else the nearest cell's, interpolated in yaw alone where
-        its two yaw neighbours agree. The nearest cell alone was off by 2-20 degrees, enough for the sixth
-        link to meet the near wall unseen (joint 7 turns by ~25 degrees from one pitch cell to the next)."""
-        g = self.grid
-        _, pitches = g.angles(prim)
-        fx, fy = (_fraction(p_target_bin[:, k], c) for k, c in enumerate((g.x, g.y)))
-        fp = _fraction(pitch, pitches)
-        centres = np.asarray(g.yaw)
-        step = 2 * np.pi / len(centres)
-        u = (np.angle(np.exp(1j * (yaw - centres[0]))) % (2 * np.pi)) / step  # yaw in cells from the first
-        fw = (np.floor(u).astype(int) % len(centres), (u - np.floor(u)))
-        table = self.q7[prim]
+        around the candidate, over those with a path on one IK branch (within SAME_BRANCH of the heaviest
+        one's) when they hold at least half of the weight; else the nearest cell's, interpolated in yaw alone
+        where its two yaw neighbours agree. The nearest cell alone was off by 2-20 degrees, enough for the
+        sixth link to meet the near wall unseen (joint 7 turns by ~25 degrees from one pitch cell to the next).
+        ``nearest``: the nearest cell's (ix, iy, iz, ir, ip); ``fx``, ``fy``: :func:`_fraction` of x and y."""
+        g, table = self.grid, self.q7[prim]
+        ix, iy, iz, ir, ip = nearest
+        fp = _fraction(pitch, g.angles(prim)[1])
+        n_yaw = len(g.yaw)
+        u = (np.angle(np.exp(1j * (yaw - g.yaw[0]))) % (2 * np.pi)) / (2 * np.pi / n_yaw)  # yaw in cells
+        lo = np.floor(u).astype(int) % n_yaw
+        fw = (lo, (lo + 1) % n_yaw, u - np.floor(u))
         corners, weights = [], []
         for cx, cy, cp, cw in itertools.product((0, 1), repeat=4):
-            jx, jy, jp = (np.minimum(f[0] + c, n - 1) for f, c, n in ((fx, cx, len(g.x)), (fy, cy, len(g.y)),
-                                                                    (fp, cp, len(pitches))))
-            jw = (fw[0] + cw) % len(centres)
-            corners.append(table[jx, jy, iz, ir, jp, jw])
-            weights.append(np.prod([t if c else 1.0 - t for t, c in ((fx[1], cx), (fy[1], cy), (fp[1], cp),
-                                                                     (fw[1], cw))], axis=0))
+            corners.append(table[fx[cx], fy[cy], iz, ir, fp[cp], fw[cw]])
+            weights.append(np.prod([f[2] if c else 1.0 - f[2] for f, c in ((fx, cx), (fy, cy), (fp, cp), (fw, cw))],
+                                   axis=0))
         corners, weights = np.array(corners), np.array(weights)  # (16, N)
         # The corners on the IK branch of the heaviest one with a path; the weights of the others (no path,
         # or another branch) shared out among them, when they hold at least half of the weight.
         finite = np.isfinite(corners)
         heaviest = np.where(finite, weights, -1.0).argmax(0)
         reference = np.take_along_axis(corners, heaviest[None], 0)[0]
-        same = finite & (np.abs(np.where(finite, corners, np.inf) - reference) < 0.6)
+        same = finite & (np.abs(np.where(finite, corners, np.inf) - reference) < SAME_BRANCH)
         share = np.where(same, weights, 0.0).sum(0)
-        smooth = share >= 0.5
         with np.errstate(invalid="ignore", divide="ignore"):
             blended = (np.where(same, corners * weights, 0.0).sum(0) / share).astype(np.float32)
-        ix, iy, ip = _nearest(p_target_bin[:, 0], g.x), _nearest(p_target_bin[:, 1], g.y), _nearest(pitch, pitches)
-        lo, t = fw[0], fw[1].astype(np.float32)
-        hi = (lo + 1) % len(centres)
-        a, b = table[ix, iy, iz, ir, ip, lo], table[ix, iy, iz, ir, ip, hi]
+        t = fw[2].astype(np.float32)
+        a, b = table[ix, iy, iz, ir, ip, fw[0]], table[ix, iy, iz, ir, ip, fw[1]]
         near = np.where(t < 0.5, a, b)
-        yaw_only = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) < 0.6)
-        return np.where(smooth, blended, np.where(yaw_only, a + t * (b - a), near))
+        yaw_only = np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) < SAME_BRANCH)
+        return np.where(share >= 0.5, blended, np.where(yaw_only, a + t * (b - a), near))
 
 
-def _fraction(values: np.ndarray, centres: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """(index of the centre at or below each value, fraction of the way to the next), clamped to the grid."""
+def _fraction(values: np.ndarray, centres: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(index of the centre at or below each value, the next one's, fraction of the way there), clamped to
+    the grid; on an axis of one centre, both indices are that centre's."""
     c = np.asarray(centres)
+    if len(c) == 1:
+        zero = np.zeros(np.shape(values), int)
+        return zero, zero, np.zeros(np.shape(values))
     v = np.clip(np.asarray(values, float), c[0], c[-1])
     i = np.clip(np.searchsorted(c, v, side="right") - 1, 0, len(c) - 2)
-    return i, (v - c[i]) / (c[i + 1] - c[i])
+    return i, i + 1, (v - c[i]) / (c[i + 1] - c[i])
 
 
 def cell_key(validator, grid: ReachGrid) -> str:

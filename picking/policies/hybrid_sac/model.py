@@ -488,13 +488,11 @@ class FCN(nn.Module):
         grid = torch.stack([(2.0 * where[..., 1] + 1.0) / w - 1.0, (2.0 * where[..., 0] + 1.0) / h - 1.0], -1)
         n_points = where.shape[1]
         proj = self.steered_projection.layers[0]
-        weight, bias = proj.weight, proj.bias
-        if detach_params:
-            weight, bias = weight.detach(), bias.detach()
         if embedding.stride(1) == 1:  # channels last: a matmul on the pixel vectors (a view), ~3x the 1x1 conv
             projected = self.steered_projection.forward_points(self.to_points(embedding), detach_params)
             projected = self.to_map(projected.float(), b, h, w).contiguous()
         else:
+            weight, bias = (proj.weight.detach(), proj.bias.detach()) if detach_params else (proj.weight, proj.bias)
             projected = F.conv2d(embedding, weight.to(embedding.dtype), bias.to(embedding.dtype)).float()
         sampled = F.grid_sample(projected, grid.reshape(b, k * n_points, 1, 2), mode="bilinear",
                                 padding_mode="border", align_corners=False)  # (B, S, K*P, 1)
@@ -503,7 +501,7 @@ class FCN(nn.Module):
         # absolute differences of the pairs do not change under it, so Q does not jump at the yaw wrap.
         mirrored = sampled.flip(-1)
         features = torch.cat([sampled + mirrored, (sampled - mirrored).abs_()], dim=-1)  # (B, S, K, 2P)
-        features = features.to(weight.dtype).permute(0, 2, 1, 3).reshape(b * k, -1)  # (B*K, S*2P)
+        features = features.to(proj.weight.dtype).permute(0, 2, 1, 3).reshape(b * k, -1)  # (B*K, S*2P)
         return self.steered_bridge.forward_points(features, detach_params)
 
     def query(self, embedding: torch.Tensor, pixels: torch.Tensor, actions: torch.Tensor,
