@@ -6,7 +6,8 @@ argmax), bf16 autocast + channels_last vs fp32. ms per update: ``HybridSAC.updat
 
     .venv/bin/python benchmarks/bench_policy.py [--threads 2] [--repeats 20] [--update-repeats 3]
 
-``--variants`` times bf16 updates of learner variants on the same batches (A/B of the update's cost):
+``--variants`` times updates of learner variants on the same batches (A/B of the update's cost), in bf16 where
+the CPU has it natively and fp32 otherwise (``--precision``):
 ``paper`` (configuration.PAPER), each of our cheaper choices alone on top of it, and ``ours`` (the defaults).
 
     .venv/bin/python benchmarks/bench_policy.py --threads 1 --repeats 3 --update-repeats 6 --skip-fp32-update \\
@@ -146,7 +147,9 @@ def main() -> None:
     parser.add_argument("--update-repeats", type=int, default=3, help="timed update() calls per precision (0: none)")
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--skip-fp32-update", action="store_true", help="fp32 updates take seconds each")
-    parser.add_argument("--variants", default="", help=f"comma-separated from {sorted(VARIANTS)}: bf16 update A/B")
+    parser.add_argument("--variants", default="", help=f"comma-separated from {sorted(VARIANTS)}: update A/B")
+    parser.add_argument("--precision", choices=("auto", "bf16", "fp32"), default="auto",
+                        help="of the --variants updates; auto: bf16 where this CPU has it natively, else fp32")
     parser.add_argument("--network", action="store_true", help="only the networks of one greedy decision")
     parser.add_argument("--pixels", type=int, default=760, help="--network: candidate pixels of the sparse heads")
     args = parser.parse_args()
@@ -177,14 +180,18 @@ def main() -> None:
         "batch_size": args.batch_size,
         "heightmap": list(HEIGHTMAP_SHAPE),
     }
+    # bf16 without native support is emulated, several times slower than fp32: timed only on request
+    precisions = (("bf16", True), ("fp32", False)) if bf16_supported() or args.precision == "bf16" else (("fp32", False),)
+    variant_bf16 = bf16_supported() if args.precision == "auto" else args.precision == "bf16"
+    result["variants_precision"] = "bf16" if variant_bf16 else "fp32"
     agent = HybridSAC(HybridSACConfig(batch_size=args.batch_size, use_bf16=True))
     result["parameters_per_fcn"] = sum(p.numel() for p in agent.networks.fcn(0, Primitive.GRASP).parameters())
     counter = iter(range(10**9))
-    for name, bf16 in (("bf16", True), ("fp32", False)):
+    for name, bf16 in precisions:
         # Each lambda is timed at once; binding the loop's values keeps it so if that changes.
         act = lambda bf16=bf16: agent.act(states[next(counter) % len(states)], t=0, bf16=bf16)
         result[f"act_{name}"] = _timed(act, args.repeats, 3)
-    for name, bf16 in (("bf16", True), ("fp32", False)):
+    for name, bf16 in precisions:
         if args.update_repeats <= 0 or (name == "fp32" and args.skip_fp32_update):
             continue
         learner = HybridSAC(HybridSACConfig(batch_size=args.batch_size, use_bf16=bf16))
@@ -195,19 +202,19 @@ def main() -> None:
     for variant in [v.strip() for v in args.variants.split(",") if v.strip()]:
         if variant not in VARIANTS:
             parser.error(f"--variants: {variant!r} is not one of {sorted(VARIANTS)}")
-        cfg = HybridSACConfig(batch_size=args.batch_size, use_bf16=True, **VARIANTS[variant])
+        cfg = HybridSACConfig(batch_size=args.batch_size, use_bf16=variant_bf16, **VARIANTS[variant])
         learner = HybridSAC(cfg)
         share = cfg.shift_share if cfg.balance_per_primitive else None
         sampler = np.random.default_rng(1)  # the same batches for every variant
         batches = [memory.sample(args.batch_size, rng=sampler, shift_share=share)
                    for _ in range(args.update_repeats + 1)]
         it = iter(batches)
-        updates[f"update_bf16_{variant}"] = lambda learner=learner, it=it: learner.update(next(it))
+        updates[f"update_{result['variants_precision']}_{variant}"] = lambda learner=learner, it=it: learner.update(next(it))
     # in turns, one update of each variant after the other, so that each sees the same load of a shared CPU
     result.update(_timed_together(updates, args.update_repeats, 1))
-    if "update_bf16_paper" in result and "update_bf16_ours" in result:
-        result["ours_updates_per_hour_over_paper"] = round(
-            result["update_bf16_paper"]["median_ms"] / result["update_bf16_ours"]["median_ms"], 2)
+    paper, ours = (f"update_{result['variants_precision']}_{v}" for v in ("paper", "ours"))
+    if paper in result and ours in result:
+        result["ours_updates_per_hour_over_paper"] = round(result[paper]["median_ms"] / result[ours]["median_ms"], 2)
     print(json.dumps(result, indent=2))
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-rs = pytest.importorskip("pyrealsense2")  # the hardware extra (also in the test extra)
+rs = pytest.importorskip("pyrealsense2", exc_type=ImportError)  # the hardware extra (also in the test extra)
 
 DEPTH_UNITS = 0.001  # m per z16 step: the D415's default
 

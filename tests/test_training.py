@@ -147,7 +147,8 @@ def test_update_cost_benchmark_runs():
                           "--update-repeats", "1", "--skip-fp32-update", "--variants", "paper,ours"],
                          capture_output=True, text=True, timeout=600, check=True).stdout
     result = json.loads(out)
-    assert result["update_bf16_paper"]["min_ms"] > 0 and result["update_bf16_ours"]["min_ms"] > 0
+    precision = result["variants_precision"]  # bf16 only where the CPU has it natively
+    assert result[f"update_{precision}_paper"]["min_ms"] > 0 and result[f"update_{precision}_ours"]["min_ms"] > 0
 
 
 def test_network_benchmark_runs():

@@ -19,11 +19,23 @@ from picking.perception import Intrinsics
 from picking.scenario import Scenario
 
 
+def import_pyrealsense2():
+    """pyrealsense2, or an ImportError that says what is missing: its wheel loads the system's libusb-1.0
+    (Debian: ``apt-get install libusb-1.0-0``), which a fresh machine may not have."""
+    try:
+        import pyrealsense2
+    except ModuleNotFoundError as e:
+        raise ImportError("the D415 needs pyrealsense2: pip install -e '.[hardware]'") from e
+    except ImportError as e:  # the wheel is there, a shared library it links is not
+        raise ImportError(f"pyrealsense2 cannot load ({e}); on Debian/Ubuntu: apt-get install libusb-1.0-0") from e
+    return pyrealsense2
+
+
 class DevicePipeline:
     """A started ``rs.pipeline`` on the scene's D415 (by serial, or the only one connected)."""
 
     def __init__(self, scenario: Scenario):
-        import pyrealsense2 as rs
+        rs = import_pyrealsense2()
 
         cam, hw = scenario.camera, scenario.hardware.camera
         config = rs.config()
@@ -51,7 +63,7 @@ class RealSenseCamera:
     """``capture()`` -> ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float32 metres, aligned to colour."""
 
     def __init__(self, scenario: Scenario, source=None):
-        import pyrealsense2 as rs
+        rs = import_pyrealsense2()
 
         self.scenario = scenario
         self.timeout_ms = int(1000 * scenario.hardware.camera.timeout)

@@ -20,6 +20,7 @@ greedy decision runs actor and critic only at the pixels it ranks (:meth:`FCN.he
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable
@@ -93,6 +94,16 @@ def encode_actions(primitive: Primitive, actions: torch.Tensor, encoding: str) -
     return torch.stack(columns, dim=-1).to(actions.dtype)
 
 
+@functools.cache
+def onednn_bf16() -> bool:
+    """Whether oneDNN has bf16 kernels on this CPU (AVX-512 or AVX-NE-CONVERT). Without them (e.g. an AVX2-only
+    CPU) its bf16 weight reorder and fused linear raise, and bf16 tensors take aten's kernels instead."""
+    if not torch.backends.mkldnn.is_available():
+        return False
+    probe = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
+    return bool(probe()) if probe is not None else False
+
+
 ConvRunner = Callable[[nn.Conv2d, torch.Tensor, bool], torch.Tensor]  # (layer, input, then ReLU?) -> output
 
 
@@ -103,12 +114,14 @@ def run_conv(layer: nn.Conv2d, x: torch.Tensor, relu: bool) -> torch.Tensor:
 
 
 class PrepackedConvs:
-    """A :data:`ConvRunner` for bf16 inference on oneDNN: each layer's weight reordered once into oneDNN's
-    own layout (per input shape), and ReLU fused into the convolution.
+    """A :data:`ConvRunner` for inference on oneDNN (bf16 where the CPU has its kernels, or fp32): each
+    layer's weight reordered once into oneDNN's own layout (per input shape), and ReLU fused into the
+    convolution.
 
     PyTorch reorders a convolution's weight on every call; at batch 1 that is up to half of a layer's time
-    (e.g. 0.28 -> 0.14 ms for the 256 -> 512 grouped layer at 15 x 20). The same numbers bit for bit
-    (measured; the fused ReLU acts before the one rounding to bf16, which keeps signs). The layers' weights
+    (bf16: 0.28 -> 0.14 ms for the 256 -> 512 grouped layer at 15 x 20; fp32 on a 2-core AVX2 EPYC: both
+    encoders 30.9 -> 25.8 ms). The same numbers bit for bit (measured; in bf16 the fused ReLU acts before
+    the one rounding, which keeps signs). The layers' weights
     must not change afterwards: build a new one with the layers (see :meth:`HybridPolicyNetworks.embeddings`).
     """
 
@@ -117,20 +130,29 @@ class PrepackedConvs:
 
     @staticmethod
     def available(x: torch.Tensor, weight: torch.Tensor) -> bool:
-        return (not torch.is_grad_enabled() and x.device.type == "cpu" and x.dtype == torch.bfloat16
-                and weight.dtype == torch.bfloat16 and torch.backends.mkldnn.is_available()
-                and hasattr(torch.ops.mkldnn, "_reorder_convolution_weight")
+        precision = x.dtype == weight.dtype and (x.dtype == torch.float32 or (x.dtype == torch.bfloat16 and onednn_bf16()))
+        return (not torch.is_grad_enabled() and x.device.type == "cpu" and precision
+                and torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_reorder_convolution_weight")
                 and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
                 and x.is_contiguous(memory_format=torch.channels_last))
 
     def __call__(self, layer: nn.Conv2d, x: torch.Tensor, relu: bool) -> torch.Tensor:
         geometry = (list(layer.padding), list(layer.stride), list(layer.dilation), layer.groups)
-        key = (id(layer), tuple(x.shape))
-        weight = self._packed.get(key)
-        if weight is None:
-            weight = torch.ops.mkldnn._reorder_convolution_weight(layer.weight, *geometry, list(x.shape))
-            self._packed[key] = weight
-        return torch.ops.mkldnn._convolution_pointwise(x, weight, layer.bias, *geometry,
+        key = (id(layer), tuple(x.shape), relu)
+        if key not in self._packed:
+            # The first call per layer and shape checks the packed kernel against PyTorch's own: oneDNN may
+            # choose another algorithm for packed weights (measured: one 1x1 layer of 14, 5e-8 apart in fp32
+            # on an AVX2 EPYC). Such a layer keeps PyTorch's path, so the numbers stay the same bit for bit.
+            packed = torch.ops.mkldnn._reorder_convolution_weight(layer.weight, *geometry, list(x.shape))
+            plain = run_conv(layer, x, relu)
+            fused = torch.ops.mkldnn._convolution_pointwise(x, packed, layer.bias, *geometry,
+                                                            "relu" if relu else "none", [], "")
+            self._packed[key] = packed if torch.equal(fused, plain) else None
+            return plain
+        packed = self._packed[key]
+        if packed is None:
+            return run_conv(layer, x, relu)
+        return torch.ops.mkldnn._convolution_pointwise(x, packed, layer.bias, *geometry,
                                                        "relu" if relu else "none", [], "")
 
 
@@ -216,7 +238,7 @@ def _fused_linear_relu(x: torch.Tensor, weight: torch.Tensor) -> bool:
     """
     return (not torch.is_grad_enabled() and x.device.type == "cpu" and x.dtype == torch.bfloat16
             and weight.dtype == torch.bfloat16 and hasattr(torch.ops.mkldnn, "_linear_pointwise")
-            and torch.backends.mkldnn.is_available())
+            and onednn_bf16())
 
 
 class PointwiseMLP(nn.Module):
@@ -542,6 +564,11 @@ class HybridPolicyNetworks(nn.Module):
         # t -> (the encoders' parameter versions, their stacked copy), for inference (see embeddings())
         self._stacked_encoders: dict[int, tuple] = {}
 
+    def __getstate__(self) -> dict:
+        # copies (deepcopy, pickle) leave out the stacked encoders: their prepacked oneDNN weights are opaque
+        # tensors that cannot be copied, and a copy rebuilds them from its own weights on first use anyway
+        return {**super().__getstate__(), "_stacked_encoders": {}}
+
     def fcn(self, t: int, primitive: Primitive) -> FCN:
         return self.steps[t][primitive_name(primitive)]
 
@@ -549,7 +576,7 @@ class HybridPolicyNetworks(nn.Module):
         """Step network ``t``'s embedding of ``heightmap`` per primitive (:meth:`FCN.embed`).
 
         Without autograd, both primitives' encoders run as one stacked encoder (:meth:`PixelEncoder.stacked`)
-        with prepacked weights in bf16 (:class:`PrepackedConvs`), the same numbers, and the weight-free
+        with prepacked oneDNN weights (:class:`PrepackedConvs`), the same numbers, and the weight-free
         orientation channels are computed once."""
         fcns = {p: self.fcn(t, p) for p in PRIMITIVES}
         if torch.is_grad_enabled() or torch.is_autocast_enabled("cpu"):
