@@ -731,8 +731,88 @@ def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
     assert (a.primitive, a.row, a.col) == (Primitive.GRASP, 5, 11)
     np.testing.assert_allclose(a.params, proposal)
     # The paper's decision has no such candidates: nothing passes its critic search here.
-    agent.config.heuristic_candidates = False
+    agent.config.heuristic_candidates = agent.config.heuristic_when_stuck = False
     assert HybridSACPolicy(agent, OnlyTheProposal(0)).heuristic is None
+
+
+def test_poses_like_a_failed_action_go_last():
+    """failed_pose_memory (ours): a candidate within 3 cm of a failed action with the same closing axis and
+    tilt (the hand's half turn included) counts as the same pose; another axis, tilt or place does not."""
+    from picking.policies.hybrid_sac.policy import _pose_vectors
+
+    policy = HybridSACPolicy(HybridSAC(small_config(use_bf16=False)), RejectRows(99))
+    failed = [0.44, 0.55, 0.075]  # pitch, yaw (rad), width: seed 1013's grasp of nothing
+    policy._failed = [Action(Primitive.GRASP, 26, 53, normalize(Primitive.GRASP, failed))]
+    candidates = {
+        "same pose 2 cells away": ([0.43, 0.53, 0.075], (24, 52), True),
+        "closing axis 45 deg off": ([0.44, 0.55 + np.pi / 4, 0.075], (26, 53), False),
+        "upright": ([0.0, 0.55, 0.075], (26, 53), False),
+        "4 cm away": ([0.44, 0.55, 0.075], (26, 61), False),
+    }
+    params = np.array([normalize(Primitive.GRASP, v) for v, _, _ in candidates.values()])
+    where = np.array([w for _, w, _ in candidates.values()])
+    got = policy._like_failed(Primitive.GRASP, params, where)
+    assert dict(zip(candidates, got)) == {k: v for k, (_, _, v) in candidates.items()}
+    # across the yaw wrap: the hand's half turn, (pitch, yaw) -> (-pitch, yaw - pi), is the same pose
+    near_wrap = np.array([normalize(Primitive.GRASP, v) for v in ([0.44, 1.56, 0.075], [-0.44, -1.56, 0.06])])
+    np.testing.assert_allclose(*_pose_vectors(Primitive.GRASP, near_wrap)[:, :4], atol=0.05)
+    policy._failed = [Action(Primitive.GRASP, 26, 53, near_wrap[0])]
+    assert policy._like_failed(Primitive.GRASP, near_wrap[1:], np.array([[26, 54]])).all()
+    assert not policy._like_failed(Primitive.SHIFT, np.zeros((1, 5)), np.array([[26, 53]])).any()  # grasps only
+    # shifts: the same push direction near a failed one
+    push = lambda direction: normalize(Primitive.SHIFT, [0.0, 0.0, direction, 0.08, direction])
+    policy._failed = [Action(Primitive.SHIFT, 10, 70, push(-1.57))]
+    assert policy._like_failed(Primitive.SHIFT, np.array([push(-1.4), push(1.57)]), np.array([[11, 70]] * 2)).tolist() \
+        == [True, False]
+    policy.agent.config.failed_pose_memory = False  # the paper's decision remembers nothing
+    assert not policy._like_failed(Primitive.SHIFT, np.array([push(-1.4)]), np.array([[11, 70]])).any()
+
+
+def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
+    """A grasp the mask shows as failed is remembered. With a critic that values that very pose most, the
+    next decision still chooses another pose (the memory); without the memory it chooses the same pose."""
+    from picking.policies.hybrid_sac.policy import _pose_vectors
+
+    hm = random_heightmap(np.random.default_rng(8), SMALL)
+    mask = np.zeros(SMALL, bool)
+    mask[4:9, 6:11] = True
+    obs = types.SimpleNamespace(heightmap=hm, mask=mask)
+    chosen = {}
+    for memory in (True, False):
+        agent = HybridSAC(small_config(use_bf16=False, failed_pose_memory=memory, heuristic_candidates=False))
+        policy = HybridSACPolicy(agent, RejectRows(99))
+        first = policy.act(obs)
+        assert first.primitive == Primitive.GRASP
+
+        def likes_the_first(embedding, primitive, t, where, params, bf16=None, first=first):
+            if primitive != first.primitive:
+                return np.full(len(params), -10.0)
+            pose = np.linalg.norm(_pose_vectors(primitive, params) - _pose_vectors(primitive, first.params[None]), axis=1)
+            return -pose - 0.01 * np.hypot(where[:, 0] - first.row, where[:, 1] - first.col)
+
+        monkeypatch.setattr(agent, "critic_values", likes_the_first)
+        second = policy.act(obs)  # the mask did not change: the first grasp failed
+        assert policy._failed == [first]
+        policy.agent.config.failed_pose_memory = True
+        chosen[memory] = bool(policy._like_failed(second.primitive, second.params[None], np.array([[second.row, second.col]]))[0])
+    assert chosen == {True: False, False: True}
+
+
+def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
+    """heuristic_when_stuck (ours): with every candidate on the objects rejected (rows >= 3 here; the object is
+    at rows 8-12), the heuristic's searches choose rather than the actor at a feasible bare-floor pixel."""
+    agent = HybridSAC(small_config(use_bf16=False))
+    policy = HybridSACPolicy(agent, RejectRows(3))
+    scripted = Action(Primitive.SHIFT, 9, 9, np.zeros(5), source="heuristic")
+    monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False: scripted)
+    mask = np.zeros(SMALL, bool)
+    mask[8:13, 8:13] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+    assert policy.act(obs) is scripted
+    agent.config.heuristic_when_stuck = False  # before: the best feasible pixel, off the object
+    policy = HybridSACPolicy(agent, RejectRows(3))
+    a = policy.act(obs)
+    assert a.source == "policy" and a.row < 3
 
 
 def test_heuristic_takes_turns_after_failures_seen_in_the_mask(monkeypatch):

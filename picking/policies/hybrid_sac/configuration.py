@@ -71,6 +71,13 @@ class HybridSACConfig:
     search_fp32: bool = True  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
     tabu: bool = True  # ours: after an action that changed nothing near it, the episode's next decisions avoid
     #                    that pixel neighbourhood with similar parameters until the scene there changes
+    failed_pose_memory: bool = True  # ours: poses like a failed action's (seen in the mask) within 3 cm of it go to
+    #                                  the end of the critic search for the rest of the episode (grasps: closing
+    #                                  axis within 20 deg, tilt within ~11 deg; shifts: push within 30 deg), so
+    #                                  other parameters and the other primitive are tried first; False: the tabu only
+    heuristic_when_stuck: bool = True  # ours: when no candidate on the objects passes the checks (an object in a
+    #                                    corner), the heuristic's wall and corner searches choose; False: the
+    #                                    actor's action at the best feasible pixel, usually bare floor
     heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
     #                                    that removed nothing, a shift that moved nothing) every other decision is
     #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
@@ -146,10 +153,12 @@ PAPER: dict[str, Any] = {
     "actor_on_objects": False, "bootstrap_pixels": None, "prior_correction": False, "train_last_shift": True,
     "balance_per_primitive": False, "search_fp32": False, "tabu": False, "validate_exploration": False,
     "own_states_only": False, "orientation_features": False,
-    "steered_critic": False, "heuristic_candidates": False,
+    "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
+    "heuristic_when_stuck": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
-# the decision rule's fixes (fp32 search, tabu, heuristic candidates), which need no retraining and apply to
-# older policies too.
-LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in ("search_fp32", "tabu", "heuristic_candidates")}
+# the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
+# stuck), which need no retraining and apply to older policies too.
+DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck")
+LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 

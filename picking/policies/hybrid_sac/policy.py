@@ -46,6 +46,11 @@ TABU_WINDOW = 4  # cells around a tried action's pixel where a change of the sce
 TABU_CHANGE_M = 0.01  # m of height change that counts as a change there (above the camera's noise)
 TABU_CHANGED_CELLS = 3  # cells of the window that must change
 HELD_CELLS = 10  # object cells a grasp must take out of the mask to count as holding (heuristic_after_failures)
+# failed_pose_memory: how close a candidate must be to a failed action to count as the same pose
+FAILED_POSE_CELLS = 6.0  # pixel distance (3 cm): a failed grasp nudges its object by 1-2 cm
+FAILED_AXIS_DEG = 20.0  # grasps: the closing axes' angle (the hand's half turn is the same axis)
+FAILED_TILT = 0.2  # grasps: |sin(pitch) (cos yaw, sin yaw)| apart, ~11 deg of pitch at one yaw
+FAILED_PUSH_DEG = 30.0  # shifts: the push directions' angle
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -95,7 +100,8 @@ class HybridSACPolicy:
         self.full_maps = full_maps  # heads at every pixel every time (whole Q-maps for a viewer); same choices
         self.last_q_maps: dict[Primitive, np.ndarray] = {}
         self.heuristic = None
-        if (agent.config.heuristic_candidates or agent.config.heuristic_after_failures) and validator is not None:
+        wanted = agent.config.heuristic_candidates or agent.config.heuristic_after_failures or agent.config.heuristic_when_stuck
+        if wanted and validator is not None:
             from picking.policies.heuristic import HeuristicPolicy
 
             self.heuristic = HeuristicPolicy(validator, seed=seed)
@@ -133,7 +139,8 @@ class HybridSACPolicy:
         self._tried_height: list[np.ndarray] = []  # the height channel when each was tried (tabu)
         self._last_height: np.ndarray | None = None
         self.failures_in_a_row = 0  # as the mask shows them (heuristic_after_failures)
-        self._previous: tuple[Primitive, np.ndarray] | None = None  # the last action's primitive and its mask
+        self._previous: tuple[Action, np.ndarray] | None = None  # the last action and the mask it was chosen on
+        self._failed: list[Action] = []  # this episode's actions that achieved nothing (failed_pose_memory)
         if self.heuristic is not None:
             self.heuristic.reset(seed)
 
@@ -176,19 +183,44 @@ class HybridSACPolicy:
     def act(self, observation, step: int = 0, grasp_only: bool = False) -> Action:
         mask = getattr(observation, "mask", None)
         if self._previous is not None and mask is not None:
-            primitive, before = self._previous
-            if primitive == Primitive.GRASP:
+            previous, before = self._previous
+            if previous.primitive == Primitive.GRASP:
                 worked = int(before.sum()) - int(mask.sum()) >= HELD_CELLS
             else:
                 worked = int(np.count_nonzero(mask != before)) >= SHIFT_MOVED_CELLS
             self.failures_in_a_row = 0 if worked else self.failures_in_a_row + 1
+            if not worked:
+                self._failed.append(previous)
         n = self.agent.config.heuristic_after_failures
         if n and self.heuristic is not None and self.failures_in_a_row >= n and (self.failures_in_a_row - n) % 2 == 0:
             action = self.heuristic.act(observation, step, grasp_only)  # the policy and it take turns from here
         else:
             action = self._decide(observation, grasp_only)
-        self._previous = (action.primitive, mask.copy()) if mask is not None else None
+        self._previous = (action, mask.copy()) if mask is not None else None
         return action
+
+    def _like_failed(self, primitive: Primitive, params: np.ndarray, where: np.ndarray) -> np.ndarray:
+        """(N,) bool: candidates (normalized ``params`` (N, |a|) at pixels ``where`` (N, 2)) in the same pose as
+        an action of this episode that achieved nothing (``failed_pose_memory``).
+
+        The critic's belief about a pose on an object does not change when the pose fails, and each failed
+        grasp nudges its object, which lifts the tabu: without this, ten grasps in a row with the same tilt
+        and closing axis closed on nothing on the last small cube of a randomized bin (seed 1013)."""
+        failed = [a for a in self._failed if a.primitive == primitive]
+        similar = np.zeros(len(params), bool)
+        if not failed or not self.agent.config.failed_pose_memory or not len(params):
+            return similar
+        pose, pose_f = _pose_vectors(primitive, params), _pose_vectors(primitive, np.array([a.params for a in failed]))
+        where = np.asarray(where, np.float64)
+        for a, f in zip(failed, pose_f):
+            near = np.hypot(where[:, 0] - a.row, where[:, 1] - a.col) <= FAILED_POSE_CELLS
+            if primitive == Primitive.GRASP:
+                axis = pose[:, :2] @ f[:2] >= np.cos(np.radians(2 * FAILED_AXIS_DEG))  # doubled angles
+                same = axis & (np.linalg.norm(pose[:, 2:4] - f[2:4], axis=1) <= FAILED_TILT)
+            else:
+                same = pose[:, -2:] @ f[-2:] >= np.cos(np.radians(FAILED_PUSH_DEG))
+            similar |= near & same
+        return similar
 
     def _decide(self, observation, grasp_only: bool) -> Action:
         # Grasp-only (paper, appendix): the last step network, which values the grasp of this step alone.
@@ -209,6 +241,12 @@ class HybridSACPolicy:
             action = self._critic_search(heightmap, t, preferred, maps, pixels, observation, grasp_only)
             if action is not None:
                 return self._remember(action)
+            # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
+            # bare floor as a rule (a grasp of nothing, e.g. seed 1013's last cube in a corner). The
+            # heuristic's searches find the shift out of the corner or the grasp along the wall (ours).
+            stuck = preferred is not None and preferred.any() and self.heuristic is not None
+            if stuck and self.agent.config.heuristic_when_stuck:
+                return self._remember(self.heuristic.act(observation, 0, grasp_only))
         if sparse:  # the feasibility masks rank every pixel
             maps = self._whole_maps(heightmap, t, maps)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
@@ -301,9 +339,10 @@ class HybridSACPolicy:
             values = self.agent.critic_values(maps[p]["embedding"], p, t, where, params,
                                               bf16=False if self.agent.config.search_fp32 else None)
             ties = self.rng.random(len(values))
-            for v, (r, c), a, tie in zip(values, where, params, ties):
+            like_failed = self._like_failed(p, params, where)  # last, whatever the critic says (ours)
+            for v, (r, c), a, tie, again in zip(values, where, params, ties, like_failed):
                 first = preferred is None or bool(preferred[r, c])
-                found.append(((not first, -float(v), tie), float(v), p, int(r), int(c), a))
+                found.append(((bool(again), not first, -float(v), tie), float(v), p, int(r), int(c), a))
         found.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each
@@ -355,6 +394,15 @@ class HybridSACPolicy:
         candidates.sort(key=lambda item: -item[0])
         return self.validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
                                               for q_value, p, r, c, a in candidates[:EXACT_CHECKS]], heightmap)
+
+
+def _pose_vectors(primitive: Primitive, params: np.ndarray) -> np.ndarray:
+    """Normalized parameters (N, |a|) -> the critic's periodic pose code (N, k) (``model.encode_actions``):
+    continuous across the yaw wrap and the same for the hand's half turn. Grasps: (cos 2 yaw, sin 2 yaw,
+    tilt vector, ...); shifts end with the push direction (cos, sin)."""
+    from .model import encode_actions
+
+    return encode_actions(primitive, torch.as_tensor(np.asarray(params, np.float32)), "periodic").double().numpy()
 
 
 _GRIDS: dict[Primitive, np.ndarray] = {}
