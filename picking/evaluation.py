@@ -59,6 +59,7 @@ class EpisodeRecord:
     completed: bool  # the bin was emptied (before 10 failures in a row and the action cap)
     truncated_reason: str | None = None
     wall_s: float = 0.0
+    scripted: int = 0  # actions the scripted heuristic chose (a learned policy's fallbacks; all of the heuristic's)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -113,6 +114,7 @@ def metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "grasps": sum(r.grasps for r in records),
         "successful_grasps": sum(r.successful_grasps for r in records),
         "shifts": sum(r.shifts for r in records),
+        "scripted": sum(r.scripted for r in records),
         "mean_wall_s": float(np.mean([r.wall_s for r in records])) if records else 0.0,
     }
     return out
@@ -126,11 +128,12 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     Each step is a dict with ``primitive`` ("grasp"/"shift" or a Primitive), ``success`` (the grasp held an
     object) and optionally ``effective`` (the shift moved something), ``failed`` (overrides the rule
     "failed = not (success or effective)") and ``objects_left`` (else each successful grasp clears one
-    object). The log is cut at the step where the bin is empty, at the ``max_consecutive_failures``-th
-    failure in a row, or at ``action_cap`` actions (default: no cap), like :class:`~picking.env.PickingEnv`.
+    object), and optionally ``source`` (who chose it: a ``heuristic`` step counts as ``scripted``). The log is
+    cut at the step where the bin is empty, at the ``max_consecutive_failures``-th failure in a row, or at
+    ``action_cap`` actions (default: no cap), like :class:`~picking.env.PickingEnv`.
     """
     left = int(objects)
-    actions = grasps = successes = shifts = run = 0
+    actions = grasps = successes = shifts = scripted = run = 0
     reason: str | None = None
     for step in steps:
         if left == 0:
@@ -143,6 +146,7 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
         actions += 1
         grasps += name == "grasp"
         shifts += name == "shift"
+        scripted += step.get("source") == "heuristic"
         successes += int(success)
         left = int(step["objects_left"]) if "objects_left" in step else max(left - int(success), 0)
         run = run + 1 if failed else 0
@@ -156,7 +160,8 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
             break
     return EpisodeRecord(seed=int(seed), objects=int(objects), cleared=int(objects) - left, actions=actions,
                          grasps=grasps, successful_grasps=successes, shifts=shifts,
-                         completed=left == 0 and reason is None, truncated_reason=reason, wall_s=float(wall_s))
+                         completed=left == 0 and reason is None, truncated_reason=reason, wall_s=float(wall_s),
+                         scripted=scripted)
 
 
 # ---------------------------------------------------------------------- running episodes
@@ -171,7 +176,8 @@ def run_episode(env, policy, seed: int, grasp_only: bool = False) -> EpisodeReco
     while not (terminated or truncated):
         action = policy.act(obs, step=len(steps), grasp_only=grasp_only)
         obs, _, terminated, truncated, info = env.step(action)
-        steps.append({key: info[key] for key in ("primitive", "success", "effective", "failed", "objects_left")})
+        steps.append({key: info[key] for key in ("primitive", "success", "effective", "failed", "objects_left")}
+                     | {"source": action.source})
     record = record_from_steps(seed, objects, steps, env.scenario.episode.max_consecutive_failures, action_cap,
                                wall_s=time.perf_counter() - start)
     if record.actions != len(steps):  # the stopping rules live in the env and here: they must agree

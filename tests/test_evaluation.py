@@ -30,7 +30,10 @@ def test_record_from_steps_counts_and_completes():
     # the bin is empty after the 6th action: the 7th is never taken
     assert (r.seed, r.objects, r.cleared, r.actions) == (7, 3, 3, 6)
     assert (r.grasps, r.successful_grasps, r.shifts) == (5, 3, 1)
-    assert r.completed and r.truncated_reason is None
+    assert r.completed and r.truncated_reason is None and r.scripted == 0
+    # actions the scripted heuristic chose (a learned policy's fallbacks) are counted
+    r = record_from_steps(7, 3, [G_FAIL, {**G_OK, "source": "heuristic"}, {**S_MOVED, "source": "policy"}])
+    assert r.scripted == 1
 
 
 def test_ten_consecutive_failures_end_the_episode():
@@ -125,6 +128,7 @@ def test_cli_eval_heuristic_cube(heuristic_cube):
     for r in result["records"]:
         assert r["objects"] == 1 and 0 <= r["cleared"] <= 1 and r["actions"] >= 1
         assert r["successful_grasps"] <= r["grasps"] <= r["actions"]
+        assert r["scripted"] == r["actions"]  # every action of the heuristic is scripted
     assert result["clearance"] > 0  # the heuristic picks a lone cube in the middle of the bin
     for name in ("report.md", "metrics.png", "episodes.png", "result.json"):
         assert (report / name).stat().st_size > 0
