@@ -19,3 +19,5 @@ policy:
   orientation_features: false
   steered_critic: false
   heuristic_candidates: false
+  failed_pose_memory: false
+  heuristic_when_stuck: false

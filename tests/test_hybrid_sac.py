@@ -969,6 +969,9 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
     for k, (obs, grasp_only, forbidden, refused, on_objects, expected) in enumerate(cases):
         validator.forbidden, validator.refused = forbidden, refused
         agent.config.act_on_objects = on_objects
+        # the last case is the fallback branch, which runs without heuristic_when_stuck (that rule hands the
+        # decision to the heuristic there; test_the_heuristic_chooses_when_nothing_on_the_objects_passes)
+        agent.config.heuristic_when_stuck = k != len(cases) - 1
         for policy in (sparse, whole):
             policy.reset(k)
         for _ in range(2):  # the second decision with the first one's neighbourhood tabu

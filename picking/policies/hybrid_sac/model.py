@@ -131,7 +131,12 @@ class PrepackedConvs:
     @staticmethod
     def available(x: torch.Tensor, weight: torch.Tensor) -> bool:
         precision = x.dtype == weight.dtype and (x.dtype == torch.float32 or (x.dtype == torch.bfloat16 and onednn_bf16()))
+        # under a dispatch mode (the FLOP counter of bench_policy.py, tracing) PyTorch's own convolution, which
+        # such modes see; the packed kernels are opaque to them
+        from torch.utils._python_dispatch import _get_current_dispatch_mode
+
         return (not torch.is_grad_enabled() and x.device.type == "cpu" and precision
+                and _get_current_dispatch_mode() is None
                 and torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_reorder_convolution_weight")
                 and hasattr(torch.ops.mkldnn, "_convolution_pointwise")
                 and x.is_contiguous(memory_format=torch.channels_last))
