@@ -33,7 +33,7 @@ from picking.primitives import SHIFT_MOVED_CELLS, Action
 from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .files import load_policy
-from .model import ROW_BUCKET
+from .model import ROW_BUCKET, encode_actions
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
@@ -204,8 +204,8 @@ class HybridSACPolicy:
         an action of this episode that achieved nothing (``failed_pose_memory``).
 
         The critic's belief about a pose on an object does not change when the pose fails, and each failed
-        grasp nudges its object, which lifts the tabu: without this, ten grasps in a row with the same tilt
-        and closing axis closed on nothing on the last small cube of a randomized bin (seed 1013)."""
+        grasp nudges its object, which lifts the tabu: without this, one wrong belief about the last object
+        of a bin was tried until the episode's failure limit (README, "Why completion is short")."""
         failed = [a for a in self._failed if a.primitive == primitive]
         similar = np.zeros(len(params), bool)
         if not failed or not self.agent.config.failed_pose_memory or not len(params):
@@ -400,8 +400,6 @@ def _pose_vectors(primitive: Primitive, params: np.ndarray) -> np.ndarray:
     """Normalized parameters (N, |a|) -> the critic's periodic pose code (N, k) (``model.encode_actions``):
     continuous across the yaw wrap and the same for the hand's half turn. Grasps: (cos 2 yaw, sin 2 yaw,
     tilt vector, ...); shifts end with the push direction (cos, sin)."""
-    from .model import encode_actions
-
     return encode_actions(primitive, torch.as_tensor(np.asarray(params, np.float32)), "periodic").double().numpy()
 
 
