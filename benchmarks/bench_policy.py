@@ -181,8 +181,8 @@ def main() -> None:
         "heightmap": list(HEIGHTMAP_SHAPE),
     }
     # bf16 without native support is emulated, several times slower than fp32: timed only on request
-    precisions = (("bf16", True), ("fp32", False)) if bf16_supported() or args.precision == "bf16" else (("fp32", False),)
-    variant_bf16 = bf16_supported() if args.precision == "auto" else args.precision == "bf16"
+    variant_bf16 = {"auto": bf16_supported(), "bf16": True, "fp32": False}[args.precision]
+    precisions = (("bf16", True), ("fp32", False)) if bf16_supported() or variant_bf16 else (("fp32", False),)
     result["variants_precision"] = "bf16" if variant_bf16 else "fp32"
     agent = HybridSAC(HybridSACConfig(batch_size=args.batch_size, use_bf16=True))
     result["parameters_per_fcn"] = sum(p.numel() for p in agent.networks.fcn(0, Primitive.GRASP).parameters())

@@ -28,6 +28,7 @@ from collections.abc import Callable
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.utils._python_dispatch import _get_current_dispatch_mode
 
 from picking import action_space as A
 from picking.action_space import ACTION_DIMS, Primitive
@@ -121,8 +122,8 @@ class PrepackedConvs:
     PyTorch reorders a convolution's weight on every call; at batch 1 that is up to half of a layer's time
     (bf16: 0.28 -> 0.14 ms for the 256 -> 512 grouped layer at 15 x 20; fp32 on a 2-core AVX2 EPYC: both
     encoders 30.9 -> 25.8 ms). The same numbers bit for bit (measured; in bf16 the fused ReLU acts before
-    the one rounding, which keeps signs). The layers' weights
-    must not change afterwards: build a new one with the layers (see :meth:`HybridPolicyNetworks.embeddings`).
+    the one rounding, which keeps signs). The layers' weights must not change afterwards: build a new one
+    with the layers (see :meth:`HybridPolicyNetworks.embeddings`).
     """
 
     def __init__(self):
@@ -133,8 +134,6 @@ class PrepackedConvs:
         precision = x.dtype == weight.dtype and (x.dtype == torch.float32 or (x.dtype == torch.bfloat16 and onednn_bf16()))
         # under a dispatch mode (the FLOP counter of bench_policy.py, tracing) PyTorch's own convolution, which
         # such modes see; the packed kernels are opaque to them
-        from torch.utils._python_dispatch import _get_current_dispatch_mode
-
         return (not torch.is_grad_enabled() and x.device.type == "cpu" and precision
                 and _get_current_dispatch_mode() is None
                 and torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn, "_reorder_convolution_weight")
