@@ -558,7 +558,7 @@ def test_critic_values_match_the_q_map_at_the_actors_parameters():
 
 
 def test_policy_ranks_object_pixels_first_and_searches_parameters(monkeypatch):
-    agent = HybridSAC(small_config(use_bf16=False))
+    agent = HybridSAC(small_config(use_bf16=False, grasp_success_floor=0.0))  # Phi_0's ranking alone
     policy = HybridSACPolicy(agent, RejectRows(12))
     hm = random_heightmap(np.random.default_rng(5), SMALL)
     mask = np.zeros(SMALL, bool)
@@ -779,7 +779,8 @@ def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
     obs = types.SimpleNamespace(heightmap=hm, mask=mask)
     chosen = {}
     for memory in (True, False):
-        agent = HybridSAC(small_config(use_bf16=False, failed_pose_memory=memory, heuristic_candidates=False))
+        agent = HybridSAC(small_config(use_bf16=False, failed_pose_memory=memory, heuristic_candidates=False,
+                                        grasp_success_floor=0.0))  # the untrained Phi_1 would defer the grasps
         policy = HybridSACPolicy(agent, RejectRows(99))
         first = policy.act(obs)
         assert first.primitive == Primitive.GRASP
@@ -796,6 +797,35 @@ def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
         policy.agent.config.failed_pose_memory = True
         chosen[memory] = bool(policy._like_failed(second.primitive, second.params[None], np.array([[second.row, second.col]]))[0])
     assert chosen == {True: False, False: True}
+
+
+def test_grasps_unlikely_to_hold_go_after_the_shifts(monkeypatch):
+    """grasp_success_floor (ours): Phi_0 values every grasp above every shift here. When Phi_1 gives the grasps
+    a success probability below the floor, the decision shifts; above it, or with the floor at 0 (the
+    paper), it grasps. Phi_1 is asked about grasps only."""
+    mask = np.zeros(SMALL, bool)
+    mask[4:9, 6:11] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(10), SMALL), mask=mask)
+    asked = []
+
+    def critic(success):
+        def values(embedding, primitive, t, where, params, bf16=None):
+            asked.append((primitive, t))
+            if t == 1:
+                return np.full(len(params), success)
+            return np.full(len(params), 10.0 if primitive == Primitive.GRASP else 1.0)
+        return values
+
+    chosen = {}
+    for floor, success in ((0.5, 0.1), (0.5, 0.9), (0.0, 0.1)):
+        agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=floor))
+        policy = HybridSACPolicy(agent, RejectRows(99))
+        monkeypatch.setattr(agent, "critic_values", critic(success))
+        chosen[floor, success] = policy.act(obs).primitive
+    assert chosen == {(0.5, 0.1): Primitive.SHIFT, (0.5, 0.9): Primitive.GRASP, (0.0, 0.1): Primitive.GRASP}
+    assert {pt for pt in asked if pt[1] == 1} == {(Primitive.GRASP, 1)}
+    with pytest.raises(ValueError, match="grasp_success_floor"):
+        small_config(grasp_success_floor=1.5)
 
 
 def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
@@ -963,7 +993,15 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
             embeds.extend([1] * len(out))
         return out
 
+    success_embeds = []  # the grasp encoder of Phi_1 for grasp_success_floor, at most once per decision
+    agent_embedding = agent.embedding
+
+    def spy_embedding(*args, **kwargs):
+        success_embeds.append(1)
+        return agent_embedding(*args, **kwargs)
+
     monkeypatch.setattr(agent, "predict_maps", spy_predict)
+    monkeypatch.setattr(agent, "embedding", spy_embedding)
     monkeypatch.setattr(FCN, "embed", spy_embed)
     monkeypatch.setattr(HybridPolicyNetworks, "embeddings", spy_embeddings)
     for k, (obs, grasp_only, forbidden, refused, on_objects, expected) in enumerate(cases):
@@ -978,9 +1016,11 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
             a = whole.act(obs, grasp_only=grasp_only)
             runs.clear()
             embeds.clear()
+            success_embeds.clear()
             b = sparse.act(obs, grasp_only=grasp_only)
             assert ", ".join(runs) == expected, k
-            assert len(embeds) == 2, k  # both primitives' encoders, once
+            assert len(embeds) - len(success_embeds) == 2, k  # both primitives' encoders, once
+            assert len(success_embeds) <= (0 if grasp_only else 1), k
             assert (b.primitive, b.row, b.col, b.q_value, b.source) == (a.primitive, a.row, a.col, a.q_value, a.source), k
             np.testing.assert_array_equal(b.params, a.params)
             for p, q in sparse.last_q_maps.items():  # NaN only where the heads did not run

@@ -161,6 +161,13 @@ class HybridSAC:
                     if keep_embedding or name != "embedding"} for p, m in maps.items()}
 
     @torch.no_grad()
+    def embedding(self, heightmaps: Any, primitive: Primitive, t: int, bf16: bool | None = None) -> torch.Tensor:
+        """Step network ``t``'s embedding (B, C, H, W) of one primitive: its encoder alone, for
+        :meth:`critic_values` where the other primitive's is not needed."""
+        k = self.networks.network_index(t)
+        return self.inference_networks(bf16).fcn(k, primitive).embed(self._heightmaps(heightmaps))
+
+    @torch.no_grad()
     def critic_values(self, embedding: torch.Tensor, primitive: Primitive, t: int, pixels: np.ndarray,
                       params: np.ndarray, bf16: bool | None = None) -> np.ndarray:
         """Q (N,) of step network ``t`` for normalized ``params`` (N, |a|) at ``pixels`` (N, 2) of one

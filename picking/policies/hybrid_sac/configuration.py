@@ -78,6 +78,11 @@ class HybridSACConfig:
     heuristic_when_stuck: bool = True  # ours: when no candidate on the objects passes the checks (an object in a
     #                                    corner), the heuristic's wall and corner searches choose; False: the
     #                                    actor's action at the best feasible pixel, usually bare floor
+    grasp_success_floor: float = 0.5  # ours: in the critic search, grasps whose success probability by the last
+    #                                   step network (Phi_1, BCE-trained on whether a grasp held) is below this go
+    #                                   after every shift and likelier grasp; Phi_0 still ranks within each group.
+    #                                   Close to the walls Phi_1 told the policy's grasps apart with AUC 0.96, Phi_0
+    #                                   with 0.77 (README). 0: Phi_0 alone ranks (the paper)
     heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
     #                                    that removed nothing, a shift that moved nothing) every other decision is
     #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
@@ -117,6 +122,8 @@ class HybridSACConfig:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
         if not 0.0 <= self.shift_share < 1.0:
             raise ValueError(f"shift_share must lie in [0, 1), got {self.shift_share}")
+        if not 0.0 <= self.grasp_success_floor <= 1.0:
+            raise ValueError(f"grasp_success_floor must lie in [0, 1], got {self.grasp_success_floor}")
         if self.action_encoding not in ("normalized", "periodic"):
             raise ValueError(f"action_encoding must be 'normalized' or 'periodic', got {self.action_encoding!r}")
         if self.critic_fusion not in ("concat", "product"):
@@ -154,11 +161,12 @@ PAPER: dict[str, Any] = {
     "balance_per_primitive": False, "search_fp32": False, "tabu": False, "validate_exploration": False,
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
-    "heuristic_when_stuck": False,
+    "heuristic_when_stuck": False, "grasp_success_floor": 0.0,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
-# stuck), which need no retraining and apply to older policies too.
-DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck")
+# stuck, the grasp success floor), which need no retraining and apply to older policies too.
+DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
+                  "grasp_success_floor")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 

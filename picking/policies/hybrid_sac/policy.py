@@ -340,9 +340,10 @@ class HybridSACPolicy:
                                               bf16=False if self.agent.config.search_fp32 else None)
             ties = self.rng.random(len(values))
             like_failed = self._like_failed(p, params, where)  # last, whatever the critic says (ours)
-            for v, (r, c), a, tie, again in zip(values, where, params, ties, like_failed):
+            unlikely = self._unlikely_grasps(heightmap, p, t, where, params)  # after the shifts (ours)
+            for v, (r, c), a, tie, again, weak in zip(values, where, params, ties, like_failed, unlikely):
                 first = preferred is None or bool(preferred[r, c])
-                found.append(((bool(again), not first, -float(v), tie), float(v), p, int(r), int(c), a))
+                found.append(((bool(again), bool(weak), not first, -float(v), tie), float(v), p, int(r), int(c), a))
         found.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each
@@ -365,6 +366,21 @@ class HybridSACPolicy:
             if chosen is not None:
                 return chosen
         return None
+
+    def _unlikely_grasps(self, heightmap: np.ndarray, primitive: Primitive, t: int, where: np.ndarray,
+                         params: np.ndarray) -> np.ndarray:
+        """(N,) bool: grasp candidates whose success probability by the last step network (Phi_1) is below
+        ``grasp_success_floor`` (ours). Phi_0, which ranks the search, values a grasp and what may follow it;
+        Phi_1 is trained (BCE) on whether a grasp held alone, and close to the walls it told the policy's
+        executed grasps apart far better (AUC 0.96 against 0.77 on 207 grasps, README). Its encoder runs only
+        here, for the grasps."""
+        floor = self.agent.config.grasp_success_floor
+        last = self.agent.horizon - 1
+        if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params):
+            return np.zeros(len(params), bool)
+        embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
+        success = self.agent.critic_values(embedding, Primitive.GRASP, last, where, params, bf16=False)
+        return success < floor
 
     def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool,
                             maps: dict) -> Action | None:
