@@ -1,0 +1,124 @@
+"""Which step network tells the policy's own grasps apart? Phi_0 and Phi_1 at the grasps a greedy policy
+executes, against whether they held.
+
+Runs seeded episodes of a scene with the policy as evaluation runs it (``--grasp-success-floor`` overrides
+the file's field; 0 is the paper's ranking by Phi_0 alone). At every grasp the policy executes, both step
+networks' critics value that very pixel and parameter set in fp32: Phi_0 (real-valued, the one the critic
+search ranks by: the grasp and what may follow) and Phi_1 (the last step network, BCE-trained on whether a
+grasp held: a probability). Reports each one's ROC AUC against the outcome and the success rate of the
+grasps by Phi_1's probability. Only grasps the policy chose (``source == "policy"``) count.
+
+    .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 40 --seed 2000 \\
+        --grasp-success-floor 0 --workers 2 --out docs/results/grasp_floor/critics_wall_2000.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from benchmarks.critic_auc import roc_auc  # noqa: E402  (after the repo is on the path)
+from cli.arguments import positive_int  # noqa: E402
+
+PROBABILITY_BINS = (0.0, 0.3, 0.5, 0.7, 0.85, 1.0)
+
+
+def grasp_values(agent, heightmap: np.ndarray, action) -> tuple[float, float]:
+    """(Phi_0, Phi_1) of one grasp, fp32 heads on each network's own encoder output."""
+    from picking.action_space import Primitive
+
+    where, params = np.array([[action.row, action.col]]), np.asarray(action.params)[None]
+    values = []
+    for t in (0, agent.horizon - 1):
+        embedding = agent.embedding(heightmap, Primitive.GRASP, t)
+        values.append(float(agent.critic_values(embedding, Primitive.GRASP, t, where, params, bf16=False)[0]))
+    return values[0], values[1]
+
+
+def run_seeds(task: tuple[str, str, list[int], float | None]) -> list[dict]:
+    scene, policy_path, seeds, floor = task
+    import torch
+
+    torch.set_num_threads(1)
+    from picking.action_space import Primitive
+    from picking.env import PickingEnv
+    from picking.policies import make_policy
+
+    env = PickingEnv(scene, mode="train")
+    policy = make_policy(policy_path, env, seed=0, warm_up=True)
+    if floor is not None:
+        policy.agent.config.grasp_success_floor = float(floor)
+    grasps = []
+    for seed in seeds:
+        obs, info = env.reset(seed)
+        policy.reset(seed)
+        done = int(info["objects_left"]) == 0
+        while not done:
+            action = policy.act(obs)
+            values = None
+            if action.primitive == Primitive.GRASP and action.source == "policy":
+                values = grasp_values(policy.agent, obs.heightmap, action)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            if values is not None:
+                grasps.append({"seed": seed, "row": action.row, "col": action.col, "phi0": values[0],
+                               "phi1": values[1], "held": bool(info["success"]), "feasible": bool(info["feasible"])})
+    return grasps
+
+
+def summarize(grasps: list[dict]) -> dict:
+    held = np.array([g["held"] for g in grasps], bool)
+    phi0 = np.array([g["phi0"] for g in grasps], float)
+    phi1 = np.array([g["phi1"] for g in grasps], float)
+    bins = []
+    for lo, hi in zip(PROBABILITY_BINS[:-1], PROBABILITY_BINS[1:]):
+        inside = (phi1 >= lo) & ((phi1 < hi) if hi < 1.0 else (phi1 <= hi))
+        bins.append({"phi1_from": lo, "phi1_to": hi, "grasps": int(inside.sum()),
+                     "held": float(held[inside].mean()) if inside.any() else None})
+    return {"grasps": len(grasps), "held": float(held.mean()) if len(held) else None,
+            "auc_phi0": roc_auc(phi0, held), "auc_phi1": roc_auc(phi1, held), "by_phi1": bins}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--policy", default="models/policies/default.pt")
+    p.add_argument("--scene", default="close_to_wall")
+    p.add_argument("--episodes", type=positive_int, default=40)
+    p.add_argument("--seed", type=int, default=2000, help="first seed (the tables use 1000-1099)")
+    p.add_argument("--grasp-success-floor", type=float, default=None,
+                   help="override the policy file's grasp_success_floor (0: Phi_0 ranks alone, the paper)")
+    p.add_argument("--workers", type=positive_int, default=2)
+    p.add_argument("--out", help="also write the JSON here")
+    args = p.parse_args()
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    workers = min(args.workers, len(seeds))
+    tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor) for k in range(workers)]
+    if workers == 1:
+        grasps = run_seeds(tasks[0])
+    else:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            grasps = [g for part in pool.map(run_seeds, tasks) for g in part]
+    grasps.sort(key=lambda g: g["seed"])
+    result = {"policy": args.policy, "scene": args.scene, "seeds": [seeds[0], seeds[-1]],
+              "grasp_success_floor": args.grasp_success_floor, **summarize(grasps), "records": grasps}
+    text = json.dumps(result, indent=1)
+    print(json.dumps({k: v for k, v in result.items() if k != "records"}, indent=1))
+    if args.out:
+        from picking import atomic
+
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        atomic.write_text(args.out, text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
