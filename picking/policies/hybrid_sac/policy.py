@@ -314,7 +314,9 @@ class HybridSACPolicy:
         """Maximizes Q over parameters more thoroughly than the actor alone: at the pixels of
         :meth:`_search_pixels`, the actor's parameters and a fixed grid (:func:`search_grid`), and with
         ``heuristic_candidates`` the heuristic's candidate poses at untried pixels, are batch checked and
-        scored by the critic; the best in turn through the exact check. None when none passes."""
+        scored by the critic; the best in turn through the exact check. None when none passes. Poses like a
+        failed action's go last, then grasps unlikely to hold (:meth:`_unlikely_grasps`), then pixels off
+        the objects; Phi_0 ranks within each group."""
         found = []  # (sort key, q, primitive, row, col, params)
         proposals = []
         if self.heuristic is not None and observation is not None:
