@@ -78,11 +78,12 @@ class HybridSACConfig:
     heuristic_when_stuck: bool = True  # ours: when no candidate on the objects passes the checks (an object in a
     #                                    corner), the heuristic's wall and corner searches choose; False: the
     #                                    actor's action at the best feasible pixel, usually bare floor
-    grasp_success_floor: float = 0.5  # ours: in the critic search, grasps whose success probability by the last
-    #                                   step network (Phi_1, BCE-trained on whether a grasp held) is below this go
-    #                                   after every shift and likelier grasp; Phi_0 still ranks within each group.
-    #                                   Close to the walls Phi_1 told the policy's grasps apart with AUC 0.96, Phi_0
-    #                                   with 0.77 (README). 0: Phi_0 alone ranks (the paper)
+    grasp_success_floor: float = 0.25  # ours: in the critic search, grasps whose success probability by the last
+    #                                    step network (Phi_1, BCE-trained on whether a grasp held) is below this go
+    #                                    after every shift and likelier grasp; Phi_0 still ranks within each group.
+    #                                    Close to the walls Phi_1 told the policy's grasps apart with AUC 0.95, Phi_0
+    #                                    with 0.81; 16 % of those below 0.25 held, 86 % of those from 0.25 to 0.5
+    #                                    (held-out seeds, README). 0: Phi_0 alone ranks (the paper)
     heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
     #                                    that removed nothing, a shift that moved nothing) every other decision is
     #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
