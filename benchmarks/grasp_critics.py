@@ -10,6 +10,7 @@ grasps by Phi_1's probability. Only grasps the policy chose (``source == "policy
 
     .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 40 --seed 2000 \\
         --grasp-success-floor 0 --workers 2 --out docs/results/grasp_floor/critics_wall_2000.json
+    .venv/bin/python benchmarks/grasp_critics.py --summarize docs/results/grasp_floor/critics_wall_2000.json
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ if str(REPO) not in sys.path:
 from benchmarks.critic_auc import roc_auc  # noqa: E402  (after the repo is on the path)
 from cli.arguments import positive_int  # noqa: E402
 
-PROBABILITY_BINS = (0.0, 0.3, 0.5, 0.7, 0.85, 1.0)
+PROBABILITY_BINS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)  # 0.25: the shipped grasp_success_floor
 
 
 def grasp_values(agent, heightmap: np.ndarray, action) -> tuple[float, float]:
@@ -98,7 +99,13 @@ def main() -> int:
                    help="override the policy file's grasp_success_floor (0: Phi_0 ranks alone, the paper)")
     p.add_argument("--workers", type=positive_int, default=2)
     p.add_argument("--out", help="also write the JSON here")
+    p.add_argument("--summarize", metavar="JSON", help="only summarize the records of an earlier --out file again")
     args = p.parse_args()
+    if args.summarize:
+        earlier = json.loads(Path(args.summarize).read_text())
+        print(json.dumps({k: v for k, v in {**earlier, **summarize(earlier["records"])}.items() if k != "records"},
+                         indent=1))
+        return 0
     seeds = list(range(args.seed, args.seed + args.episodes))
     workers = min(args.workers, len(seeds))
     tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor) for k in range(workers)]
