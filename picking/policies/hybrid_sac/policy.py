@@ -374,8 +374,8 @@ class HybridSACPolicy:
         """(N,) bool: grasp candidates whose success probability by the last step network (Phi_1) is below
         ``grasp_success_floor`` (ours). Phi_0, which ranks the search, values a grasp and what may follow it;
         Phi_1 is trained (BCE) on whether a grasp held alone, and close to the walls it told the policy's
-        executed grasps apart far better (AUC 0.95 against 0.81 on 183 grasps of held-out seeds, README). Its encoder runs only
-        here, for the grasps."""
+        executed grasps apart far better (AUC 0.95 against 0.81 on 183 grasps of held-out seeds, README).
+        Its encoder runs only here, for the grasps."""
         floor = self.agent.config.grasp_success_floor
         last = self.agent.horizon - 1
         if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params):
