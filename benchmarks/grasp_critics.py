@@ -16,6 +16,7 @@ grasps by Phi_1's probability. Only grasps the policy chose (``source == "policy
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import multiprocessing
 import sys
@@ -81,7 +82,7 @@ def summarize(grasps: list[dict]) -> dict:
     phi0 = np.array([g["phi0"] for g in grasps], float)
     phi1 = np.array([g["phi1"] for g in grasps], float)
     bins = []
-    for lo, hi in zip(PROBABILITY_BINS[:-1], PROBABILITY_BINS[1:]):
+    for lo, hi in itertools.pairwise(PROBABILITY_BINS):
         inside = (phi1 >= lo) & ((phi1 < hi) if hi < 1.0 else (phi1 <= hi))
         bins.append({"phi1_from": lo, "phi1_to": hi, "grasps": int(inside.sum()),
                      "held": float(held[inside].mean()) if inside.any() else None})
