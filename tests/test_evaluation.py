@@ -167,3 +167,21 @@ def test_format_table():
               "records": recs, "summary": metrics([EpisodeRecord.from_dict(recs[0])])}
     text = format_table(result)
     assert "Clearance" in text and "bin empty" in text
+
+
+def test_grasp_critics_summary_ranks_and_bins_the_executed_grasps():
+    """benchmarks/grasp_critics.py: AUC of each step network against whether the grasp held, and the
+    share held per band of Phi_1's probability (the band edges include the shipped floor, 0.25)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from benchmarks.grasp_critics import summarize
+
+    grasps = [{"phi0": 1.0, "phi1": 0.1, "held": False}, {"phi0": 2.0, "phi1": 0.2, "held": False},
+              {"phi0": 1.5, "phi1": 0.3, "held": True}, {"phi0": 0.5, "phi1": 0.95, "held": True}]
+    s = summarize(grasps)
+    assert s["auc_phi1"] == 1.0 and s["auc_phi0"] == 0.25 and s["held"] == 0.5  # Phi_0: 1 of 4 pairs
+    bands = {(b["phi1_from"], b["phi1_to"]): (b["grasps"], b["held"]) for b in s["by_phi1"]}
+    assert bands[(0.0, 0.25)] == (2, 0.0) and bands[(0.25, 0.5)] == (1, 1.0) and bands[(0.9, 1.0)] == (1, 1.0)
+    assert bands[(0.5, 0.75)] == (0, None)
