@@ -60,6 +60,8 @@ class EpisodeRecord:
     truncated_reason: str | None = None
     wall_s: float = 0.0
     scripted: int = 0  # actions the scripted heuristic chose (a learned policy's fallbacks; all of the heuristic's)
+    rejected: int = 0  # actions validation refused (the robot did not move)
+    scripted_rejected: int = 0  # of those, the heuristic's (when nothing feasible was found, e.g. in a corner)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -115,6 +117,8 @@ def metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "successful_grasps": sum(r.successful_grasps for r in records),
         "shifts": sum(r.shifts for r in records),
         "scripted": sum(r.scripted for r in records),
+        "rejected": sum(r.rejected for r in records),
+        "scripted_rejected": sum(r.scripted_rejected for r in records),
         "mean_wall_s": float(np.mean([r.wall_s for r in records])) if records else 0.0,
     }
     return out
@@ -128,12 +132,13 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     Each step is a dict with ``primitive`` ("grasp"/"shift" or a Primitive), ``success`` (the grasp held an
     object) and optionally ``effective`` (the shift moved something), ``failed`` (overrides the rule
     "failed = not (success or effective)") and ``objects_left`` (else each successful grasp clears one
-    object), and optionally ``source`` (who chose it: a ``heuristic`` step counts as ``scripted``). The log is
+    object), optionally ``source`` (who chose it: a ``heuristic`` step counts as ``scripted``) and
+    ``feasible`` (False: validation refused it, counted as ``rejected``). The log is
     cut at the step where the bin is empty, at the ``max_consecutive_failures``-th failure in a row, or at
     ``action_cap`` actions (default: no cap), like :class:`~picking.env.PickingEnv`.
     """
     left = int(objects)
-    actions = grasps = successes = shifts = scripted = run = 0
+    actions = grasps = successes = shifts = scripted = rejected = scripted_rejected = run = 0
     reason: str | None = None
     for step in steps:
         if left == 0:
@@ -147,6 +152,9 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
         grasps += name == "grasp"
         shifts += name == "shift"
         scripted += step.get("source") == "heuristic"
+        refused = not step.get("feasible", True)
+        rejected += refused
+        scripted_rejected += refused and step.get("source") == "heuristic"
         successes += int(success)
         left = int(step["objects_left"]) if "objects_left" in step else max(left - int(success), 0)
         run = run + 1 if failed else 0
@@ -161,7 +169,7 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     return EpisodeRecord(seed=int(seed), objects=int(objects), cleared=int(objects) - left, actions=actions,
                          grasps=grasps, successful_grasps=successes, shifts=shifts,
                          completed=left == 0 and reason is None, truncated_reason=reason, wall_s=float(wall_s),
-                         scripted=scripted)
+                         scripted=scripted, rejected=rejected, scripted_rejected=scripted_rejected)
 
 
 # ---------------------------------------------------------------------- running episodes
@@ -176,7 +184,8 @@ def run_episode(env, policy, seed: int, grasp_only: bool = False) -> EpisodeReco
     while not (terminated or truncated):
         action = policy.act(obs, step=len(steps), grasp_only=grasp_only)
         obs, _, terminated, truncated, info = env.step(action)
-        steps.append({key: info[key] for key in ("primitive", "success", "effective", "failed", "objects_left")}
+        steps.append({key: info[key] for key in ("primitive", "success", "effective", "failed", "objects_left",
+                                                 "feasible")}
                      | {"source": action.source})
     record = record_from_steps(seed, objects, steps, env.scenario.episode.max_consecutive_failures, action_cap,
                                wall_s=time.perf_counter() - start)

@@ -33,7 +33,11 @@ def test_record_from_steps_counts_and_completes():
     assert r.completed and r.truncated_reason is None and r.scripted == 0
     # actions the scripted heuristic chose (a learned policy's fallbacks) are counted
     r = record_from_steps(7, 3, [G_FAIL, {**G_OK, "source": "heuristic"}, {**S_MOVED, "source": "policy"}])
-    assert r.scripted == 1
+    assert r.scripted == 1 and r.rejected == r.scripted_rejected == 0
+    # and those validation refused, the heuristic's among them
+    refused = {**S_NOTHING, "feasible": False}
+    r = record_from_steps(7, 3, [{**refused, "source": "heuristic"}, {**refused, "source": "policy"}, G_OK])
+    assert (r.scripted, r.rejected, r.scripted_rejected) == (1, 2, 1)
 
 
 def test_ten_consecutive_failures_end_the_episode():
