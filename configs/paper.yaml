@@ -21,3 +21,4 @@ policy:
   heuristic_candidates: false
   failed_pose_memory: false
   heuristic_when_stuck: false
+  grasp_success_floor: 0.0
