@@ -801,8 +801,8 @@ def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
 
 def test_grasps_unlikely_to_hold_go_after_the_shifts(monkeypatch):
     """grasp_success_floor (ours): Phi_0 values every grasp above every shift here. When Phi_1 gives the grasps
-    a success probability below the floor, the decision shifts; above it, or with the floor at 0 (the
-    paper), it grasps. Phi_1 is asked about grasps only."""
+    a success probability below the floor, the decision shifts, once: the next one grasps; above it, or with
+    the floor at 0 (the paper), it grasps. Phi_1 is asked about grasps only."""
     mask = np.zeros(SMALL, bool)
     mask[4:9, 6:11] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(10), SMALL), mask=mask)
@@ -822,6 +822,8 @@ def test_grasps_unlikely_to_hold_go_after_the_shifts(monkeypatch):
         policy = HybridSACPolicy(agent, RejectRows(99))
         monkeypatch.setattr(agent, "critic_values", critic(success))
         chosen[floor, success] = policy.act(obs).primitive
+        if (floor, success) == (0.5, 0.1):  # deferred for one shift: the next decision grasps, then defers again
+            assert [policy.act(obs).primitive for _ in range(2)] == [Primitive.GRASP, Primitive.SHIFT]
     assert chosen == {(0.5, 0.1): Primitive.SHIFT, (0.5, 0.9): Primitive.GRASP, (0.0, 0.1): Primitive.GRASP}
     assert {pt for pt in asked if pt[1] == 1} == {(Primitive.GRASP, 1)}
     with pytest.raises(ValueError, match="grasp_success_floor"):

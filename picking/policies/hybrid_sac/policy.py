@@ -141,6 +141,7 @@ class HybridSACPolicy:
         self.failures_in_a_row = 0  # as the mask shows them (heuristic_after_failures)
         self._previous: tuple[Action, np.ndarray] | None = None  # the last action and the mask it was chosen on
         self._failed: list[Action] = []  # this episode's actions that achieved nothing (failed_pose_memory)
+        self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
         if self.heuristic is not None:
             self.heuristic.reset(seed)
 
@@ -319,6 +320,7 @@ class HybridSACPolicy:
         the objects; Phi_0 ranks within each group."""
         found = []  # (sort key, q, primitive, row, col, params)
         proposals = []
+        rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
         if self.heuristic is not None and observation is not None:
             for prim, a, w in self.heuristic.candidates(observation, grasp_only):
                 fresh = np.array([not self._was_tried(prim, int(r), int(c)) for r, c in w], bool)
@@ -342,7 +344,7 @@ class HybridSACPolicy:
                                               bf16=False if self.agent.config.search_fp32 else None)
             ties = self.rng.random(len(values))
             like_failed = self._like_failed(p, params, where)  # last, whatever the critic says (ours)
-            unlikely = self._unlikely_grasps(heightmap, p, t, where, params)  # after the shifts (ours)
+            unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested)  # after the shifts (ours)
             for v, (r, c), a, tie, again, weak in zip(values, where, params, ties, like_failed, unlikely):
                 first = preferred is None or bool(preferred[r, c])
                 found.append(((bool(again), bool(weak), not first, -float(v), tie), float(v), p, int(r), int(c), a))
@@ -366,19 +368,24 @@ class HybridSACPolicy:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
             if chosen is not None:
+                self._deferred = chosen.primitive == Primitive.SHIFT and any(item[0][1] for item in found)
                 return chosen
         return None
 
     def _unlikely_grasps(self, heightmap: np.ndarray, primitive: Primitive, t: int, where: np.ndarray,
-                         params: np.ndarray) -> np.ndarray:
+                         params: np.ndarray, rested: bool = False) -> np.ndarray:
         """(N,) bool: grasp candidates whose success probability by the last step network (Phi_1) is below
         ``grasp_success_floor`` (ours). Phi_0, which ranks the search, values a grasp and what may follow it;
         Phi_1 is trained (BCE) on whether a grasp held alone, and close to the walls it told the policy's
         executed grasps apart far better (AUC 0.95 against 0.81 on 183 grasps of held-out seeds, README).
-        Its encoder runs only here, for the grasps."""
+        Its encoder runs only here, for the grasps.
+
+        ``rested``: the last decision shifted while grasps were deferred, so none are now (a grasp is deferred
+        for one shift at a time). Phi_1 has not seen every object: on unseen ones (cans, balls) it puts most
+        grasps below the floor, and deferring them every time left the episode shifting (README)."""
         floor = self.agent.config.grasp_success_floor
         last = self.agent.horizon - 1
-        if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params):
+        if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params) or rested:
             return np.zeros(len(params), bool)
         embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
         success = self.agent.critic_values(embedding, Primitive.GRASP, last, where, params, bf16=False)
