@@ -84,6 +84,8 @@ class HybridSACConfig:
     #                                    Close to the walls Phi_1 told the policy's grasps apart with AUC 0.95, Phi_0
     #                                    with 0.81; 16 % of those below 0.25 held, 86 % of those from 0.25 to 0.5
     #                                    (held-out seeds, README). 0: Phi_0 alone ranks (the paper)
+    unlikely_grasps_after: str = "shifts"  # ours, with grasp_success_floor: "shifts" (one shift at a time) or
+    #                                        "grasps" (after likelier grasps only; the primitive by Phi_0 as before)
     heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
     #                                    that removed nothing, a shift that moved nothing) every other decision is
     #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
@@ -125,6 +127,8 @@ class HybridSACConfig:
             raise ValueError(f"shift_share must lie in [0, 1), got {self.shift_share}")
         if not 0.0 <= self.grasp_success_floor <= 1.0:
             raise ValueError(f"grasp_success_floor must lie in [0, 1], got {self.grasp_success_floor}")
+        if self.unlikely_grasps_after not in ("shifts", "grasps"):
+            raise ValueError(f"unlikely_grasps_after must be 'shifts' or 'grasps', got {self.unlikely_grasps_after!r}")
         if self.action_encoding not in ("normalized", "periodic"):
             raise ValueError(f"action_encoding must be 'normalized' or 'periodic', got {self.action_encoding!r}")
         if self.critic_fusion not in ("concat", "product"):
@@ -168,6 +172,6 @@ PAPER: dict[str, Any] = {
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
 # stuck, the grasp success floor), which need no retraining and apply to older policies too.
 DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
-                  "grasp_success_floor")
+                  "grasp_success_floor", "unlikely_grasps_after")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 

@@ -356,7 +356,14 @@ class HybridSACPolicy:
         by_primitive: dict[Primitive, list] = {}
         for item in found:
             by_primitive.setdefault(item[2], []).append(item)
-        for p in sorted(by_primitive, key=lambda p: by_primitive[p][0][0]):
+        after_shifts = self.agent.config.unlikely_grasps_after == "shifts"
+
+        def order(p):  # the primitive with the best candidate first; "grasps": as if no grasp were unlikely
+            if after_shifts:
+                return by_primitive[p][0][0]
+            return min(item[0][:1] + item[0][2:] for item in by_primitive[p])
+
+        for p in sorted(by_primitive, key=order):
             per_pixel: dict[tuple[int, int], int] = {}
             attempts = []
             for _, q_value, _, r, c, a in by_primitive[p]:
@@ -368,7 +375,8 @@ class HybridSACPolicy:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
             if chosen is not None:
-                self._deferred = chosen.primitive == Primitive.SHIFT and any(item[0][1] for item in found)
+                self._deferred = (after_shifts and chosen.primitive == Primitive.SHIFT
+                                  and any(item[0][1] for item in found))
                 return chosen
         return None
 
