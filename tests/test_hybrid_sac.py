@@ -830,6 +830,36 @@ def test_grasps_unlikely_to_hold_go_after_the_shifts(monkeypatch):
         small_config(grasp_success_floor=1.5)
 
 
+def test_unlikely_grasps_after_likelier_grasps_only(monkeypatch):
+    """unlikely_grasps_after="grasps": the primitive is Phi_0's choice as without the floor (grasps here), and
+    among the grasps the likely ones go first whatever Phi_0 says (here: grasps left of column 8)."""
+    mask = np.zeros(SMALL, bool)
+    mask[4:9, 4:12] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(11), SMALL), mask=mask)
+
+    def values(embedding, primitive, t, where, params, bf16=None):
+        if t == 1:
+            return np.where(where[:, 1] < 8, 0.9, 0.1)
+        return (10.0 + where[:, 1]) if primitive == Primitive.GRASP else np.full(len(params), 1.0)
+
+    agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=0.5,
+                                   unlikely_grasps_after="grasps"))
+    policy = HybridSACPolicy(agent, RejectRows(99))
+    monkeypatch.setattr(agent, "critic_values", values)
+    a = policy.act(obs)
+    assert a.primitive == Primitive.GRASP and a.col < 8
+    # every grasp unlikely: still a grasp (the "shifts" scope would shift here)
+    monkeypatch.setattr(agent, "critic_values",
+                        lambda e, p, t, w, a, bf16=None: np.full(len(a), 0.1) if t == 1 else values(e, p, t, w, a))
+    policy.reset(0)
+    assert policy.act(obs).primitive == Primitive.GRASP
+    agent.config.unlikely_grasps_after = "shifts"
+    policy.reset(0)
+    assert policy.act(obs).primitive == Primitive.SHIFT
+    with pytest.raises(ValueError, match="unlikely_grasps_after"):
+        small_config(unlikely_grasps_after="never")
+
+
 def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
     """heuristic_when_stuck (ours): with every candidate on the objects rejected (rows >= 3 here; the object is
     at rows 8-12), the heuristic's searches choose rather than the actor at a feasible bare-floor pixel."""
