@@ -818,7 +818,8 @@ def test_grasps_unlikely_to_hold_go_after_the_shifts(monkeypatch):
 
     chosen = {}
     for floor, success in ((0.5, 0.1), (0.5, 0.9), (0.0, 0.1)):
-        agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=floor))
+        agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=floor,
+                                       unlikely_grasps_after="shifts"))
         policy = HybridSACPolicy(agent, RejectRows(99))
         monkeypatch.setattr(agent, "critic_values", critic(success))
         chosen[floor, success] = policy.act(obs).primitive

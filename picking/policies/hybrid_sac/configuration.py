@@ -80,12 +80,15 @@ class HybridSACConfig:
     #                                    actor's action at the best feasible pixel, usually bare floor
     grasp_success_floor: float = 0.25  # ours: in the critic search, grasps whose success probability by the last
     #                                    step network (Phi_1, BCE-trained on whether a grasp held) is below this go
-    #                                    after every shift and likelier grasp; Phi_0 still ranks within each group.
+    #                                    after likelier grasps (and shifts: unlikely_grasps_after); Phi_0 still
+    #                                    ranks within each group.
     #                                    Close to the walls Phi_1 told the policy's grasps apart with AUC 0.95, Phi_0
     #                                    with 0.81; 16 % of those below 0.25 held, 86 % of those from 0.25 to 0.5
     #                                    (held-out seeds, README). 0: Phi_0 alone ranks (the paper)
-    unlikely_grasps_after: str = "shifts"  # ours, with grasp_success_floor: "shifts" (one shift at a time) or
-    #                                        "grasps" (after likelier grasps only; the primitive by Phi_0 as before)
+    unlikely_grasps_after: str = "grasps"  # ours, with grasp_success_floor: "grasps": after likelier grasps only,
+    #                                        the primitive chosen by Phi_0 as before; "shifts": after every shift
+    #                                        too, one shift at a time (close to the walls more grasps held, but on
+    #                                        unseen objects Phi_1 defers most grasps and completion fell; README)
     heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
     #                                    that removed nothing, a shift that moved nothing) every other decision is
     #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)

@@ -344,7 +344,7 @@ class HybridSACPolicy:
                                               bf16=False if self.agent.config.search_fp32 else None)
             ties = self.rng.random(len(values))
             like_failed = self._like_failed(p, params, where)  # last, whatever the critic says (ours)
-            unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested)  # after the shifts (ours)
+            unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested)  # after likelier grasps (ours)
             for v, (r, c), a, tie, again, weak in zip(values, where, params, ties, like_failed, unlikely):
                 first = preferred is None or bool(preferred[r, c])
                 found.append(((bool(again), bool(weak), not first, -float(v), tie), float(v), p, int(r), int(c), a))
@@ -383,14 +383,16 @@ class HybridSACPolicy:
     def _unlikely_grasps(self, heightmap: np.ndarray, primitive: Primitive, t: int, where: np.ndarray,
                          params: np.ndarray, rested: bool = False) -> np.ndarray:
         """(N,) bool: grasp candidates whose success probability by the last step network (Phi_1) is below
-        ``grasp_success_floor`` (ours). Phi_0, which ranks the search, values a grasp and what may follow it;
+        ``grasp_success_floor`` (ours); they go after likelier grasps, and with ``unlikely_grasps_after``
+        "shifts" after the shifts too. Phi_0, which ranks the search, values a grasp and what may follow it;
         Phi_1 is trained (BCE) on whether a grasp held alone, and close to the walls it told the policy's
         executed grasps apart far better (AUC 0.95 against 0.81 on 183 grasps of held-out seeds, README).
         Its encoder runs only here, for the grasps.
 
         ``rested``: the last decision shifted while grasps were deferred, so none are now (a grasp is deferred
         for one shift at a time). Phi_1 has not seen every object: on unseen ones (cans, balls) it puts most
-        grasps below the floor, and deferring them every time left the episode shifting (README)."""
+        grasps below the floor, and deferring them after the shifts, every time or one shift at a time, cost
+        completion there (README)."""
         floor = self.agent.config.grasp_success_floor
         last = self.agent.horizon - 1
         if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params) or rested:
