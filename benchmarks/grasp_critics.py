@@ -46,35 +46,52 @@ def grasp_values(agent, heightmap: np.ndarray, action) -> tuple[float, float]:
     return values[0], values[1]
 
 
+class GraspLog:
+    """The env, logging each grasp the policy chose: both step networks' values on the observation it was
+    chosen on, and whether it held. Episodes run through ``evaluation.run_episode`` (its loop and stopping
+    rules)."""
+
+    def __init__(self, env, agent):
+        self.env, self.agent, self.grasps, self.seed, self.obs = env, agent, [], None, None
+
+    def __getattr__(self, name):  # scenario, validator, ... as the env's
+        return getattr(self.env, name)
+
+    def reset(self, seed):
+        self.seed = seed
+        self.obs, info = self.env.reset(seed)
+        return self.obs, info
+
+    def step(self, action):
+        from picking.action_space import Primitive
+
+        values = None
+        if action.primitive == Primitive.GRASP and action.source == "policy":
+            values = grasp_values(self.agent, self.obs.heightmap, action)
+        self.obs, reward, terminated, truncated, info = self.env.step(action)
+        if values is not None:
+            self.grasps.append({"seed": self.seed, "row": action.row, "col": action.col, "phi0": values[0],
+                                "phi1": values[1], "held": bool(info["success"]), "feasible": bool(info["feasible"])})
+        return self.obs, reward, terminated, truncated, info
+
+
 def run_seeds(task: tuple[str, str, list[int], float | None]) -> list[dict]:
     scene, policy_path, seeds, floor = task
     import torch
 
     torch.set_num_threads(1)
-    from picking.action_space import Primitive
     from picking.env import PickingEnv
+    from picking.evaluation import run_episode
     from picking.policies import make_policy
 
     env = PickingEnv(scene, mode="train")
     policy = make_policy(policy_path, env, seed=0, warm_up=True)
     if floor is not None:
         policy.agent.config.grasp_success_floor = float(floor)
-    grasps = []
+    log = GraspLog(env, policy.agent)
     for seed in seeds:
-        obs, info = env.reset(seed)
-        policy.reset(seed)
-        done = int(info["objects_left"]) == 0
-        while not done:
-            action = policy.act(obs)
-            values = None
-            if action.primitive == Primitive.GRASP and action.source == "policy":
-                values = grasp_values(policy.agent, obs.heightmap, action)
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-            if values is not None:
-                grasps.append({"seed": seed, "row": action.row, "col": action.col, "phi0": values[0],
-                               "phi1": values[1], "held": bool(info["success"]), "feasible": bool(info["feasible"])})
-    return grasps
+        run_episode(log, policy, seed)
+    return log.grasps
 
 
 def summarize(grasps: list[dict]) -> dict:

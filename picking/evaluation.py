@@ -151,10 +151,10 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
         actions += 1
         grasps += name == "grasp"
         shifts += name == "shift"
-        scripted += step.get("source") == "heuristic"
-        refused = not step.get("feasible", True)
+        heuristic, refused = step.get("source") == "heuristic", not step.get("feasible", True)
+        scripted += heuristic
         rejected += refused
-        scripted_rejected += refused and step.get("source") == "heuristic"
+        scripted_rejected += refused and heuristic
         successes += int(success)
         left = int(step["objects_left"]) if "objects_left" in step else max(left - int(success), 0)
         run = run + 1 if failed else 0

@@ -381,7 +381,7 @@ class HybridSACPolicy:
         return None
 
     def _unlikely_grasps(self, heightmap: np.ndarray, primitive: Primitive, t: int, where: np.ndarray,
-                         params: np.ndarray, rested: bool = False) -> np.ndarray:
+                         params: np.ndarray, rested: bool) -> np.ndarray:
         """(N,) bool: grasp candidates whose success probability by the last step network (Phi_1) is below
         ``grasp_success_floor`` (ours); they go after likelier grasps, and with ``unlikely_grasps_after``
         "shifts" after the shifts too. Phi_0, which ranks the search, values a grasp and what may follow it;
