@@ -31,6 +31,12 @@ README reports):
         --variants paper,product,ours,steered,steered_wide,rotated
 
 ``--extra-replay`` adds a second dataset (``picking-cli collect --seed 1``) to the training split only.
+
+``--policy FILE`` fits nothing: it scores the held-out grasps with a trained policy's grasp critics (each
+step network's, Phi_0 and Phi_{H-1}) the same way, so the critic the training shipped is measured on the
+same held-out grasps as the offline fits (its training never saw these episodes):
+
+    python benchmarks/critic_fit.py --replay runs/dataset/replay.npz --policy models/policies/default.pt
 """
 
 from __future__ import annotations
@@ -182,6 +188,21 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
     return history
 
 
+def trained_critics(path: str, memory: ReplayMemory, test: np.ndarray, axes: dict, args) -> list[dict]:
+    """Held-out figures of a policy file's grasp critics, one row per step network."""
+    from picking.policies.hybrid_sac.files import load_policy
+
+    agent = load_policy(path, use_bf16=False)
+    yaws = np.linspace(-np.pi / 2, np.pi / 2, args.yaws, endpoint=False)
+    rows = []
+    for t in range(agent.config.horizon):
+        fcn = agent.networks.fcn(t, Primitive.GRASP)
+        row = {"policy": path, "step_network": t, **evaluate(fcn, memory, test, axes, yaws)}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--replay", default="runs/hybrid/replay.npz")
@@ -200,6 +221,8 @@ def main() -> int:
                    help="another dataset's replay memory whose grasps all join the training split (the held-out "
                         "grasps stay those of --replay, so figures compare with a fit on --replay alone)")
     p.add_argument("--out", default=None, help="JSON file for the history")
+    p.add_argument("--policy", default=None,
+                   help="fit nothing: score the held-out grasps with this policy file's grasp critics")
     args = p.parse_args()
     variants = [e.strip() for e in args.variants.split(",") if e.strip()]
     for e in variants:
@@ -221,7 +244,10 @@ def main() -> int:
     print(json.dumps({"train_grasps": int(len(train)), "held_out_grasps": int(len(test)),
                       "held_out_elongated": len(axes),
                       "held_out_success": float((memory.reward[test] > 0.5).mean())}), flush=True)
-    history = [row for e in variants for row in fit(memory, train, test, axes, e, args)]
+    if args.policy:
+        history = trained_critics(args.policy, memory, test, axes, args)
+    else:
+        history = [row for e in variants for row in fit(memory, train, test, axes, e, args)]
     if args.out:
         atomic.write_text(args.out, json.dumps(history, indent=1))
     return 0

@@ -861,6 +861,36 @@ def test_unlikely_grasps_after_likelier_grasps_only(monkeypatch):
         small_config(unlikely_grasps_after="never")
 
 
+def test_the_heuristic_decides_when_the_likeliest_grasp_is_unlikely(monkeypatch):
+    """unlikely_grasps_after="heuristic": the critic search's choice stands when a grasp above the floor is
+    feasible; when the chosen grasp is below it, the heuristic's action replaces it, unless that action fails
+    the exact check (rows >= 8 here)."""
+    mask = np.zeros(SMALL, bool)
+    mask[4:9, 4:12] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(11), SMALL), mask=mask)
+
+    def values(success):
+        def critic(embedding, primitive, t, where, params, bf16=None):
+            if t == 1:
+                return np.full(len(params), success)
+            return np.full(len(params), 10.0 if primitive == Primitive.GRASP else 1.0)
+        return critic
+
+    agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=0.5,
+                                   unlikely_grasps_after="heuristic"))
+    policy = HybridSACPolicy(agent, RejectRows(8))
+    chosen = {}
+    for success, scripted_row in ((0.9, 5), (0.1, 5), (0.1, 9)):
+        scripted = Action(Primitive.SHIFT, scripted_row, 6, np.zeros(5), source="heuristic")
+        monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False, a=scripted: a)
+        monkeypatch.setattr(agent, "critic_values", values(success))
+        policy.reset(0)
+        a = policy.act(obs)
+        chosen[success, scripted_row] = (a.primitive, a.source)
+    assert chosen == {(0.9, 5): (Primitive.GRASP, "policy"), (0.1, 5): (Primitive.SHIFT, "heuristic"),
+                      (0.1, 9): (Primitive.GRASP, "policy")}
+
+
 def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
     """heuristic_when_stuck (ours): with every candidate on the objects rejected (rows >= 3 here; the object is
     at rows 8-12), the heuristic's searches choose rather than the actor at a feasible bare-floor pixel."""

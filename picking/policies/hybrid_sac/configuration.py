@@ -88,7 +88,9 @@ class HybridSACConfig:
     unlikely_grasps_after: str = "grasps"  # ours, with grasp_success_floor: "grasps": after likelier grasps only,
     #                                        the primitive chosen by Phi_0 as before; "shifts": after every shift
     #                                        too, one shift at a time (close to the walls more grasps held, but on
-    #                                        unseen objects Phi_1 defers most grasps and completion fell; README)
+    #                                        unseen objects Phi_1 defers most grasps and completion fell; README);
+    #                                        "heuristic": as "grasps", and when the chosen grasp is still unlikely
+    #                                        the heuristic decides, if its action passes the exact check
     heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
     #                                    that removed nothing, a shift that moved nothing) every other decision is
     #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
@@ -130,8 +132,9 @@ class HybridSACConfig:
             raise ValueError(f"shift_share must lie in [0, 1), got {self.shift_share}")
         if not 0.0 <= self.grasp_success_floor <= 1.0:
             raise ValueError(f"grasp_success_floor must lie in [0, 1], got {self.grasp_success_floor}")
-        if self.unlikely_grasps_after not in ("shifts", "grasps"):
-            raise ValueError(f"unlikely_grasps_after must be 'shifts' or 'grasps', got {self.unlikely_grasps_after!r}")
+        if self.unlikely_grasps_after not in ("shifts", "grasps", "heuristic"):
+            raise ValueError("unlikely_grasps_after must be 'shifts', 'grasps' or 'heuristic', "
+                             f"got {self.unlikely_grasps_after!r}")
         if self.action_encoding not in ("normalized", "periodic"):
             raise ValueError(f"action_encoding must be 'normalized' or 'periodic', got {self.action_encoding!r}")
         if self.critic_fusion not in ("concat", "product"):

@@ -142,6 +142,7 @@ class HybridSACPolicy:
         self._previous: tuple[Action, np.ndarray] | None = None  # the last action and the mask it was chosen on
         self._failed: list[Action] = []  # this episode's actions that achieved nothing (failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
+        self._chosen_unlikely = False  # the critic search chose a grasp below the floor (unlikely_grasps_after)
         if self.heuristic is not None:
             self.heuristic.reset(seed)
 
@@ -241,6 +242,12 @@ class HybridSACPolicy:
                 pixels = self._search_pixels(maps, preferred, grasp_only)
             action = self._critic_search(heightmap, t, preferred, maps, pixels, observation, grasp_only)
             if action is not None:
+                if self._chosen_unlikely and self.agent.config.unlikely_grasps_after == "heuristic":
+                    # The likeliest feasible grasp is still unlikely to hold (16 % did close to the walls):
+                    # the heuristic's grasp along the object's axis or its shift off the wall, if it can run.
+                    scripted = self.heuristic.act(observation, 0, grasp_only) if self.heuristic else None
+                    if scripted is not None and self.validator.first_feasible([scripted], heightmap) is not None:
+                        return self._remember(scripted)
                 return self._remember(action)
             # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
             # bare floor as a rule (a grasp of nothing, e.g. seed 1013's last cube in a corner). The
@@ -321,6 +328,7 @@ class HybridSACPolicy:
         found = []  # (sort key, q, primitive, row, col, params)
         proposals = []
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
+        self._chosen_unlikely = False
         if self.heuristic is not None and observation is not None:
             for prim, a, w in self.heuristic.candidates(observation, grasp_only):
                 fresh = np.array([not self._was_tried(prim, int(r), int(c)) for r, c in w], bool)
@@ -365,16 +373,18 @@ class HybridSACPolicy:
 
         for p in sorted(by_primitive, key=order):
             per_pixel: dict[tuple[int, int], int] = {}
-            attempts = []
-            for _, q_value, _, r, c, a in by_primitive[p]:
+            attempts, weak = [], []
+            for key, q_value, _, r, c, a in by_primitive[p]:
                 if per_pixel.get((r, c), 0) >= 2:
                     continue
                 per_pixel[(r, c)] = per_pixel.get((r, c), 0) + 1
                 attempts.append(Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy"))
+                weak.append(key[1])
                 if len(attempts) == SEARCH_EXACT_CHECKS:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
             if chosen is not None:
+                self._chosen_unlikely = weak[next(i for i, a in enumerate(attempts) if a is chosen)]
                 self._deferred = (after_shifts and chosen.primitive == Primitive.SHIFT
                                   and any(item[0][1] for item in found))
                 return chosen
