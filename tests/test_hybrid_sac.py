@@ -1049,9 +1049,9 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
         embeds.append(1)
         return embed(self, heightmap)
 
-    def spy_embeddings(self, heightmap, t):  # both primitives' encoders, in one stacked pass without autograd
+    def spy_embeddings(self, heightmap, t, primitives=PRIMITIVES):  # the encoders, in one stacked pass
         before = len(embeds)
-        out = embeddings(self, heightmap, t)
+        out = embeddings(self, heightmap, t, primitives)
         if len(embeds) == before:
             embeds.extend([1] * len(out))
         return out
@@ -1165,6 +1165,8 @@ def test_stacked_encoders_embed_as_each_primitives_own(bf16):
                 own = networks.fcn(0, p).embed(x)
                 assert torch.equal(stacked[p], own), p
                 assert stacked[p].is_contiguous(memory_format=torch.channels_last)
+                assert torch.equal(networks.embeddings(x, 0, (p,))[p], own), p  # one encoder alone
+                assert torch.equal(agent.embedding(x, p, 0), own), p
         with torch.no_grad():  # an optimizer step writes the weights in place
             for q in agent.networks.fcn(0, Primitive.SHIFT).encoder.parameters():
                 q.add_(0.01)

@@ -165,7 +165,8 @@ class HybridSAC:
         """Step network ``t``'s embedding (B, C, H, W) of one primitive: its encoder alone, for
         :meth:`critic_values` where the other primitive's is not needed."""
         k = self.networks.network_index(t)
-        return self.inference_networks(bf16).fcn(k, primitive).embed(self._heightmaps(heightmaps))
+        primitive = Primitive(primitive)
+        return self.inference_networks(bf16).embeddings(self._heightmaps(heightmaps), k, (primitive,))[primitive]
 
     @torch.no_grad()
     def critic_values(self, embedding: torch.Tensor, primitive: Primitive, t: int, pixels: np.ndarray,

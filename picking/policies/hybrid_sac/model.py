@@ -566,7 +566,7 @@ class HybridPolicyNetworks(nn.Module):
             for _ in range(self.horizon)
         )
         # t -> (the encoders' parameter versions, their stacked copy), for inference (see embeddings())
-        self._stacked_encoders: dict[int, tuple] = {}
+        self._stacked_encoders: dict[tuple[int, tuple[Primitive, ...]], tuple] = {}
 
     def __getstate__(self) -> dict:
         # copies (deepcopy, pickle) leave out the stacked encoders: their prepacked oneDNN weights are opaque
@@ -576,28 +576,29 @@ class HybridPolicyNetworks(nn.Module):
     def fcn(self, t: int, primitive: Primitive) -> FCN:
         return self.steps[t][primitive_name(primitive)]
 
-    def embeddings(self, heightmap: torch.Tensor, t: int) -> dict[Primitive, torch.Tensor]:
-        """Step network ``t``'s embedding of ``heightmap`` per primitive (:meth:`FCN.embed`).
+    def embeddings(self, heightmap: torch.Tensor, t: int,
+                   primitives: tuple[Primitive, ...] = PRIMITIVES) -> dict[Primitive, torch.Tensor]:
+        """Step network ``t``'s embedding of ``heightmap`` per primitive of ``primitives`` (:meth:`FCN.embed`).
 
-        Without autograd, both primitives' encoders run as one stacked encoder (:meth:`PixelEncoder.stacked`)
+        Without autograd, the primitives' encoders run as one stacked encoder (:meth:`PixelEncoder.stacked`)
         with prepacked oneDNN weights (:class:`PrepackedConvs`), the same numbers, and the weight-free
-        orientation channels are computed once."""
-        fcns = {p: self.fcn(t, p) for p in PRIMITIVES}
+        orientation channels are computed once. One encoder alone gains the prepacked weights (8-15 %)."""
+        fcns = {p: self.fcn(t, p) for p in primitives}
         if torch.is_grad_enabled() or torch.is_autocast_enabled("cpu"):
             return {p: fcn.embed(heightmap) for p, fcn in fcns.items()}
         encoders = [fcn.encoder for fcn in fcns.values()]
         params = [q for e in encoders for q in e.parameters()]
         key = (tuple(q._version for q in params), tuple(q.data_ptr() for q in params))
-        cached = self._stacked_encoders.get(t)
+        cached = self._stacked_encoders.get((t, primitives))
         if cached is None or cached[0] != key:
             cached = (key, PixelEncoder.stacked(encoders), PrepackedConvs())
-            self._stacked_encoders[t] = cached
+            self._stacked_encoders[t, primitives] = cached
         _, encoder, prepacked = cached
-        first = fcns[PRIMITIVES[0]]
+        first = fcns[primitives[0]]
         x = first.encoder_input(heightmap)
         out = encoder(x, prepacked if PrepackedConvs.available(x, encoder.conv_in.weight) else None)
         features = first.orientation(heightmap[:, 3:4]) if first.orientation is not None else None
-        c = out.shape[1] // len(PRIMITIVES)
+        c = out.shape[1] // len(primitives)
         return {p: fcn.complete_embedding(out[:, i * c:(i + 1) * c], heightmap, features)
                 for i, (p, fcn) in enumerate(fcns.items())}
 
