@@ -85,12 +85,13 @@ class HybridSACConfig:
     #                                    Close to the walls Phi_1 told the policy's grasps apart with AUC 0.95, Phi_0
     #                                    with 0.81; 16 % of those below 0.25 held, 86 % of those from 0.25 to 0.5
     #                                    (held-out seeds, README). 0: Phi_0 alone ranks (the paper)
-    unlikely_grasps_after: str = "grasps"  # ours, with grasp_success_floor: "grasps": after likelier grasps only,
-    #                                        the primitive chosen by Phi_0 as before; "shifts": after every shift
-    #                                        too, one shift at a time (close to the walls more grasps held, but on
-    #                                        unseen objects Phi_1 defers most grasps and completion fell; README);
-    #                                        "heuristic": as "grasps", and when the chosen grasp is still unlikely
-    #                                        the heuristic decides, if its action passes the exact check
+    unlikely_grasps_after: str = "heuristic"  # ours, with grasp_success_floor: "heuristic": after likelier
+    #                                        grasps, and when the chosen grasp is still unlikely the heuristic
+    #                                        decides, if its action passes the exact check (close to the walls and
+    #                                        on unseen objects ~12-24 points more grasps held; README); "grasps":
+    #                                        after likelier grasps only, the primitive chosen by Phi_0 as before;
+    #                                        "shifts": after every shift too, one shift at a time (on unseen
+    #                                        objects Phi_1 defers most grasps and completion fell)
     heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
     #                                    that removed nothing, a shift that moved nothing) every other decision is
     #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
