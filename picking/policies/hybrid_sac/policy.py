@@ -384,7 +384,7 @@ class HybridSACPolicy:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
             if chosen is not None:
-                self._chosen_unlikely = weak[next(i for i, a in enumerate(attempts) if a is chosen)]
+                self._chosen_unlikely = next((w for a, w in zip(attempts, weak) if a is chosen), False)
                 self._deferred = (after_shifts and chosen.primitive == Primitive.SHIFT
                                   and any(item[0][1] for item in found))
                 return chosen
