@@ -173,13 +173,14 @@ def _main(args: argparse.Namespace) -> int:
                     if not q_maps:
                         q_maps, q_kind = feasibility_maps(env, obs, action), "feasibility"
                     recorder.log_decision(index, obs, action, q_maps=q_maps, rejected=candidates.rejected,
-                                          q_kind=q_kind)
+                                          q_kind=q_kind, note=f"{action.source}: {action.why}" if action.why else "")
                 obs, _, terminated, truncated, step_info = env.step(action)
                 outcome = recorder.log_outcome(index, action, step_info) if recorder else _outcome(action, step_info)
                 q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
                 valid = "ok" if step_info["feasible"] else f"rejected ({step_info['reason']})"
+                why = f"  [{action.source}: {action.why}]" if action.why else ""
                 print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
-                      f"({time.perf_counter() - t0:.1f} s)", file=out, flush=True)
+                      f"({time.perf_counter() - t0:.1f} s){why}", file=out, flush=True)
                 index += 1
                 if truncated:
                     break

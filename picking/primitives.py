@@ -47,6 +47,8 @@ class Action:
     params: np.ndarray  # normalized, length ACTION_DIMS[primitive]
     q_value: float | None = None  # the policy's Q for this action, when it has one
     source: str = "policy"  # who chose it: policy, heuristic, random, script
+    # Why a policy handed this decision to another source (the heuristic), for people reading the session.
+    why: str = dataclasses.field(default="", compare=False)
     # The exact check's answer (picking.validation.Validator.check sets it), valid while the action's values and
     # the heightmap it was checked against are the same; the env then runs the plan without checking again.
     validation: Validation | None = dataclasses.field(default=None, repr=False, compare=False)

@@ -887,6 +887,7 @@ def test_the_heuristic_decides_when_the_likeliest_grasp_is_unlikely(monkeypatch)
         policy.reset(0)
         a = policy.act(obs)
         chosen[success, scripted_row] = (a.primitive, a.source)
+        assert ("p < 0.5" in a.why) == (a.source == "heuristic")  # the session says why it handed over
     assert chosen == {(0.9, 5): (Primitive.GRASP, "policy"), (0.1, 5): (Primitive.SHIFT, "heuristic"),
                       (0.1, 9): (Primitive.GRASP, "policy")}
 

@@ -196,6 +196,7 @@ class HybridSACPolicy:
         n = self.agent.config.heuristic_after_failures
         if n and self.heuristic is not None and self.failures_in_a_row >= n and (self.failures_in_a_row - n) % 2 == 0:
             action = self.heuristic.act(observation, step, grasp_only)  # the policy and it take turns from here
+            action.why = f"{self.failures_in_a_row} failed actions in a row"
         else:
             action = self._decide(observation, grasp_only)
         self._previous = (action, mask.copy()) if mask is not None else None
@@ -247,6 +248,8 @@ class HybridSACPolicy:
                     # the heuristic's grasp along the object's axis or its shift off the wall, if it can run.
                     scripted = self.heuristic.act(observation, 0, grasp_only) if self.heuristic else None
                     if scripted is not None and self.validator.first_feasible([scripted], heightmap) is not None:
+                        floor = self.agent.config.grasp_success_floor
+                        scripted.why = f"the likeliest feasible grasp holds with p < {floor:g} by Phi_1"
                         return self._remember(scripted)
                 return self._remember(action)
             # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
@@ -254,7 +257,9 @@ class HybridSACPolicy:
             # heuristic's searches find the shift out of the corner or the grasp along the wall (ours).
             stuck = preferred is not None and preferred.any() and self.heuristic is not None
             if stuck and self.agent.config.heuristic_when_stuck:
-                return self._remember(self.heuristic.act(observation, 0, grasp_only))
+                scripted = self.heuristic.act(observation, 0, grasp_only)
+                scripted.why = "nothing on the objects passed the checks"
+                return self._remember(scripted)
         if sparse:  # the feasibility masks rank every pixel
             maps = self._whole_maps(heightmap, t, maps)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
