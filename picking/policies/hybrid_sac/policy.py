@@ -244,13 +244,7 @@ class HybridSACPolicy:
             action = self._critic_search(heightmap, t, preferred, maps, pixels, observation, grasp_only)
             if action is not None:
                 if self._chosen_unlikely and self.agent.config.unlikely_grasps_after == "heuristic":
-                    # The likeliest feasible grasp is still unlikely to hold (16 % did close to the walls):
-                    # the heuristic's grasp along the object's axis or its shift off the wall, if it can run.
-                    scripted = self.heuristic.act(observation, 0, grasp_only) if self.heuristic else None
-                    if scripted is not None and self.validator.first_feasible([scripted], heightmap) is not None:
-                        floor = self.agent.config.grasp_success_floor
-                        scripted.why = f"the likeliest feasible grasp holds with p < {floor:g} by Phi_1"
-                        return self._remember(scripted)
+                    action = self._heuristic_for_unlikely_grasp(observation, grasp_only) or action
                 return self._remember(action)
             # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
             # bare floor as a rule (a grasp of nothing, e.g. seed 1013's last cube in a corner). The
@@ -293,6 +287,19 @@ class HybridSACPolicy:
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
         return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
+
+    def _heuristic_for_unlikely_grasp(self, observation, grasp_only: bool) -> Action | None:
+        """The heuristic's action in place of a grasp that the critic search chose although it is below
+        ``grasp_success_floor`` (no likelier grasp passed the checks; 16 % of those held close to the walls):
+        its grasp along an object's principal axis or its shift off the wall. None when there is no
+        heuristic or mask, or when its action fails the exact check (the policy's grasp stands then)."""
+        if self.heuristic is None or getattr(observation, "mask", None) is None:  # the heuristic reads the mask
+            return None
+        scripted = self.heuristic.act(observation, 0, grasp_only)
+        if self.validator.first_feasible([scripted], observation.heightmap) is None:
+            return None
+        scripted.why = f"the likeliest feasible grasp holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
+        return scripted
 
     def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
         """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
