@@ -799,6 +799,18 @@ def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
     assert chosen == {True: False, False: True}
 
 
+def floor_critic(success: float, asked: list | None = None):
+    """A stand-in for ``HybridSAC.critic_values``: Phi_1 gives every grasp the success probability
+    ``success``; Phi_0 values every grasp (10) above every shift (1). ``asked`` collects (primitive, t)."""
+    def values(embedding, primitive, t, where, params, bf16=None):
+        if asked is not None:
+            asked.append((primitive, t))
+        if t == 1:
+            return np.full(len(params), success)
+        return np.full(len(params), 10.0 if primitive == Primitive.GRASP else 1.0)
+    return values
+
+
 def test_grasps_unlikely_to_hold_go_after_the_shifts(monkeypatch):
     """grasp_success_floor (ours): Phi_0 values every grasp above every shift here. When Phi_1 gives the grasps
     a success probability below the floor, the decision shifts, once: the next one grasps; above it, or with
@@ -807,21 +819,12 @@ def test_grasps_unlikely_to_hold_go_after_the_shifts(monkeypatch):
     mask[4:9, 6:11] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(10), SMALL), mask=mask)
     asked = []
-
-    def critic(success):
-        def values(embedding, primitive, t, where, params, bf16=None):
-            asked.append((primitive, t))
-            if t == 1:
-                return np.full(len(params), success)
-            return np.full(len(params), 10.0 if primitive == Primitive.GRASP else 1.0)
-        return values
-
     chosen = {}
     for floor, success in ((0.5, 0.1), (0.5, 0.9), (0.0, 0.1)):
         agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=floor,
                                        unlikely_grasps_after="shifts"))
         policy = HybridSACPolicy(agent, RejectRows(99))
-        monkeypatch.setattr(agent, "critic_values", critic(success))
+        monkeypatch.setattr(agent, "critic_values", floor_critic(success, asked))
         chosen[floor, success] = policy.act(obs).primitive
         if (floor, success) == (0.5, 0.1):  # deferred for one shift: the next decision grasps, then defers again
             assert [policy.act(obs).primitive for _ in range(2)] == [Primitive.GRASP, Primitive.SHIFT]
@@ -868,14 +871,6 @@ def test_the_heuristic_decides_when_the_likeliest_grasp_is_unlikely(monkeypatch)
     mask = np.zeros(SMALL, bool)
     mask[4:9, 4:12] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(11), SMALL), mask=mask)
-
-    def values(success):
-        def critic(embedding, primitive, t, where, params, bf16=None):
-            if t == 1:
-                return np.full(len(params), success)
-            return np.full(len(params), 10.0 if primitive == Primitive.GRASP else 1.0)
-        return critic
-
     agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=0.5,
                                    unlikely_grasps_after="heuristic"))
     policy = HybridSACPolicy(agent, RejectRows(8))
@@ -883,7 +878,7 @@ def test_the_heuristic_decides_when_the_likeliest_grasp_is_unlikely(monkeypatch)
     for success, scripted_row in ((0.9, 5), (0.1, 5), (0.1, 9)):
         scripted = Action(Primitive.SHIFT, scripted_row, 6, np.zeros(5), source="heuristic")
         monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False, a=scripted: a)
-        monkeypatch.setattr(agent, "critic_values", values(success))
+        monkeypatch.setattr(agent, "critic_values", floor_critic(success))
         policy.reset(0)
         a = policy.act(obs)
         chosen[success, scripted_row] = (a.primitive, a.source)

@@ -142,7 +142,6 @@ class HybridSACPolicy:
         self._previous: tuple[Action, np.ndarray] | None = None  # the last action and the mask it was chosen on
         self._failed: list[Action] = []  # this episode's actions that achieved nothing (failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
-        self._chosen_unlikely = False  # the critic search chose a grasp below the floor (unlikely_grasps_after)
         if self.heuristic is not None:
             self.heuristic.reset(seed)
 
@@ -241,9 +240,10 @@ class HybridSACPolicy:
             if pixels is None:
                 maps, sparse = self._whole_maps(heightmap, t, maps), False
                 pixels = self._search_pixels(maps, preferred, grasp_only)
-            action = self._critic_search(heightmap, t, preferred, maps, pixels, observation, grasp_only)
-            if action is not None:
-                if self._chosen_unlikely and self.agent.config.unlikely_grasps_after == "heuristic":
+            searched = self._critic_search(heightmap, t, preferred, maps, pixels, observation, grasp_only)
+            if searched is not None:
+                action, unlikely = searched
+                if unlikely and self.agent.config.unlikely_grasps_after == "heuristic":
                     action = self._heuristic_for_unlikely_grasp(observation, grasp_only) or action
                 return self._remember(action)
             # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
@@ -330,17 +330,17 @@ class HybridSACPolicy:
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
-                       grasp_only: bool = False) -> Action | None:
+                       grasp_only: bool = False) -> tuple[Action, bool] | None:
         """Maximizes Q over parameters more thoroughly than the actor alone: at the pixels of
         :meth:`_search_pixels`, the actor's parameters and a fixed grid (:func:`search_grid`), and with
         ``heuristic_candidates`` the heuristic's candidate poses at untried pixels, are batch checked and
-        scored by the critic; the best in turn through the exact check. None when none passes. Poses like a
-        failed action's go last, then grasps unlikely to hold (:meth:`_unlikely_grasps`), then pixels off
-        the objects; Phi_0 ranks within each group."""
+        scored by the critic; the best in turn through the exact check. Returns the first that passes and
+        whether it is a grasp unlikely to hold (:meth:`_unlikely_grasps`), None when none passes. Poses like
+        a failed action's go last, then unlikely grasps, then pixels off the objects; Phi_0 ranks within
+        each group."""
         found = []  # (sort key, q, primitive, row, col, params)
         proposals = []
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
-        self._chosen_unlikely = False
         if self.heuristic is not None and observation is not None:
             for prim, a, w in self.heuristic.candidates(observation, grasp_only):
                 fresh = np.array([not self._was_tried(prim, int(r), int(c)) for r, c in w], bool)
@@ -396,10 +396,9 @@ class HybridSACPolicy:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
             if chosen is not None:
-                self._chosen_unlikely = next((w for a, w in zip(attempts, weak) if a is chosen), False)
                 self._deferred = (after_shifts and chosen.primitive == Primitive.SHIFT
                                   and any(item[0][1] for item in found))
-                return chosen
+                return chosen, next((w for a, w in zip(attempts, weak) if a is chosen), False)
         return None
 
     def _unlikely_grasps(self, heightmap: np.ndarray, primitive: Primitive, t: int, where: np.ndarray,
