@@ -1,8 +1,9 @@
 """Two training runs side by side at the same env steps (their metrics.jsonl), for A/B runs of the learner.
 
-For each env step in ``--every`` increments up to the shorter run: the learner's share of rejected actions
-and its own grasp success (each over its last 100), the training grasp success (heuristic included) and
-the clearance of the last 20 episodes, from the first logged line at or past that step.
+For each env step in ``--every`` increments up to the shorter run: the learner's share of rejected actions,
+its own executed grasps that held, its grasp choices that held (a rejected one held nothing; each over its
+last 100), the training grasp success (heuristic included) and the clearance of the last 20 episodes, from
+the first logged line at or past that step.
 
     python benchmarks/compare_runs.py runs/online-old runs/online-new --every 100
 """
@@ -15,7 +16,10 @@ from pathlib import Path
 
 from learning_curve import read
 
-COLUMNS = ("policy_rejected_100", "policy_grasp_success_100", "grasp_success_100", "clearance_20", "updates", "wall_s")
+COLUMNS = ("policy_rejected_100", "policy_grasp_success_100", "policy_grasp_attempts_held_100", "grasp_success_100",
+           "clearance_20", "updates", "wall_s")
+SHOWN = {"policy_rejected_100": "rejected %", "policy_grasp_success_100": "own executed grasps held %",
+         "policy_grasp_attempts_held_100": "own grasp choices held %", "updates": "updates"}
 
 
 def at(rows: list[dict], step: int) -> dict | None:
@@ -41,12 +45,11 @@ def main() -> int:
         print(json.dumps(table, indent=1))
         return 0
     fmt = lambda v: "-" if v is None else f"{v:.0f}"
-    head = " | ".join(f"{run.name} {c}" for run in args.runs for c in ("rejected %", "own grasp %", "updates"))
+    head = " | ".join(f"{run.name} {c}" for run in args.runs for c in SHOWN.values())
     print(f"| env step | {head} |")
-    print("|---" * (1 + 3 * len(args.runs)) + "|")
+    print("|---" * (1 + len(SHOWN) * len(args.runs)) + "|")
     for line in table:
-        cells = " | ".join(fmt(line[run.name][k]) for run in args.runs
-                           for k in ("policy_rejected_100", "policy_grasp_success_100", "updates"))
+        cells = " | ".join(fmt(line[run.name][k]) for run in args.runs for k in SHOWN)
         print(f"| {line['env_step']} | {cells} |")
     return 0
 

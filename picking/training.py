@@ -125,6 +125,10 @@ class Trainer:
         self.grasp_window: deque = deque(maxlen=100)  # outcomes of the last 100 executed grasps
         self.policy_grasp_window: deque = deque(maxlen=100)  # ... that the learner chose (not the heuristic)
         self.policy_rejected_window: deque = deque(maxlen=100)  # the learner's last 100 actions: rejected?
+        # The learner's last 100 grasp choices, held or not; a rejected one held nothing. Unlike
+        # policy_grasp_window, it does not drop the grasps that validation refused, so a learner whose
+        # choices mostly cannot run does not score on the few easy ones that can.
+        self.policy_grasp_attempt_window: deque = deque(maxlen=100)
         self.rejected = 0  # actions validation rejected (never stored unless store_rejected)
         self.wall_s = 0.0
         self._resume()
@@ -164,6 +168,7 @@ class Trainer:
         self.grasp_window.extend(data["grasp_window"])
         self.policy_grasp_window.extend(data.get("policy_grasp_window", []))  # absent in older checkpoints
         self.policy_rejected_window.extend(data.get("policy_rejected_window", []))
+        self.policy_grasp_attempt_window.extend(data.get("policy_grasp_attempt_window", []))
         self.rejected = int(data.get("rejected", 0))
         saved = list(data["worker_states"])
         n = max(self.config.workers, 1)
@@ -178,6 +183,7 @@ class Trainer:
             "wall_s": self.wall_s, "grasp_window": list(self.grasp_window),
             "policy_grasp_window": list(self.policy_grasp_window), "worker_states": self.worker_states,
             "policy_rejected_window": list(self.policy_rejected_window), "rejected": self.rejected,
+            "policy_grasp_attempt_window": list(self.policy_grasp_attempt_window),
         }, self.checkpoint_path)
         self.write_metrics_recording()
         self.learner.export_policy(self.out / "policy.pt", {
@@ -293,6 +299,10 @@ class Trainer:
             self.policy_rejected_window.append(1.0)
         elif tr["source"] != "heuristic":
             self.policy_rejected_window.append(float(not tr["feasible"]))
+        chose = tr.get("learner_primitive", None if tr["source"] == "heuristic" else tr["primitive"])
+        if chose == 0:  # the learner chose a grasp: it held only if it ran (not replaced, not rejected) and held
+            ran = tr["feasible"] and not tr.get("learner_rejected")
+            self.policy_grasp_attempt_window.append(float(ran and tr["reward"] > 0.5))
         self.env_steps += 1
         if tr["primitive"] == 0 and tr["feasible"]:
             self.grasp_window.append(float(tr["reward"]))
@@ -331,6 +341,9 @@ class Trainer:
             # Epsilon-greedy mixes in the heuristic's grasps; this is the learned policy's own record.
             "policy_grasp_success_100": (100.0 * float(np.mean(self.policy_grasp_window))
                                          if self.policy_grasp_window else None),
+            # ... over the learner's last 100 grasp choices, a rejected one counted as not held.
+            "policy_grasp_attempts_held_100": (100.0 * float(np.mean(self.policy_grasp_attempt_window))
+                                               if self.policy_grasp_attempt_window else None),
             # Share of the learner's last 100 actions that validation rejected (they never moved the robot).
             "policy_rejected_100": (100.0 * float(np.mean(self.policy_rejected_window))
                                     if self.policy_rejected_window else None),

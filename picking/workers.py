@@ -96,10 +96,13 @@ class EnvWorker:
                 self.episode_step = 0
             use_heuristic = self.rng.uniform() < self.learner.config.epsilon(env_step + k)
             learner_rejected = False
+            learner_primitive = None  # what the learner chose, when it chose (the heuristic may run instead)
             if use_heuristic:
                 action = self.heuristic.act(self.obs)
             else:
                 action = self.learner.act(self.obs, env_step + k, self.episode_step, explore=True)
+                if action.source != "heuristic":  # not a decision the policy handed to the heuristic
+                    learner_primitive = int(action.primitive)
                 # The exact check is cached, so the env's own check of the same action costs nothing.
                 if self.heuristic_fallback and not self.env.validator.check(action, self.obs.heightmap).feasible:
                     learner_rejected = True
@@ -112,6 +115,7 @@ class EnvWorker:
                 "source": action.source, "feasible": info["feasible"], "effective": bool(info["effective"]),
                 "next_mask": bootstrap_masks(next_obs.mask),
                 "episode": self.worker_id * 1_000_000 + self.episode, "learner_rejected": learner_rejected,
+                "learner_primitive": learner_primitive,
             })
             self.obs = next_obs
             self.episode_step += 1

@@ -3,6 +3,7 @@ and a stopped run resumed from its checkpoint ends in exactly the state of an un
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import time
@@ -137,6 +138,12 @@ def test_rejected_actions_never_reach_the_replay_memory(tmp_path):
     trainer.config.store_rejected = True  # the code before: stored as r = 0, s' = s
     trainer.record({**base, "feasible": False})
     assert len(trainer.learner.replay) == 2
+    # the learner's grasp choices: rejected, held; the heuristic's and the learner's shifts do not count
+    assert list(trainer.policy_grasp_attempt_window) == [0.0, 1.0, 0.0]
+    trainer.record({**base, "feasible": True, "reward": 1.0, "source": "heuristic"})
+    trainer.record({**base, "feasible": True, "primitive": 1, "params": np.zeros(5, np.float32)})
+    assert list(trainer.policy_grasp_attempt_window) == [0.0, 1.0, 0.0]
+    assert trainer._log({}, io.StringIO())["policy_grasp_attempts_held_100"] == pytest.approx(100 / 3)
 
 
 def test_update_cost_benchmark_runs():
@@ -243,6 +250,9 @@ def test_a_rejected_learner_action_is_replaced_by_the_heuristic(tmp_path):
     assert tr["learner_rejected"] and tr["source"] == "heuristic" and tr["feasible"]
     trainer.record(tr)
     assert list(trainer.policy_rejected_window) == [1.0] and trainer.rejected == 0
+    # the heuristic's grasp held or not, the learner's grasp choice held nothing
+    assert tr["learner_primitive"] == 0 and list(trainer.policy_grasp_attempt_window) == [0.0]
+    assert list(trainer.policy_grasp_window) == []
     worker.heuristic_fallback = False  # the code before: the rejected action is stepped
     worker.obs = None
     (tr,) = worker.run(None, 1, 1)["transitions"]
