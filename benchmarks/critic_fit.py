@@ -157,11 +157,18 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
     generator = torch.Generator().manual_seed(args.seed)
     success, failure = train[memory.reward[train] > 0.5], train[memory.reward[train] <= 0.5]
     yaws = np.linspace(-np.pi / 2, np.pi / 2, args.yaws, endpoint=False)
+    # Polyak average of the weights (--ema): the fit's held-out figures swing between evaluations, the
+    # average's less; both are reported.
+    averaged = (torch.optim.swa_utils.AveragedModel(fcn, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(args.ema))
+                if args.ema else None)
     history, start = [], time.perf_counter()
     for update in range(args.updates + 1):
         if update % args.eval_every == 0:
             row = {"variant": variant, "updates": update, "wall_s": round(time.perf_counter() - start, 1),
                    **evaluate(fcn, memory, test, axes, yaws, rotated=variant == "rotated")}
+            if averaged is not None:
+                row["ema"] = {"decay": args.ema, **evaluate(averaged.module, memory, test, axes, yaws,
+                                                            rotated=variant == "rotated")}
             history.append(row)
             print(json.dumps(row), flush=True)
         if update == args.updates:
@@ -185,6 +192,8 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        if averaged is not None:
+            averaged.update_parameters(fcn)
     return history
 
 
@@ -221,9 +230,14 @@ def main() -> int:
                    help="another dataset's replay memory whose grasps all join the training split (the held-out "
                         "grasps stay those of --replay, so figures compare with a fit on --replay alone)")
     p.add_argument("--out", default=None, help="JSON file for the history")
+    p.add_argument("--ema", type=float, default=None,
+                   help="also score an exponential moving average of the fitted weights with this decay (0.99: "
+                        "about the last 100 updates)")
     p.add_argument("--policy", default=None,
                    help="fit nothing: score the held-out grasps with this policy file's grasp critics")
     args = p.parse_args()
+    if args.ema is not None and not 0.0 < args.ema < 1.0:
+        p.error(f"--ema: {args.ema} is outside (0, 1)")
     variants = [e.strip() for e in args.variants.split(",") if e.strip()]
     for e in variants:
         if e not in VARIANTS:

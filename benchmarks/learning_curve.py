@@ -1,5 +1,6 @@
 """Learning curves from training runs' metrics.jsonl: grasp success (last 100 executed grasps; dashed,
-those the learner chose, where logged), the share of the learner's last 100 actions that validation
+those the learner chose; dotted, the learner's grasp choices with a rejected one as not held; each where
+logged), the share of the learner's last 100 actions that validation
 rejected (where logged), and clearance (last 20 episodes) against env steps.
 
     .venv/bin/python benchmarks/learning_curve.py runs/hybrid runs/berscheid --out docs/learning_curve.png
@@ -40,6 +41,11 @@ def main() -> int:
                if r.get("policy_grasp_success_100") is not None]  # absent in lines logged before it existed
         if own:
             axes[0].plot(*zip(*own), ls="--", color=line.get_color(), label=f"{run.name}, policy's own grasps")
+        chosen = [(r["env_step"], r["policy_grasp_attempts_held_100"]) for r in rows
+                  if r.get("policy_grasp_attempts_held_100") is not None]
+        if chosen:
+            axes[0].plot(*zip(*chosen), ls=":", color=line.get_color(),
+                         label=f"{run.name}, policy's grasp choices (rejected = not held)")
         rejected = [(r["env_step"], r["policy_rejected_100"]) for r in rows if r.get("policy_rejected_100") is not None]
         if rejected:
             axes[1].plot(*zip(*rejected), color=line.get_color(), label=run.name)
