@@ -57,7 +57,7 @@ def main() -> int:
         ax.set_title(title, fontsize=10)
         ax.set_ylim(0, 100)
         ax.grid(alpha=0.3)
-        ax.legend()
+        ax.legend(fontsize=7)
     axes[0].text(0.01, 0.02, "training episodes: epsilon-greedy with the heuristic (0.9 -> 0.2 over 2000 steps)",
                  transform=axes[0].transAxes, fontsize=7)
     fig.tight_layout()
