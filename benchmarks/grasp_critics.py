@@ -6,7 +6,7 @@ the file's field; 0 is the paper's ranking by Phi_0 alone). At every grasp the p
 networks' critics value that very pixel and parameter set in fp32: Phi_0 (real-valued, the one the critic
 search ranks by: the grasp and what may follow) and Phi_1 (the last step network, BCE-trained on whether a
 grasp held: a probability). Reports each one's ROC AUC against the outcome and the success rate of the
-grasps by Phi_1's probability. Only grasps the policy chose (``source == "policy"``) count.
+grasps by Phi_1's probability. Only grasps the policy chose (a source not from the heuristic) count.
 
     .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 40 --seed 2000 \\
         --grasp-success-floor 0 --workers 2 --out docs/results/grasp_floor/critics_wall_2000.json
@@ -30,6 +30,7 @@ if str(REPO) not in sys.path:
 
 from benchmarks.critic_auc import roc_auc  # noqa: E402  (after the repo is on the path)
 from cli.arguments import positive_int  # noqa: E402
+from picking.primitives import FROM_HEURISTIC  # noqa: E402
 
 PROBABILITY_BINS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)  # 0.25: the shipped grasp_success_floor
 
@@ -66,7 +67,7 @@ class GraspLog:
         from picking.action_space import Primitive
 
         values = None
-        if action.primitive == Primitive.GRASP and action.source == "policy":
+        if action.primitive == Primitive.GRASP and action.source not in FROM_HEURISTIC:
             values = grasp_values(self.agent, self.obs.heightmap, action)
         self.obs, reward, terminated, truncated, info = self.env.step(action)
         if values is not None:

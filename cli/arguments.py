@@ -33,3 +33,26 @@ def share(text: str) -> float:
     if not 0.0 <= value <= 1.0:  # false for NaN too
         raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {text}")
     return value
+
+
+def add_decision_arguments(p: argparse.ArgumentParser) -> None:
+    """``--decisions`` and ``--set policy.FIELD=VALUE``: how a policy file decides, without copying it."""
+    p.add_argument("--decisions", choices=("shipped", "networks", "paper"), default="shipped",
+                   help="how a policy file decides: shipped (its own rules), networks (nothing taken from the "
+                        "heuristic), paper (argmax over the feasible Q-maps); default: shipped")
+    p.add_argument("--set", action="append", default=[], metavar="policy.FIELD=VALUE", dest="policy_set",
+                   help="override one decision field of the policy file, e.g. policy.tabu=false (repeatable; "
+                        "applied after --decisions)")
+
+
+def decision_overrides(items: list[str]) -> dict:
+    """{FIELD: value} of ``--set policy.FIELD=VALUE`` items (values parsed as YAML); ConfigError when malformed."""
+    from picking import typed_yaml
+
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.startswith("policy.") or key == "policy.":
+            raise typed_yaml.ConfigError(f"--set {item!r}: expected policy.FIELD=VALUE, e.g. policy.tabu=false")
+        out[key.removeprefix("policy.")] = typed_yaml.parse_yaml(text, f"--set {key}")
+    return out

@@ -11,7 +11,7 @@ import argparse
 import json
 import sys
 
-from cli.arguments import non_negative_int, positive_int
+from cli.arguments import add_decision_arguments, decision_overrides, non_negative_int, positive_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,6 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", default="random", help="scene file or name in scenes/ (default: random)")
     p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default: 10)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode (default: 0)")
+    add_decision_arguments(p)
     p.add_argument("--grasp-only", action="store_true", help="the policy may only grasp (paper, Grasp Only)")
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
@@ -40,8 +41,10 @@ def main(args: argparse.Namespace) -> int:
     try:
         if args.report:
             check_output_dir(args.report)  # before the episodes, not after them
+        overrides = decision_overrides(args.policy_set)
         result = evaluate(args.scene, args.policy, episodes=args.episodes, seed=args.seed,
-                          grasp_only=args.grasp_only, workers=args.workers, progress=not args.no_progress)
+                          grasp_only=args.grasp_only, workers=args.workers, progress=not args.no_progress,
+                          decisions=args.decisions, overrides=overrides)
     except (FileNotFoundError, ValueError, EvaluationError) as e:
         print(f"picking-cli eval: {e}", file=sys.stderr)
         return 2

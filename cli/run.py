@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from cli.arguments import non_negative_int
+from cli.arguments import add_decision_arguments, decision_overrides, non_negative_int
 
 DEFAULT_RECORD_DIR = Path("runs/sessions")
 
@@ -32,6 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="heuristic, random, or a policy file (default: models/policies/default.pt if it "
                         "exists, else heuristic)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed (default: 0)")
+    add_decision_arguments(p)
     p.add_argument("--record", metavar="FILE.rrd", default=None,
                    help=f"recording file (default: {DEFAULT_RECORD_DIR}/session-<seed>.rrd)")
     p.add_argument("--no-record", action="store_true", help="do not write a recording file")
@@ -92,6 +93,7 @@ def main(args: argparse.Namespace) -> int:
 
 def _main(args: argparse.Namespace) -> int:
     from picking.env import PickingEnv
+    from picking.evaluation import actions_by_source
     from picking.policies import make_policy
     from picking.recording import CandidateLog, SessionRecorder, check_record_path, feasibility_maps
     from picking.scenario import load_scenario
@@ -104,6 +106,11 @@ def _main(args: argparse.Namespace) -> int:
         print(f"picking-cli run: {problem}", file=sys.stderr)
         return 2
     policy_spec = _resolve_policy(args.policy, sys.stderr)
+    try:
+        overrides = decision_overrides(args.policy_set)
+    except ValueError as e:
+        print(f"picking-cli run: {e}", file=sys.stderr)
+        return 2
     record = None if args.no_record else Path(args.record or DEFAULT_RECORD_DIR / f"session-{args.seed}.rrd")
     if record is None and not (args.spawn or args.connect):
         print("picking-cli run: --no-record without --spawn or --connect: nothing will be recorded", file=sys.stderr)
@@ -133,7 +140,8 @@ def _main(args: argparse.Namespace) -> int:
             print(f"picking-cli run: cannot start the real cell: {e}", file=sys.stderr)
             return 3
     try:
-        policy = make_policy(policy_spec, env, seed=args.seed, warm_up=True)
+        policy = make_policy(policy_spec, env, seed=args.seed, warm_up=True, decisions=args.decisions,
+                             overrides=overrides)
     except (FileNotFoundError, ValueError) as e:
         print(f"picking-cli run: {e}", file=sys.stderr)
         return 2
@@ -150,6 +158,7 @@ def _main(args: argparse.Namespace) -> int:
     objects = 0
     step_info: dict = {}
     index = 0
+    steps: list[dict] = []  # who chose each action and what came of it (the summary's actions_by_source)
     try:
         try:
             obs, info = env.reset(args.seed)
@@ -178,9 +187,11 @@ def _main(args: argparse.Namespace) -> int:
                 outcome = recorder.log_outcome(index, action, step_info) if recorder else _outcome(action, step_info)
                 q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
                 valid = "ok" if step_info["feasible"] else f"rejected ({step_info['reason']})"
-                why = f"  [{action.source}: {action.why}]" if action.why else ""
+                why = f": {action.why}" if action.why else ""
+                steps.append({"primitive": action.primitive, "source": action.source,
+                              "feasible": step_info["feasible"], "success": step_info["success"]})
                 print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
-                      f"({time.perf_counter() - t0:.1f} s){why}", file=out, flush=True)
+                      f"({time.perf_counter() - t0:.1f} s)  [{action.source}{why}]", file=out, flush=True)
                 index += 1
                 if truncated:
                     break
@@ -198,6 +209,8 @@ def _main(args: argparse.Namespace) -> int:
             print(f"picking-cli run: session stopped: {type(e).__name__}: {e}", file=sys.stderr)
         summary = _summary(args, scenario, policy_name, objects, step_info, record, t_start)
         summary["ended"] = ended
+        summary["decisions"], summary["policy_overrides"] = args.decisions, overrides
+        summary["actions_by_source"] = actions_by_source(steps)
         if stopped is not None:
             summary["stopped"] = f"{type(stopped).__name__}: {stopped}"
         if interrupted is not None:

@@ -1,5 +1,10 @@
 """Evaluation over seeded episodes with the paper's four metrics (Feldman et al., ICRA 2022, Evaluation).
 
+Who decided: every record has ``actions_by_source`` ({source: {executed, rejected, grasps, grasps_held}},
+sources as in :data:`picking.primitives.SOURCES`), and :func:`metrics` sums them. ``executed`` and
+``rejected`` split the actions (the robot moved, or validation refused); ``grasps`` are the grasp actions of
+either kind and ``grasps_held`` those that held.
+
 Metrics (pure functions of per-episode :class:`EpisodeRecord` s, all in percent):
 
 * **clearance**: objects removed from the source bin over all episodes, pooled:
@@ -10,7 +15,7 @@ Metrics (pure functions of per-episode :class:`EpisodeRecord` s, all in percent)
   :func:`record_from_steps` applies the same rule to a hand-written log.
 * **grasp success**: mean over episodes of ``100 * successful_grasps / grasps``. An episode without any
   grasp attempt counts as 0 % (it did not grasp anything), so a policy cannot raise this metric by not
-  grasping.
+  grasping. A grasp that validation refused counts as an attempt that did not hold, here and per source.
 * **action efficiency**: mean over *completed* episodes of ``100 * objects / actions`` (paper: "# objects
   in scenario / # actions before completion"; only completed scenes contribute). 0 when no episode
   completed.
@@ -59,9 +64,10 @@ class EpisodeRecord:
     completed: bool  # the bin was emptied (before 10 failures in a row and the action cap)
     truncated_reason: str | None = None
     wall_s: float = 0.0
-    scripted: int = 0  # actions the scripted heuristic chose (a learned policy's fallbacks; all of the heuristic's)
+    scripted: int = 0  # actions of source "heuristic" (a learned policy's handoffs; all of the heuristic's)
     rejected: int = 0  # actions validation refused (the robot did not move)
     scripted_rejected: int = 0  # of those, the heuristic's (when nothing feasible was found, e.g. in a corner)
+    actions_by_source: dict = dataclasses.field(default_factory=dict)  # {source: {executed, rejected, grasps, grasps_held}}
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -119,9 +125,38 @@ def metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "scripted": sum(r.scripted for r in records),
         "rejected": sum(r.rejected for r in records),
         "scripted_rejected": sum(r.scripted_rejected for r in records),
+        "actions_by_source": sum_by_source(r.actions_by_source for r in records),
         "mean_wall_s": float(np.mean([r.wall_s for r in records])) if records else 0.0,
     }
     return out
+
+
+SOURCE_COUNTS = ("executed", "rejected", "grasps", "grasps_held")
+
+
+def sum_by_source(tallies: Iterable[dict[str, dict[str, int]]]) -> dict[str, dict[str, int]]:
+    """The sum of ``actions_by_source`` tallies, sources in sorted order."""
+    total: dict[str, dict[str, int]] = {}
+    for tally in tallies:
+        for source, counts in tally.items():
+            into = total.setdefault(source, dict.fromkeys(SOURCE_COUNTS, 0))
+            for key in SOURCE_COUNTS:
+                into[key] += int(counts.get(key, 0))
+    return dict(sorted(total.items()))
+
+
+def actions_by_source(steps: Iterable[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    """{source: {executed, rejected, grasps, grasps_held}} of per-action log entries (the keys of
+    :func:`record_from_steps`; a step without ``source`` is the actor's)."""
+    tally: dict[str, dict[str, int]] = {}
+    for step in steps:
+        prim = step.get("primitive", "grasp")
+        grasp = (prim.lower() if isinstance(prim, str) else getattr(prim, "name", str(prim)).lower()) == "grasp"
+        counts = tally.setdefault(str(step.get("source", "actor")), dict.fromkeys(SOURCE_COUNTS, 0))
+        counts["executed" if step.get("feasible", True) else "rejected"] += 1
+        counts["grasps"] += grasp
+        counts["grasps_held"] += grasp and bool(step.get("success", False))
+    return dict(sorted(tally.items()))
 
 
 def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
@@ -132,7 +167,8 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     Each step is a dict with ``primitive`` ("grasp"/"shift" or a Primitive), ``success`` (the grasp held an
     object) and optionally ``effective`` (the shift moved something), ``failed`` (overrides the rule
     "failed = not (success or effective)") and ``objects_left`` (else each successful grasp clears one
-    object), optionally ``source`` (who chose it: a ``heuristic`` step counts as ``scripted``) and
+    object), optionally ``source`` (who chose it, default "actor": counted in ``actions_by_source``; a
+    ``heuristic`` step counts as ``scripted``) and
     ``feasible`` (False: validation refused it, counted as ``rejected``). The log is
     cut at the step where the bin is empty, at the ``max_consecutive_failures``-th failure in a row, or at
     ``action_cap`` actions (default: no cap), like :class:`~picking.env.PickingEnv`.
@@ -140,6 +176,7 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     left = int(objects)
     actions = grasps = successes = shifts = scripted = rejected = scripted_rejected = run = 0
     reason: str | None = None
+    counted = []  # the steps the stopping rules leave
     for step in steps:
         if left == 0:
             break
@@ -151,7 +188,8 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
         actions += 1
         grasps += name == "grasp"
         shifts += name == "shift"
-        heuristic, refused = step.get("source") == "heuristic", not step.get("feasible", True)
+        counted.append(step)
+        heuristic, refused = step.get("source", "actor") == "heuristic", not step.get("feasible", True)
         scripted += heuristic
         rejected += refused
         scripted_rejected += refused and heuristic
@@ -169,7 +207,8 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     return EpisodeRecord(seed=int(seed), objects=int(objects), cleared=int(objects) - left, actions=actions,
                          grasps=grasps, successful_grasps=successes, shifts=shifts,
                          completed=left == 0 and reason is None, truncated_reason=reason, wall_s=float(wall_s),
-                         scripted=scripted, rejected=rejected, scripted_rejected=scripted_rejected)
+                         scripted=scripted, rejected=rejected, scripted_rejected=scripted_rejected,
+                         actions_by_source=actions_by_source(counted))
 
 
 # ---------------------------------------------------------------------- running episodes
@@ -217,7 +256,8 @@ def _limit_threads(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
-def _worker_init(scene: str, policy_spec: str, seed: int, threads: int) -> None:
+def _worker_init(scene: str, policy_spec: str, seed: int, threads: int, decisions: str = "shipped",
+                 overrides: dict | None = None) -> None:
     # An initializer that raises makes the pool useless (multiprocessing.Pool even restarts it forever):
     # keep the error and report it with the first task instead.
     try:
@@ -227,7 +267,8 @@ def _worker_init(scene: str, policy_spec: str, seed: int, threads: int) -> None:
 
         env = PickingEnv(scene, mode="train")
         _WORKER["env"] = env
-        _WORKER["policy"] = make_policy(policy_spec, env, seed=seed, warm_up=True)
+        _WORKER["policy"] = make_policy(policy_spec, env, seed=seed, warm_up=True, decisions=decisions,
+                                        overrides=overrides)
     except Exception as exc:
         _WORKER["error"] = f"a worker could not start: {_one_line(exc)}"
 
@@ -275,12 +316,15 @@ def _scene_name(scene: str) -> str:
 
 
 def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, grasp_only: bool = False,
-             workers: int = 1, progress: bool = True) -> dict[str, Any]:
+             workers: int = 1, progress: bool = True, decisions: str = "shipped",
+             overrides: dict | None = None) -> dict[str, Any]:
     """Runs ``episodes`` episodes (seeds ``seed .. seed+episodes-1``) and returns the metrics.
 
     Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
-    ``policy_sha256`` (of the policy file; None for a built-in policy), ``seed``, ``grasp_only``,
-    ``workers``, ``wall_s``, ``summary`` (counts, see :func:`metrics`) and ``records`` (per-episode dicts,
+    ``policy_sha256`` (of the policy file; None for a built-in policy), ``decisions`` and
+    ``policy_overrides`` (how the file decided, :func:`picking.policies.make_policy`), ``seed``, ``grasp_only``,
+    ``workers``, ``wall_s``, ``code`` (the checkout's commit, "+" when it has changes), ``summary`` (counts,
+    see :func:`metrics`) and ``records`` (per-episode dicts,
     ordered by seed). ``workers > 1`` runs that many "spawn" processes, each building its own env and
     policy once; ``workers=1`` runs in this process.
     """
@@ -295,8 +339,8 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     workers = max(1, min(int(workers), episodes))
     scene, policy_spec = str(scene), str(policy_spec)
     scene_name = _scene_name(scene)  # a bad scene fails here, in this process, in one line
-    if workers > 1:
-        check_policy(policy_spec)  # as does a bad policy file, before any worker starts
+    overrides = dict(overrides or {})
+    check_policy(policy_spec, decisions, overrides)  # as does a bad policy file or setting, before any work
     tasks = [(seed + i, bool(grasp_only)) for i in range(episodes)]
     records: list[EpisodeRecord] = []
     start = time.perf_counter()
@@ -314,12 +358,12 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
             from picking.policies import make_policy
 
             env = PickingEnv(scene, mode="train")
-            policy = make_policy(policy_spec, env, seed=seed, warm_up=True)
+            policy = make_policy(policy_spec, env, seed=seed, warm_up=True, decisions=decisions, overrides=overrides)
             for s, g in tasks:
                 collect(run_episode(env, policy, s, g))
         else:
             threads = max(1, (os.cpu_count() or 1) // workers)
-            _run_in_workers(tasks, workers, (scene, policy_spec, seed, threads), collect)
+            _run_in_workers(tasks, workers, (scene, policy_spec, seed, threads, decisions, overrides), collect)
     finally:
         bar.close()
     records.sort(key=lambda r: r.seed)
@@ -331,10 +375,13 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "scene_name": scene_name,
         "policy": policy_spec,
         "policy_sha256": policy_digest(policy_spec),
+        "decisions": decisions,
+        "policy_overrides": overrides,
         "seed": int(seed),
         "grasp_only": bool(grasp_only),
         "workers": workers,
         "wall_s": time.perf_counter() - start,
+        "code": code_version(),
         "summary": summary,
         "records": [r.to_dict() for r in records],
     }
@@ -346,3 +393,18 @@ def policy_digest(policy_spec: str) -> str | None:
     if not path.is_file():
         return None
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def code_version() -> str | None:
+    """The checkout's commit (short), with "+" when tracked files differ from it; None outside a git checkout."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return commit + ("+" if dirty else "") if commit else None

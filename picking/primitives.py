@@ -37,6 +37,16 @@ SHIFT_MOVED_CELLS = 8  # a shift counts as effective when at least this many mas
 CONTACT_ERROR = 0.008  # m of TCP lag behind a stalled reference that counts as contact (stop descending)
 
 
+# Who chose an action (``Action.source``); evaluation counts actions per source (``actions_by_source``).
+# hybrid SAC's greedy decision tags where the chosen parameters came from: "actor" (the actor's own
+# parameters, or its Gaussian's samples while exploring), "grid" (a fixed set of parameters the critic
+# scored: the critic search's grid, the orientation search's tilts and yaws around the actor's pose),
+# "heuristic_pose" (a candidate pose the heuristic proposed and the critic ranked); "heuristic" is a
+# decision the heuristic made (the heuristic policy itself, a learned policy's handoff, an exploration step).
+SOURCES = ("actor", "grid", "heuristic_pose", "heuristic", "berscheid", "random", "script")
+FROM_HEURISTIC = ("heuristic", "heuristic_pose")  # the sources that take something from the heuristic
+
+
 @dataclasses.dataclass
 class Action:
     """A policy's decision: the primitive, the heightmap pixel and normalized parameters in [-1, 1]."""
@@ -46,7 +56,7 @@ class Action:
     col: int
     params: np.ndarray  # normalized, length ACTION_DIMS[primitive]
     q_value: float | None = None  # the policy's Q for this action, when it has one
-    source: str = "policy"  # who chose it: policy, heuristic, random, script
+    source: str = "actor"  # who chose it, one of SOURCES
     # Why a policy handed this decision to another source (the heuristic), for people reading the session.
     why: str = dataclasses.field(default="", compare=False)
     # The exact check's answer (picking.validation.Validator.check sets it), valid while the action's values and

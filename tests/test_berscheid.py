@@ -415,8 +415,8 @@ def test_loader_dispatches_hybrid_sac(tmp_path, monkeypatch):
 
     class FakeHybrid:
         @classmethod
-        def from_checkpoint(cls, checkpoint, validator, seed):
-            seen.update(checkpoint=checkpoint, validator=validator, seed=seed)
+        def from_checkpoint(cls, checkpoint, validator, seed, decisions=None):
+            seen.update(checkpoint=checkpoint, validator=validator, seed=seed, decisions=decisions)
             return "hybrid"
 
     module = types.ModuleType("picking.policies.hybrid_sac.policy")
@@ -427,6 +427,7 @@ def test_loader_dispatches_hybrid_sac(tmp_path, monkeypatch):
     marker = object()
     assert load_any_policy(path, types.SimpleNamespace(validator=marker), seed=7) == "hybrid"
     assert seen["validator"] is marker and seen["seed"] == 7 and seen["checkpoint"]["format"] == "picking.hybrid_sac"
+    assert seen["decisions"] == {}  # the file's own decision rules
 
 
 @pytest.mark.slow

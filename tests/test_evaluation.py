@@ -189,3 +189,25 @@ def test_grasp_critics_summary_ranks_and_bins_the_executed_grasps():
     bands = {(b["phi1_from"], b["phi1_to"]): (b["grasps"], b["held"]) for b in s["by_phi1"]}
     assert bands[(0.0, 0.25)] == (2, 0.0) and bands[(0.25, 0.5)] == (1, 1.0) and bands[(0.9, 1.0)] == (1, 1.0)
     assert bands[(0.5, 0.75)] == (0, None)
+
+
+def test_actions_are_counted_by_source():
+    """actions_by_source: executed and rejected actions, grasps (a refused grasp is an attempt) and grasps held,
+    per record and summed over records."""
+    refused = {"primitive": "grasp", "success": False, "feasible": False}
+    steps = [{**G_OK, "source": "grid"}, {**refused, "source": "heuristic"}, {**S_MOVED, "source": "actor"},
+             {**G_FAIL, "source": "grid"}, {**G_OK, "source": "heuristic_pose"}]
+    r = record_from_steps(1, 5, steps)
+    assert r.actions_by_source == {
+        "actor": {"executed": 1, "rejected": 0, "grasps": 0, "grasps_held": 0},
+        "grid": {"executed": 2, "rejected": 0, "grasps": 2, "grasps_held": 1},
+        "heuristic": {"executed": 0, "rejected": 1, "grasps": 1, "grasps_held": 0},
+        "heuristic_pose": {"executed": 1, "rejected": 0, "grasps": 1, "grasps_held": 1},
+    }
+    assert sum(c["executed"] + c["rejected"] for c in r.actions_by_source.values()) == r.actions
+    assert sum(c["grasps"] for c in r.actions_by_source.values()) == r.grasps
+    total = metrics([r, EpisodeRecord.from_dict(r.to_dict())])["actions_by_source"]
+    assert total["grid"] == {"executed": 4, "rejected": 0, "grasps": 4, "grasps_held": 2}
+    # the steps after the stopping rule are not counted
+    cut = record_from_steps(1, 1, [{**G_OK, "source": "grid"}, {**G_OK, "source": "actor"}])
+    assert list(cut.actions_by_source) == ["grid"]

@@ -661,6 +661,8 @@ def test_exploration_samples_only_actions_that_pass_the_checks():
 
 
 def test_tabu_avoids_a_failed_action_until_the_scene_changes_there(monkeypatch):
+    from picking.policies.episode_memory import changed_near
+
     agent = HybridSAC(small_config(use_bf16=False))
     policy = HybridSACPolicy(agent, RejectRows(99))
     hm = random_heightmap(np.random.default_rng(5), SMALL)
@@ -676,10 +678,10 @@ def test_tabu_avoids_a_failed_action_until_the_scene_changes_there(monkeypatch):
     # the scene changed only far away (noise, another object): still tabu
     noisy = hm.copy()
     noisy[3] += np.random.default_rng(0).normal(0, 0.002, SMALL).astype(np.float32)
-    assert not HybridSACPolicy._changed_near(hm[3], noisy[3], first.row, first.col)
+    assert not changed_near(hm[3], noisy[3], first.row, first.col)
     moved = hm.copy()
     moved[3, max(first.row - 2, 0):first.row + 3, max(first.col - 2, 0):first.col + 3] += 0.03
-    assert HybridSACPolicy._changed_near(hm[3], moved[3], first.row, first.col)
+    assert changed_near(hm[3], moved[3], first.row, first.col)
 
 
 def test_steered_critic_matches_its_map_turns_with_yaw_and_is_continuous_at_the_wrap():
@@ -728,7 +730,7 @@ def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
     monkeypatch.setattr(policy.heuristic, "candidates", lambda o, grasp_only=False: [
         (Primitive.GRASP, proposal[None], np.array([[5, 11]]))])
     a = policy.act(obs)
-    assert (a.primitive, a.row, a.col) == (Primitive.GRASP, 5, 11)
+    assert (a.primitive, a.row, a.col, a.source) == (Primitive.GRASP, 5, 11, "heuristic_pose")
     np.testing.assert_allclose(a.params, proposal)
     # The paper's decision has no such candidates: nothing passes its critic search here.
     agent.config.heuristic_candidates = agent.config.heuristic_when_stuck = False
@@ -738,11 +740,11 @@ def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
 def test_poses_like_a_failed_action_go_last():
     """failed_pose_memory (ours): a candidate within 3 cm of a failed action with the same closing axis and
     tilt (the hand's half turn included) counts as the same pose; another axis, tilt or place does not."""
-    from picking.policies.hybrid_sac.policy import _pose_vectors
+    from picking.policies.episode_memory import pose_vectors as _pose_vectors
 
     policy = HybridSACPolicy(HybridSAC(small_config(use_bf16=False)), RejectRows(99))
     failed = [0.44, 0.55, 0.075]  # pitch, yaw (rad), width: seed 1013's grasp of nothing
-    policy._failed = [Action(Primitive.GRASP, 26, 53, normalize(Primitive.GRASP, failed))]
+    policy.memory.failed = [Action(Primitive.GRASP, 26, 53, normalize(Primitive.GRASP, failed))]
     candidates = {
         "same pose 2 cells away": ([0.43, 0.53, 0.075], (24, 52), True),
         "closing axis 45 deg off": ([0.44, 0.55 + np.pi / 4, 0.075], (26, 53), False),
@@ -751,27 +753,27 @@ def test_poses_like_a_failed_action_go_last():
     }
     params = np.array([normalize(Primitive.GRASP, v) for v, _, _ in candidates.values()])
     where = np.array([w for _, w, _ in candidates.values()])
-    got = policy._like_failed(Primitive.GRASP, params, where)
+    got = policy.memory.like_failed(Primitive.GRASP, params, where)
     assert dict(zip(candidates, got)) == {k: v for k, (_, _, v) in candidates.items()}
     # across the yaw wrap: the hand's half turn, (pitch, yaw) -> (-pitch, yaw - pi), is the same pose
     near_wrap = np.array([normalize(Primitive.GRASP, v) for v in ([0.44, 1.56, 0.075], [-0.44, -1.56, 0.06])])
     np.testing.assert_allclose(*_pose_vectors(Primitive.GRASP, near_wrap)[:, :4], atol=0.05)
-    policy._failed = [Action(Primitive.GRASP, 26, 53, near_wrap[0])]
-    assert policy._like_failed(Primitive.GRASP, near_wrap[1:], np.array([[26, 54]])).all()
-    assert not policy._like_failed(Primitive.SHIFT, np.zeros((1, 5)), np.array([[26, 53]])).any()  # grasps only
+    policy.memory.failed = [Action(Primitive.GRASP, 26, 53, near_wrap[0])]
+    assert policy.memory.like_failed(Primitive.GRASP, near_wrap[1:], np.array([[26, 54]])).all()
+    assert not policy.memory.like_failed(Primitive.SHIFT, np.zeros((1, 5)), np.array([[26, 53]])).any()  # grasps only
     # shifts: the same push direction near a failed one
     push = lambda direction: normalize(Primitive.SHIFT, [0.0, 0.0, direction, 0.08, direction])
-    policy._failed = [Action(Primitive.SHIFT, 10, 70, push(-1.57))]
-    assert policy._like_failed(Primitive.SHIFT, np.array([push(-1.4), push(1.57)]), np.array([[11, 70]] * 2)).tolist() \
+    policy.memory.failed = [Action(Primitive.SHIFT, 10, 70, push(-1.57))]
+    assert policy.memory.like_failed(Primitive.SHIFT, np.array([push(-1.4), push(1.57)]), np.array([[11, 70]] * 2)).tolist() \
         == [True, False]
-    policy.agent.config.failed_pose_memory = False  # the paper's decision remembers nothing
-    assert not policy._like_failed(Primitive.SHIFT, np.array([push(-1.4)]), np.array([[11, 70]])).any()
+    policy.memory.failed_poses = False  # the paper's decision remembers nothing
+    assert not policy.memory.like_failed(Primitive.SHIFT, np.array([push(-1.4)]), np.array([[11, 70]])).any()
 
 
 def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
     """A grasp the mask shows as failed is remembered. With a critic that values that very pose most, the
     next decision still chooses another pose (the memory); without the memory it chooses the same pose."""
-    from picking.policies.hybrid_sac.policy import _pose_vectors
+    from picking.policies.episode_memory import pose_vectors as _pose_vectors
 
     hm = random_heightmap(np.random.default_rng(8), SMALL)
     mask = np.zeros(SMALL, bool)
@@ -793,9 +795,9 @@ def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
 
         monkeypatch.setattr(agent, "critic_values", likes_the_first)
         second = policy.act(obs)  # the mask did not change: the first grasp failed
-        assert policy._failed == [first]
-        policy.agent.config.failed_pose_memory = True
-        chosen[memory] = bool(policy._like_failed(second.primitive, second.params[None], np.array([[second.row, second.col]]))[0])
+        assert policy.memory.failed == [first]
+        policy.memory.failed_poses = True
+        chosen[memory] = bool(policy.memory.like_failed(second.primitive, second.params[None], np.array([[second.row, second.col]]))[0])
     assert chosen == {True: False, False: True}
 
 
@@ -883,8 +885,8 @@ def test_the_heuristic_decides_when_the_likeliest_grasp_is_unlikely(monkeypatch)
         a = policy.act(obs)
         chosen[success, scripted_row] = (a.primitive, a.source)
         assert ("p < 0.5" in a.why) == (a.source == "heuristic")  # the session says why it handed over
-    assert chosen == {(0.9, 5): (Primitive.GRASP, "policy"), (0.1, 5): (Primitive.SHIFT, "heuristic"),
-                      (0.1, 9): (Primitive.GRASP, "policy")}
+    assert chosen == {(0.9, 5): (Primitive.GRASP, "grid"), (0.1, 5): (Primitive.SHIFT, "heuristic"),
+                      (0.1, 9): (Primitive.GRASP, "grid")}
 
 
 def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
@@ -901,7 +903,7 @@ def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
     agent.config.heuristic_when_stuck = False  # before: the best feasible pixel, off the object
     policy = HybridSACPolicy(agent, RejectRows(3))
     a = policy.act(obs)
-    assert a.source == "policy" and a.row < 3
+    assert a.source == "actor" and a.row < 3
 
 
 def test_heuristic_takes_turns_after_failures_seen_in_the_mask(monkeypatch):
@@ -1166,3 +1168,43 @@ def test_stacked_encoders_embed_as_each_primitives_own(bf16):
         with torch.no_grad():  # an optimizer step writes the weights in place
             for q in agent.networks.fcn(0, Primitive.SHIFT).encoder.parameters():
                 q.add_(0.01)
+
+
+def test_networks_decisions_take_nothing_from_the_heuristic(monkeypatch):
+    """--decisions networks: no handoff (stuck, unlikely grasp, failures in a row) and no heuristic pose, in the
+    very situations where the shipped rules hand over; every action is the actor's or the grid's."""
+    from picking.policies.hybrid_sac.configuration import DECISION_MODES
+    from picking.primitives import FROM_HEURISTIC
+
+    shipped = small_config(use_bf16=False, heuristic_after_failures=2)
+    networks = small_config(**{"use_bf16": False, "heuristic_after_failures": 2, **DECISION_MODES["networks"]})
+    mask = np.zeros(SMALL, bool)
+    mask[8:13, 8:13] = True  # the object is below row 3: nothing on it passes RejectRows(3) (stuck)
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+    sources = {}
+    for name, config in (("shipped", shipped), ("networks", networks)):
+        policy = HybridSACPolicy(HybridSAC(config), RejectRows(3))
+        if policy.heuristic is not None:
+            scripted = Action(Primitive.SHIFT, 1, 1, np.zeros(5), source="heuristic")
+            monkeypatch.setattr(policy.heuristic, "act", lambda o, step=0, grasp_only=False, s=scripted: s)
+        sources[name] = {policy.act(obs).source for _ in range(5)}  # the mask never changes: failures in a row
+    assert "heuristic" in sources["shipped"]
+    assert sources["networks"] and not sources["networks"] & set(FROM_HEURISTIC)
+    assert HybridSACPolicy(HybridSAC(networks), RejectRows(3)).heuristic is None
+
+
+def test_decision_overrides_are_checked_against_the_decision_fields():
+    """--set policy.FIELD=VALUE: only decision fields, of their type and range, one line naming the file."""
+    from picking.policies import registry
+    from picking.typed_yaml import ConfigError
+
+    hybrid = registry.get("hybrid_sac")
+    assert registry.decision_overrides(hybrid, "networks", {"tabu": False}, "f.pt")["tabu"] is False
+    assert registry.decision_overrides(hybrid, "paper", None, "f.pt")["critic_search"] is False
+    for mode, overrides, says in (("shipped", {"lr": 1.0}, "policy.lr is not a decision field"),
+                                  ("shipped", {"grasp_success_floor": 2.0}, "grasp_success_floor must lie in [0, 1]"),
+                                  ("shipped", {"tabu": "maybe"}, "policy.tabu"),
+                                  ("greedy", None, "choose one of shipped, networks, paper")):
+        with pytest.raises(ConfigError, match=re.escape(says)) as e:
+            registry.decision_overrides(hybrid, mode, overrides, "f.pt")
+        assert str(e.value).startswith("f.pt: ") and "\n" not in str(e.value)

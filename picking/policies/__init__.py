@@ -27,20 +27,28 @@ class Policy(Protocol):
     def act(self, observation: Observation, step: int = 0, grasp_only: bool = False) -> Action: ...
 
 
-def make_policy(spec: str | Path, env, seed: int = 0, warm_up: bool = False) -> Policy:
+def make_policy(spec: str | Path, env, seed: int = 0, warm_up: bool = False, decisions: str = "shipped",
+                overrides: dict | None = None) -> Policy:
     """``heuristic``, ``random``, or a policy file written by ``picking-cli train`` (hybrid SAC or the
     Berscheid baseline, told apart by the format marker inside). ``warm_up``: run the policy's networks once
     at the shapes its decisions use (where it has a ``warm_up``), so that no decision pays for building
-    kernels; what a controller does at start."""
-    policy = _make_policy(spec, env, seed)
+    kernels; what a controller does at start. ``decisions`` (``shipped``, ``networks``, ``paper``) and
+    ``overrides`` ({decision field: value}) change how a policy file decides, not its weights
+    (:func:`picking.policies.registry.decision_overrides`); a built-in policy takes neither."""
+    policy = _make_policy(spec, env, seed, decisions, overrides)
     if warm_up and hasattr(policy, "warm_up"):
         policy.warm_up()
     return policy
 
 
-def _make_policy(spec: str | Path, env, seed: int) -> Policy:
+def _make_policy(spec: str | Path, env, seed: int, decisions: str = "shipped", overrides: dict | None = None) -> Policy:
     from picking.policies.heuristic import HeuristicPolicy, RandomPolicy
 
+    if str(spec) in BUILTIN and (decisions != "shipped" or overrides):
+        from picking.typed_yaml import ConfigError
+
+        what = f"--decisions {decisions}" if decisions != "shipped" else f"--set policy.{next(iter(overrides))}"
+        raise ConfigError(f"{what}: applies to a policy file; {spec!r} is a built-in policy with one way to decide")
     if str(spec) == "heuristic":
         return HeuristicPolicy(env.validator, seed=seed)
     if str(spec) == "random":
@@ -50,15 +58,15 @@ def _make_policy(spec: str | Path, env, seed: int) -> Policy:
     path = Path(spec)
     if not path.is_file():
         raise PolicyFileMissing(f"{path}: no such policy file (or use one of: {', '.join(BUILTIN)})")
-    return load_any_policy(path, env, seed=seed)
+    return load_any_policy(path, env, seed=seed, decisions=decisions, overrides=overrides)
 
 
-def check_policy(spec: str | Path) -> None:
+def check_policy(spec: str | Path, decisions: str = "shipped", overrides: dict | None = None) -> None:
     """Raises what :func:`make_policy` would (FileNotFoundError, or a one-line PolicyFileError naming the
     file) without an environment: reads the file and builds its networks. For checking a command's input
     before starting workers or opening output files."""
     import types
 
-    if str(spec) in BUILTIN:
+    if str(spec) in BUILTIN and decisions == "shipped" and not overrides:
         return
-    make_policy(spec, types.SimpleNamespace(validator=None), seed=0)
+    make_policy(spec, types.SimpleNamespace(validator=None), seed=0, decisions=decisions, overrides=overrides)

@@ -146,17 +146,20 @@ def building(path: str | os.PathLike, what: str = "policy") -> Iterator[None]:
                               f"{describe_problem(exc)}") from None
 
 
-def load_any_policy(path: str | os.PathLike, env, seed: int = 0):
+def load_any_policy(path: str | os.PathLike, env, seed: int = 0, decisions: str = "shipped",
+                    overrides: dict | None = None):
     """The policy stored in ``path``, acting through ``env.validator`` (feasibility masks; None is
-    allowed for checking a file)."""
+    allowed for checking a file), deciding as ``decisions`` says with the decision fields of ``overrides``
+    (:func:`picking.policies.registry.decision_overrides`)."""
     from picking.policies import registry
 
     path = Path(path)
     checkpoint = read_checkpoint(path)
     algorithm = registry.by_format(checkpoint["format"])
     checkpoint = read_checkpoint_version(path, checkpoint, algorithm.files()[1])
+    settings = registry.decision_overrides(algorithm, decisions, overrides, str(path))
     with building(path, checkpoint["format"]):
-        return algorithm.policy(checkpoint, env.validator, seed)
+        return algorithm.policy(checkpoint, env.validator, seed, settings)
 
 
 def read_checkpoint_version(path: Path, checkpoint: dict[str, Any], max_version: int) -> dict[str, Any]:

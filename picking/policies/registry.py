@@ -18,8 +18,9 @@ class Algorithm:
     doc: str  # one line for the CLI's help
     files: Callable[[], tuple[str, int]]  # -> (format marker of its policy files, newest version read)
     learner: Callable[..., Any]  # (validator, seed, batch_size, overrides) -> a workers.Learner
-    policy: Callable[[dict, Any, int], Any]  # (checked checkpoint, validator, seed) -> a Policy
+    policy: Callable[..., Any]  # (checked checkpoint, validator, seed, decision overrides) -> a Policy
     config: Callable[..., Any]  # (seed, batch_size, overrides, source) -> the learner's config dataclass
+    decisions: Callable[[], tuple[type, tuple[str, ...], dict[str, dict]]]  # -> (config class, decision fields, modes)
 
 
 def _hybrid_sac_files() -> tuple[str, int]:
@@ -49,10 +50,16 @@ def _config(cls: type, base: dict, overrides: dict | None, source: str):
     return build(cls, base | dict(overrides or {}), source, "policy.")
 
 
-def _hybrid_sac_policy(checkpoint: dict, validator, seed: int):
+def _hybrid_sac_policy(checkpoint: dict, validator, seed: int, decisions: dict | None = None):
     from picking.policies.hybrid_sac.policy import HybridSACPolicy
 
-    return HybridSACPolicy.from_checkpoint(checkpoint, validator, seed)
+    return HybridSACPolicy.from_checkpoint(checkpoint, validator, seed, decisions)
+
+
+def _hybrid_sac_decisions():
+    from picking.policies.hybrid_sac.configuration import DECISION_FIELDS, DECISION_MODES, HybridSACConfig
+
+    return HybridSACConfig, DECISION_FIELDS, DECISION_MODES
 
 
 def _berscheid_files() -> tuple[str, int]:
@@ -75,17 +82,23 @@ def _berscheid_config(seed: int, batch_size: int | None, overrides: dict | None 
     return _config(BerscheidConfig, small, overrides, source)
 
 
-def _berscheid_policy(checkpoint: dict, validator, seed: int):
+def _berscheid_policy(checkpoint: dict, validator, seed: int, decisions: dict | None = None):
     from picking.policies.berscheid.policy import BerscheidPolicy
 
-    return BerscheidPolicy(validator, checkpoint, seed)
+    return BerscheidPolicy(validator, checkpoint, seed, decisions)
+
+
+def _berscheid_decisions():
+    from picking.policies.berscheid.configuration import DECISION_FIELDS, DECISION_MODES, BerscheidConfig
+
+    return BerscheidConfig, DECISION_FIELDS, DECISION_MODES
 
 
 ALGORITHMS: dict[str, Algorithm] = {a.name: a for a in (
     Algorithm("hybrid_sac", "the paper's hybrid SAC", _hybrid_sac_files, _hybrid_sac_learner, _hybrid_sac_policy,
-              _hybrid_sac_config),
+              _hybrid_sac_config, _hybrid_sac_decisions),
     Algorithm("berscheid", "the Berscheid et al. 2019 baseline", _berscheid_files, _berscheid_learner,
-              _berscheid_policy, _berscheid_config),
+              _berscheid_policy, _berscheid_config, _berscheid_decisions),
 )}
 
 
@@ -105,3 +118,30 @@ def by_format(fmt: str) -> Algorithm:
 
 def policy_formats() -> tuple[str, ...]:
     return tuple(a.files()[0] for a in ALGORITHMS.values())
+
+
+DECISION_MODES = ("shipped", "networks", "paper")
+
+
+def decision_overrides(algorithm: Algorithm, mode: str, overrides: dict | None, source: str) -> dict:
+    """The config fields a policy file of ``algorithm`` decides with under ``--decisions mode`` and the user's
+    ``--set policy.FIELD=VALUE`` (``overrides``, applied last), checked: only decision fields, each of its
+    declared type and range (a one-line ConfigError naming ``source`` and the field)."""
+    from picking.typed_yaml import ConfigError, build
+
+    cls, fields, modes = algorithm.decisions()
+    if mode not in modes:
+        raise ConfigError(f"{source}: --decisions {mode!r}; choose one of {', '.join(modes)}")
+    overrides = dict(overrides or {})
+    for name in overrides:
+        if name not in fields:
+            raise ConfigError(f"{source}: policy.{name} is not a decision field of {algorithm.name} policies; "
+                              f"--set can change: {', '.join('policy.' + f for f in fields)}")
+    values = {**modes[mode], **overrides}
+    try:
+        build(cls, values, source, "policy.")  # types and ranges, as a config file's fields are checked
+    except ConfigError:
+        raise
+    except ValueError as e:  # a range check in the config's __post_init__
+        raise ConfigError(f"{source}: {e}") from None
+    return values

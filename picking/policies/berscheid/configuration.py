@@ -48,6 +48,12 @@ class BerscheidConfig:
     #                               exact one (the heuristic's budget too); 11 checks found one where 8 did not
     candidate_chunk: int = 512  # candidates per batch feasibility call while searching in score order
     max_candidates: int = 8192  # stop searching for a feasible candidate after this many
+    # --- the generic rules of a greedy decision (ours, the same as hybrid SAC's; none consults the heuristic) ---
+    tabu: bool = True  # an action that changed nothing near it is not repeated until the scene there changes
+    failed_pose_memory: bool = True  # poses like a failed action's (seen in the mask) go last for the episode
+    stuck_exact_checks: int = 64  # when nothing passes within exact_checks: this many more exact checks down
+    #                               the whole map's score order, both primitives, before issuing a grasp the env
+    #                               rejects (0: issue it at once, the code before)
     # --- exploration (training only) ---
     epsilon_start: float = 1.0  # probability of a uniformly random feasible action at env step 0
     epsilon_end: float = 0.1  # reached after epsilon_decay_steps and kept
@@ -182,3 +188,14 @@ class DiscreteActions:
         else:
             out = [self.shift_class(mirror(d)) for d in self.directions]
         return np.asarray(out, dtype=np.int64)
+
+
+# ``--decisions`` (see ``hybrid_sac.configuration.DECISION_MODES``): the baseline takes nothing from the
+# heuristic, so "networks" is its shipped decision; "paper" is Berscheid et al.'s greedy rule alone.
+DECISION_FIELDS = ("grasp_threshold", "act_on_objects", "object_margin_cells", "exact_checks", "shift_exact_checks",
+                   "max_candidates", "tabu", "failed_pose_memory", "stuck_exact_checks")
+DECISION_MODES: dict[str, dict[str, Any]] = {
+    "shipped": {},
+    "networks": {},
+    "paper": {"tabu": False, "failed_pose_memory": False, "stuck_exact_checks": 0},
+}

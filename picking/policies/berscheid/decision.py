@@ -91,7 +91,7 @@ class _Scorer:
         return np.asarray(self.validator.batch_feasible(primitive, params, heightmap, np.stack([rows, cols], 1)))
 
     def _action(self, primitive: Primitive, flat: int, shape, q: float | None = None,
-                source: str = "policy") -> Action:
+                source: str = "berscheid") -> Action:
         k, row, col = np.unravel_index(int(flat), (self.config.classes(primitive), *shape))
         return Action(Primitive(primitive), int(row), int(col), self.actions.to_params(primitive, int(k)),
                       q_value=q, source=source)
@@ -110,7 +110,8 @@ class _Scorer:
                 break
         return found
 
-    def pick(self, primitive: Primitive, order: np.ndarray, heightmap: np.ndarray, count: int = 1) -> int | None:
+    def pick(self, primitive: Primitive, order: np.ndarray, heightmap: np.ndarray, count: int = 1,
+             checks: int | None = None) -> int | None:
         """A feasible flat index from the candidates ``order`` (best first), None when none passes.
 
         The batch-feasible candidates are searched in score order (``count > 1``, top-k sampling: the first
@@ -124,7 +125,9 @@ class _Scorer:
         """
         cfg = self.config
         shape = heightmap.shape[-2:]
-        checks = max(cfg.exact_checks if primitive == Primitive.GRASP else cfg.shift_exact_checks, 1)
+        if checks is None:
+            checks = cfg.exact_checks if primitive == Primitive.GRASP else cfg.shift_exact_checks
+        checks = max(checks, 1)
         failed: list[tuple[int, int, int]] = []  # (class, row, col) that failed the exact check
         shuffle = count > 1
         limit = min(len(order), cfg.max_candidates)
@@ -163,8 +166,11 @@ class _Scorer:
         perm = torch.randperm(len(flat), generator=self.generator).numpy()
         return flat[perm[: self.config.max_candidates]]
 
-    def decide(self, obs, explore_epsilon: float | None, grasp_only: bool, top_k: int = 1) -> Action:
-        """The decision rule; ``explore_epsilon`` None = greedy."""
+    def decide(self, obs, explore_epsilon: float | None, grasp_only: bool, top_k: int = 1, memory=None) -> Action:
+        """The decision rule; ``explore_epsilon`` None = greedy. ``memory`` (an ``EpisodeMemory``, greedy
+        only): candidates tried in this scene (``tabu``) and then those like a failed action
+        (``failed_pose_memory``) go after the others, and when nothing passes, ``stuck_exact_checks`` more
+        exact checks go down the whole map's score order before the rejected grasp."""
         cfg = self.config
         heightmap = np.asarray(obs.heightmap, dtype=np.float32)
         shape = heightmap.shape[-2:]
@@ -184,6 +190,8 @@ class _Scorer:
                 if preferred is not None:  # scores lie in [-1, 1]: -3 puts every other pixel after them
                     key = np.where(preferred[None], key, key - 3.0)
                 orders[p] = _top_order(key.ravel(), cfg.max_candidates)
+                if memory is not None:
+                    orders[p] = self._remembered_last(p, orders[p], memory, shape)
             return orders[p]
 
         # The threshold rule reads the best batch-feasible grasp; the exact check is for the chosen action.
@@ -209,13 +217,31 @@ class _Scorer:
             flat_other = choose(other)
             if flat_other is not None:
                 primitive, flat = other, flat_other
+        if flat is None and memory is not None and cfg.stuck_exact_checks > 0:  # its next-best feasible action
+            for p in PRIMITIVES if not grasp_only else (Primitive.GRASP,):
+                whole = _top_order(scores[p].ravel(), cfg.max_candidates)
+                flat = self.pick(p, self._remembered_last(p, whole, memory, shape), heightmap,
+                                 checks=cfg.stuck_exact_checks)
+                if flat is not None:
+                    primitive = p
+                    break
         if flat is None:  # nothing feasible at all: the best-scoring grasp (the env will reject it)
             primitive, flat = Primitive.GRASP, int(order(Primitive.GRASP)[0])
         q = float(scores[primitive].ravel()[flat])
-        source = "random" if uniform else "policy"
+        source = "random" if uniform else "berscheid"
         self.last_decision = {"primitive": primitive.name.lower(), "best_grasp_q": best_grasp_q,
                               "uniform": bool(uniform), "forced_shift": bool(force_shift)}
         return self._action(primitive, flat, shape, q=q, source=source)
+
+    def _remembered_last(self, primitive: Primitive, order: np.ndarray, memory, shape) -> np.ndarray:
+        """``order`` with candidates tried in this scene last, before them those like a failed action (each
+        group in score order)."""
+        if not memory.tried and not memory.failed:
+            return order
+        k, rows, cols = np.unravel_index(order, (self.config.classes(primitive), *shape))
+        tried = memory.tried_mask(primitive, rows, cols)
+        failed = memory.like_failed(primitive, self.actions.params[primitive][k], np.stack([rows, cols], 1))
+        return order[np.lexsort((np.arange(len(order)), failed, tried))]
 
     # ----- shift reward
     def window_max(self, grasp: np.ndarray, heightmap: np.ndarray, row: int, col: int) -> float:

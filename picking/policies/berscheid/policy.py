@@ -10,6 +10,7 @@ import numpy as np
 from picking.action_space import Primitive
 from picking.primitives import Action
 
+from ..episode_memory import EpisodeMemory
 from .configuration import BerscheidConfig
 from .decision import POLICY_FORMAT, VERSION, _Scorer
 from .model import BerscheidNetworks
@@ -21,14 +22,15 @@ class BerscheidPolicy:
 
     name = "berscheid"
 
-    def __init__(self, validator, checkpoint: dict[str, Any], seed: int = 0):
+    def __init__(self, validator, checkpoint: dict[str, Any], seed: int = 0, decisions: dict[str, Any] | None = None):
+        """``decisions`` overrides the file's decision fields (``configuration.DECISION_FIELDS``)."""
         if not isinstance(checkpoint, dict) or checkpoint.get("format") != POLICY_FORMAT:
             found = checkpoint.get("format") if isinstance(checkpoint, dict) else type(checkpoint).__name__
             raise ValueError(f"not a {POLICY_FORMAT} checkpoint (format {found!r})")
         if int(checkpoint.get("version", -1)) > VERSION:
             raise ValueError(f"{POLICY_FORMAT} version {checkpoint.get('version')}; this code reads up to {VERSION}")
         try:
-            config = BerscheidConfig.from_dict({**checkpoint["config"], "device": "cpu"})
+            config = BerscheidConfig.from_dict({**checkpoint["config"], **(decisions or {}), "device": "cpu"})
             self._scorer = _Scorer(config, validator, seed)
             nets = checkpoint["networks"]
             self._scorer.networks.grasp.load_state_dict(nets["grasp"])
@@ -38,6 +40,9 @@ class BerscheidPolicy:
         self._scorer.networks.eval()
         self.config = config
         self.metadata = dict(checkpoint.get("metadata", {}))
+        # The generic rules (ours): tabu and failed-pose memory, as hybrid SAC's greedy decision has them.
+        rules = config.tabu or config.failed_pose_memory
+        self.memory = EpisodeMemory(tabu=True, failed_poses=config.failed_pose_memory) if rules else None
 
     @property
     def last_q_maps(self) -> dict[Primitive, np.ndarray]:
@@ -49,9 +54,18 @@ class BerscheidPolicy:
 
     def reset(self, seed: int) -> None:
         self._scorer.generator.manual_seed(int(seed))
+        if self.memory is not None:
+            self.memory.reset()
 
     def act(self, obs, step: int = 0, grasp_only: bool = False) -> Action:
-        return self._scorer.decide(obs, None, grasp_only)
+        if self.memory is None:
+            return self._scorer.decide(obs, None, grasp_only)
+        mask = getattr(obs, "mask", None)
+        self.memory.observe(mask)
+        self.memory.note_scene(obs.heightmap)
+        action = self._scorer.decide(obs, None, grasp_only, memory=self.memory)
+        self.memory.chose(action, mask)
+        return self.memory.remember(action) if self.config.tabu else action
 
 
 def load_berscheid_policy(path: str | os.PathLike, validator, seed: int = 0) -> BerscheidPolicy:

@@ -182,3 +182,19 @@ DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_me
                   "grasp_success_floor", "unlikely_grasps_after")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 
+# The fields that shape a greedy decision and nothing the networks learned: ``picking-cli eval`` and
+# ``run`` may set them on a policy file (``--set policy.FIELD=VALUE``, ``--decisions``) without copying it.
+DECISION_FIELDS = ("act_on_objects", "object_margin_cells", "critic_search", "search_fp32", "tabu",
+                   "failed_pose_memory", "heuristic_when_stuck", "grasp_success_floor", "unlikely_grasps_after",
+                   "heuristic_after_failures", "heuristic_candidates")
+# ``--decisions``: "shipped" is the file's own; "networks" takes nothing from the heuristic (no handoff, no
+# heuristic pose) and keeps the rules that do not consult it (object ranking, critic search, tabu, failed-pose
+# memory, the floor's ordering); "paper" is the paper's inference: argmax over the Q-maps of the pixels that
+# pass the feasibility check, the actor's parameters there (paper, Inference).
+DECISION_MODES: dict[str, dict[str, Any]] = {
+    "shipped": {},
+    "networks": {"heuristic_when_stuck": False, "unlikely_grasps_after": "grasps", "heuristic_candidates": False,
+                 "heuristic_after_failures": 0},
+    "paper": {**{k: PAPER[k] for k in DECISION_FIELDS if k in PAPER}, "act_on_objects": False, "critic_search": False,
+              "heuristic_after_failures": 0, "unlikely_grasps_after": "grasps"},
+}

@@ -57,13 +57,13 @@ class HybridSACLearner:
             decision = self.agent.act(obs.heightmap, masks, t=t, greedy=False, maps=maps)
             self.last_q_maps = decision.q_maps
             return Action(decision.primitive, decision.row, decision.col, decision.params,
-                          q_value=decision.q_value, source="policy")
-        self.policy._note_scene(obs.heightmap)
+                          q_value=decision.q_value, source="actor")
+        self.policy.memory.note_scene(obs.heightmap)
         ranked = []  # (key, primitive, row, col): object pixels first, then by Q; tabu pixels skipped
         for p, mask in masks.items():
             q = maps[p]["q"][0].numpy()
             ranked += [((preferred is not None and not preferred[r, c], -float(q[r, c])), p, int(r), int(c))
-                       for r, c in np.argwhere(mask) if not self.policy._was_tried(p, int(r), int(c))]
+                       for r, c in np.argwhere(mask) if not self.policy.memory.was_tried(p, int(r), int(c))]
         ranked.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         self.last_exploration = {"sampled": 0, "exact_checks": 0, "fallback": False}
@@ -75,13 +75,13 @@ class HybridSACLearner:
             self.last_exploration["sampled"] += len(params)
             where = np.repeat(np.array([[r, c]]), len(params), axis=0)
             ok = np.asarray(self.validator.batch_feasible(p, params, obs.heightmap, where), bool)
-            attempts = [Action(p, r, c, a, source="policy") for a in params[ok]]
+            attempts = [Action(p, r, c, a, source="actor") for a in params[ok]]  # the actor's samples
             chosen = self.validator.first_feasible(attempts, obs.heightmap)
             # candidates gone through (the reachability map skips the exact check of some)
             self.last_exploration["exact_checks"] += next(
                 (k + 1 for k, a in enumerate(attempts) if a is chosen), len(attempts))
             if chosen is not None:
-                return self.policy._remember(chosen)
+                return self.policy.memory.remember(chosen)
         self.last_exploration["fallback"] = True
         return self.policy.act(obs)
 

@@ -32,6 +32,7 @@ from torch.utils._python_dispatch import _get_current_dispatch_mode
 
 from picking import action_space as A
 from picking.action_space import ACTION_DIMS, Primitive
+from picking.policies.pose_code import periodic_code
 
 from .configuration import HybridSACConfig
 from .features import ORIENTATION_CHANNELS, STEERED_ACROSS, OrientationFeatures, steered_along, steered_offsets
@@ -75,24 +76,7 @@ def encode_actions(primitive: Primitive, actions: torch.Tensor, encoding: str) -
     """
     if encoding == "normalized":
         return actions
-    primitive = Primitive(primitive)
-    spec = A.PARAMETERS[primitive]
-    low = torch.tensor([p.low for p in spec], dtype=torch.float32, device=actions.device)
-    high = torch.tensor([p.high for p in spec], dtype=torch.float32, device=actions.device)
-    u = actions.float().clamp(-1.0, 1.0)
-    physical = low + (u + 1.0) * 0.5 * (high - low)
-    yaw = physical[:, A.YAW_INDEX[primitive]]
-    cos_yaw, sin_yaw = torch.cos(yaw), torch.sin(yaw)
-    roll_i, pitch_i = A.ROLL_PITCH_INDEX[primitive]
-    pitch = torch.sin(physical[:, pitch_i])
-    columns = [torch.cos(2 * yaw), torch.sin(2 * yaw), pitch * cos_yaw, pitch * sin_yaw]
-    if primitive == Primitive.GRASP:
-        columns.append(u[:, 2])  # width
-    else:
-        roll = torch.sin(physical[:, roll_i])
-        direction = physical[:, A.DIRECTION_INDEX[primitive]]
-        columns += [roll * cos_yaw, roll * sin_yaw, u[:, 3], torch.cos(direction), torch.sin(direction)]
-    return torch.stack(columns, dim=-1).to(actions.dtype)
+    return periodic_code(primitive, actions)
 
 
 @functools.cache

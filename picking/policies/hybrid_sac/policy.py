@@ -28,29 +28,18 @@ import torch
 from picking import action_space as A
 from picking.action_space import Primitive
 from picking.perception import object_pixels
-from picking.primitives import SHIFT_MOVED_CELLS, Action
+from picking.policies.episode_memory import EpisodeMemory
+from picking.primitives import Action
 
 from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
-from .files import load_policy
-from .model import ROW_BUCKET, encode_actions
+from .model import ROW_BUCKET
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
 SEARCH_PIXELS = 8  # distinct best-ranked pixels per primitive for the critic and orientation searches
 SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
 SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
-UNCHANGED_M = 0.002  # m: a heightmap that moved less than this everywhere is the same scene
-REPEAT_CELLS = 2  # cells (L1) around an action already tried in the same scene that are skipped
-TABU_WINDOW = 4  # cells around a tried action's pixel where a change of the scene lifts its tabu
-TABU_CHANGE_M = 0.01  # m of height change that counts as a change there (above the camera's noise)
-TABU_CHANGED_CELLS = 3  # cells of the window that must change
-HELD_CELLS = 10  # object cells a grasp must take out of the mask to count as holding (heuristic_after_failures)
-# failed_pose_memory: how close a candidate must be to a failed action to count as the same pose
-FAILED_POSE_CELLS = 6.0  # pixel distance (3 cm): a failed grasp nudges its object by 1-2 cm
-FAILED_AXIS_DEG = 20.0  # grasps: the closing axes' angle (the hand's half turn is the same axis)
-FAILED_TILT = 0.2  # grasps: |sin(pitch) (cos yaw, sin yaw)| apart, ~11 deg of pitch at one yaw
-FAILED_PUSH_DEG = 30.0  # shifts: the push directions' angle
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -108,16 +97,16 @@ class HybridSACPolicy:
         self.reset(seed)
 
     @classmethod
-    def from_checkpoint(cls, checkpoint: dict[str, Any], validator, seed: int = 0) -> HybridSACPolicy:
-        config = HybridSACConfig.from_dict({**checkpoint["config"], "use_bf16": None, "device": "cpu"})
+    def from_checkpoint(cls, checkpoint: dict[str, Any], validator, seed: int = 0,
+                        decisions: dict[str, Any] | None = None) -> HybridSACPolicy:
+        """The greedy policy of a policy file; ``decisions`` overrides its decision fields
+        (``configuration.DECISION_FIELDS``)."""
+        config = HybridSACConfig.from_dict({**checkpoint["config"], **(decisions or {}), "use_bf16": None,
+                                            "device": "cpu"})
         agent = HybridSAC(config)
         agent.networks.load_state_dict(checkpoint["networks"])
         agent.networks.eval()
         return cls(agent, validator, seed)
-
-    @classmethod
-    def from_file(cls, path, validator, seed: int = 0) -> HybridSACPolicy:
-        return cls(load_policy(path), validator, seed)
 
     def warm_up(self, max_pixels: int = 1024) -> None:
         """Runs the heads at every row count a decision pads to (``model.ROW_BUCKET``) up to ``max_pixels``
@@ -135,101 +124,34 @@ class HybridSACPolicy:
     def reset(self, seed: int) -> None:
         self.agent.act_generator.manual_seed(int(seed))
         self.rng = np.random.default_rng(int(seed))  # breaks ties between equal critic values
-        self._tried: list[tuple[Primitive, int, int]] = []
-        self._tried_height: list[np.ndarray] = []  # the height channel when each was tried (tabu)
-        self._last_height: np.ndarray | None = None
-        self.failures_in_a_row = 0  # as the mask shows them (heuristic_after_failures)
-        self._previous: tuple[Action, np.ndarray] | None = None  # the last action and the mask it was chosen on
-        self._failed: list[Action] = []  # this episode's actions that achieved nothing (failed_pose_memory)
+        self.memory = EpisodeMemory(tabu=self.agent.config.tabu, failed_poses=self.agent.config.failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
         if self.heuristic is not None:
             self.heuristic.reset(seed)
 
-    def _note_scene(self, heightmap: np.ndarray) -> None:
-        """Forgets tried actions once the scene changed: a greedy policy would otherwise repeat an action
-        that achieved nothing until the episode ends.
-
-        With ``tabu`` (ours) per action, where the scene changed near its pixel: the sensor's noise and a
-        change elsewhere (another object grasped) keep it tabu, as the paper's change detection would not
-        see a reason to try it again. Without, the whole heightmap decides (any change over 2 mm)."""
-        height = heightmap[3]
-        if self.agent.config.tabu:
-            keep = [k for k, ((_, r, c), before) in enumerate(zip(self._tried, self._tried_height))
-                    if not self._changed_near(before, height, r, c)]
-            self._tried = [self._tried[k] for k in keep]
-            self._tried_height = [self._tried_height[k] for k in keep]
-        elif self._last_height is None or np.abs(height - self._last_height).max() > UNCHANGED_M:
-            self._tried, self._tried_height = [], []
-        self._last_height = height.copy()
-
-    @staticmethod
-    def _changed_near(before: np.ndarray, after: np.ndarray, row: int, col: int) -> bool:
-        w = TABU_WINDOW
-        window = (slice(max(row - w, 0), row + w + 1), slice(max(col - w, 0), col + w + 1))
-        return int((np.abs(after[window] - before[window]) > TABU_CHANGE_M).sum()) >= TABU_CHANGED_CELLS
-
-    def _was_tried(self, primitive: Primitive, row: int, col: int) -> bool:
-        return any(primitive == p and abs(row - r) + abs(col - c) <= REPEAT_CELLS for p, r, c in self._tried)
-
-    def _untried(self, ranked: list) -> list:
-        """Drops candidates next to actions already tried in this very scene."""
-        fresh = [c for c in ranked if not self._was_tried(c[1], c[2], c[3])]
-        return fresh or ranked
-
-    def _remember(self, action: Action) -> Action:
-        self._tried.append((action.primitive, action.row, action.col))
-        self._tried_height.append(self._last_height)
-        return action
+    @property
+    def failures_in_a_row(self) -> int:
+        """Failed actions in a row as the mask shows them (``heuristic_after_failures``)."""
+        return self.memory.failures_in_a_row
 
     def act(self, observation, step: int = 0, grasp_only: bool = False) -> Action:
         mask = getattr(observation, "mask", None)
-        if self._previous is not None and mask is not None:
-            previous, before = self._previous
-            if previous.primitive == Primitive.GRASP:
-                worked = int(before.sum()) - int(mask.sum()) >= HELD_CELLS
-            else:
-                worked = int(np.count_nonzero(mask != before)) >= SHIFT_MOVED_CELLS
-            self.failures_in_a_row = 0 if worked else self.failures_in_a_row + 1
-            if not worked:
-                self._failed.append(previous)
+        self.memory.observe(mask)
         n = self.agent.config.heuristic_after_failures
         if n and self.heuristic is not None and self.failures_in_a_row >= n and (self.failures_in_a_row - n) % 2 == 0:
             action = self.heuristic.act(observation, step, grasp_only)  # the policy and it take turns from here
             action.why = f"{self.failures_in_a_row} failed actions in a row"
         else:
             action = self._decide(observation, grasp_only)
-        self._previous = (action, mask.copy()) if mask is not None else None
+        self.memory.chose(action, mask)
         return action
-
-    def _like_failed(self, primitive: Primitive, params: np.ndarray, where: np.ndarray) -> np.ndarray:
-        """(N,) bool: candidates (normalized ``params`` (N, |a|) at pixels ``where`` (N, 2)) in the same pose as
-        an action of this episode that achieved nothing (``failed_pose_memory``).
-
-        The critic's belief about a pose on an object does not change when the pose fails, and each failed
-        grasp nudges its object, which lifts the tabu: without this, one wrong belief about the last object
-        of a bin was tried until the episode's failure limit (README, "Why completion is short")."""
-        failed = [a for a in self._failed if a.primitive == primitive]
-        similar = np.zeros(len(params), bool)
-        if not failed or not self.agent.config.failed_pose_memory or not len(params):
-            return similar
-        pose, pose_f = _pose_vectors(primitive, params), _pose_vectors(primitive, np.array([a.params for a in failed]))
-        where = np.asarray(where, np.float64)
-        for a, f in zip(failed, pose_f):
-            near = np.hypot(where[:, 0] - a.row, where[:, 1] - a.col) <= FAILED_POSE_CELLS
-            if primitive == Primitive.GRASP:
-                axis = pose[:, :2] @ f[:2] >= np.cos(np.radians(2 * FAILED_AXIS_DEG))  # doubled angles
-                same = axis & (np.linalg.norm(pose[:, 2:4] - f[2:4], axis=1) <= FAILED_TILT)
-            else:
-                same = pose[:, -2:] @ f[-2:] >= np.cos(np.radians(FAILED_PUSH_DEG))
-            similar |= near & same
-        return similar
 
     def _decide(self, observation, grasp_only: bool) -> Action:
         # Grasp-only (paper, appendix): the last step network, which values the grasp of this step alone.
         t = self.agent.horizon - 1 if grasp_only else self.step_network
         heightmap = observation.heightmap
         preferred = preferred_pixels(self.agent, observation)
-        self._note_scene(heightmap)
+        self.memory.note_scene(heightmap)
         # One encoder pass per primitive and decision; the heads at the preferred pixels only while the
         # critic search's rankings stay among them (module docstring), else at every pixel.
         sparse = self.agent.config.critic_search and preferred is not None and not self.full_maps
@@ -245,7 +167,7 @@ class HybridSACPolicy:
                 action, unlikely = searched
                 if unlikely and self.agent.config.unlikely_grasps_after == "heuristic":
                     action = self._heuristic_for_unlikely_grasp(observation, grasp_only) or action
-                return self._remember(action)
+                return self.memory.remember(action)
             # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
             # bare floor as a rule (a grasp of nothing, e.g. seed 1013's last cube in a corner). The
             # heuristic's searches find the shift out of the corner or the grasp along the wall (ours).
@@ -253,7 +175,7 @@ class HybridSACPolicy:
             if stuck and self.agent.config.heuristic_when_stuck:
                 scripted = self.heuristic.act(observation, 0, grasp_only)
                 scripted.why = "nothing on the objects passed the checks"
-                return self._remember(scripted)
+                return self.memory.remember(scripted)
         if sparse:  # the feasibility masks rank every pixel
             maps = self._whole_maps(heightmap, t, maps)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
@@ -270,7 +192,7 @@ class HybridSACPolicy:
             ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
         # Preferred (object) pixels of either primitive first, then by Q.
         ranked.sort(key=lambda item: (preferred is not None and not preferred[item[2], item[3]], -item[0]))
-        ranked = self._untried(ranked)
+        ranked = self.memory.untried(ranked)
         if not ranked:  # nothing passes the batch check: answer with the best grasp anyway
             q = maps[Primitive.GRASP]["q"][0].numpy()
             r, c = np.unravel_index(int(np.argmax(q)), q.shape)
@@ -278,15 +200,15 @@ class HybridSACPolicy:
         # The best candidates in turn through the exact check (IK + collision queries, as the env will do),
         # so a greedy policy does not repeat an action the arm cannot reach.
         attempts = [Action(p, r, c, maps[p]["action"][0, :, r, c].numpy().astype(np.float64), q_value=q_value,
-                           source="policy") for q_value, p, r, c in ranked[:EXACT_CHECKS]]
+                           source="actor") for q_value, p, r, c in ranked[:EXACT_CHECKS]]
         first = attempts[0]
         chosen = self.validator.first_feasible(attempts, heightmap)
         if chosen is not None:
-            return self._remember(chosen)
+            return self.memory.remember(chosen)
         # None of the actor's own poses is reachable there: search orientations at the best pixels (paper,
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
-        return self._remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
+        return self.memory.remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
 
     def _heuristic_for_unlikely_grasp(self, observation, grasp_only: bool) -> Action | None:
         """The heuristic's action in place of a grasp that the critic search chose although it is below
@@ -320,7 +242,7 @@ class HybridSACPolicy:
                 r, c = divmod(int(flat), q.shape[1])
                 if np.isnan(q[r, c]):
                     return None
-                if self._was_tried(p, r, c) or any(abs(r - r2) + abs(c - c2) <= SEARCH_SPACING for r2, c2 in pixels):
+                if self.memory.was_tried(p, r, c) or any(abs(r - r2) + abs(c - c2) <= SEARCH_SPACING for r2, c2 in pixels):
                     continue
                 pixels.append((r, c))
                 if len(pixels) == SEARCH_PIXELS:
@@ -338,12 +260,12 @@ class HybridSACPolicy:
         whether it is a grasp unlikely to hold (:meth:`_unlikely_grasps`), None when none passes. Poses like
         a failed action's go last, then unlikely grasps, then pixels off the objects; Phi_0 ranks within
         each group."""
-        found = []  # (sort key, q, primitive, row, col, params)
+        found = []  # (sort key, q, primitive, row, col, params, source)
         proposals = []
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
-        if self.heuristic is not None and observation is not None:
+        if self.agent.config.heuristic_candidates and self.heuristic is not None and observation is not None:
             for prim, a, w in self.heuristic.candidates(observation, grasp_only):
-                fresh = np.array([not self._was_tried(prim, int(r), int(c)) for r, c in w], bool)
+                fresh = np.array([not self.memory.was_tried(prim, int(r), int(c)) for r, c in w], bool)
                 if fresh.any():
                     proposals.append((prim, np.asarray(a, np.float64)[fresh], np.asarray(w)[fresh]))
         for p, pixels in pixels_by_primitive.items():
@@ -351,23 +273,25 @@ class HybridSACPolicy:
             grid = search_grid(p)
             params = np.concatenate([np.vstack([actor[:, r, c][None], grid]) for r, c in pixels])
             where = np.repeat(np.array(pixels), len(grid) + 1, axis=0)
+            origin = np.array((["actor"] + ["grid"] * len(grid)) * len(pixels), dtype=object)
             extra = [(a, w) for prim, a, w in proposals if prim == p]
             if extra:
                 params = np.concatenate([params] + [a for a, _ in extra])
                 where = np.concatenate([where] + [w for _, w in extra])
+                origin = np.concatenate([origin, np.full(sum(len(a) for a, _ in extra), "heuristic_pose", object)])
             ok = np.asarray(self.validator.batch_feasible(p, params, heightmap, where), bool)
             if not ok.any():
                 continue
-            params, where = params[ok], where[ok]
+            params, where, origin = params[ok], where[ok], origin[ok]
             # fp32 (ours): in bf16 a median 12 of 16 yaws tied, and the sort then kept the grid's first.
             values = self.agent.critic_values(maps[p]["embedding"], p, t, where, params,
                                               bf16=False if self.agent.config.search_fp32 else None)
             ties = self.rng.random(len(values))
-            like_failed = self._like_failed(p, params, where)  # last, whatever the critic says (ours)
+            like_failed = self.memory.like_failed(p, params, where)  # last, whatever the critic says (ours)
             unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested)  # after likelier grasps (ours)
-            for v, (r, c), a, tie, again, weak in zip(values, where, params, ties, like_failed, unlikely):
+            for v, (r, c), a, tie, again, weak, src in zip(values, where, params, ties, like_failed, unlikely, origin):
                 first = preferred is None or bool(preferred[r, c])
-                found.append(((bool(again), bool(weak), not first, -float(v), tie), float(v), p, int(r), int(c), a))
+                found.append(((bool(again), bool(weak), not first, -float(v), tie), float(v), p, int(r), int(c), a, src))
         found.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each
@@ -386,11 +310,11 @@ class HybridSACPolicy:
         for p in sorted(by_primitive, key=order):
             per_pixel: dict[tuple[int, int], int] = {}
             attempts, weak = [], []
-            for key, q_value, _, r, c, a in by_primitive[p]:
+            for key, q_value, _, r, c, a, src in by_primitive[p]:
                 if per_pixel.get((r, c), 0) >= 2:
                     continue
                 per_pixel[(r, c)] = per_pixel.get((r, c), 0) + 1
-                attempts.append(Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy"))
+                attempts.append(Action(p, r, c, a.astype(np.float64), q_value=q_value, source=str(src)))
                 weak.append(key[1])
                 if len(attempts) == SEARCH_EXACT_CHECKS:
                     break
@@ -435,28 +359,23 @@ class HybridSACPolicy:
                 continue
             actor = maps[p]["action"][0].numpy()
             base = [actor[:, r, c] for r, c in pixels]
-            params, where = [], []
+            params, where, origin = [], [], []
             for (r, c), a in zip(pixels, base):
-                for variant in _orientation_variants(p, a):
+                for k, variant in enumerate(_orientation_variants(p, a)):
                     params.append(variant)
                     where.append((r, c))
-            params, where = np.array(params), np.array(where)
+                    origin.append("actor" if k == 0 else "grid")  # the actor's own, then fixed tilts and yaws
+            params, where, origin = np.array(params), np.array(where), np.array(origin, object)
             ok = self.validator.batch_feasible(p, params, heightmap, where)
             if not ok.any():
                 continue
-            params, where = params[ok], where[ok]
+            params, where, origin = params[ok], where[ok], origin[ok]
             q = self.agent.critic_values(maps[p]["embedding"], p, t, where, params)
-            candidates += [(float(v), p, int(rc[0]), int(rc[1]), a) for v, rc, a in zip(q, where, params)]
+            candidates += [(float(v), p, int(rc[0]), int(rc[1]), a, str(src))
+                           for v, rc, a, src in zip(q, where, params, origin)]
         candidates.sort(key=lambda item: -item[0])
-        return self.validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source="policy")
-                                              for q_value, p, r, c, a in candidates[:EXACT_CHECKS]], heightmap)
-
-
-def _pose_vectors(primitive: Primitive, params: np.ndarray) -> np.ndarray:
-    """Normalized parameters (N, |a|) -> the critic's periodic pose code (N, k) (``model.encode_actions``):
-    continuous across the yaw wrap and the same for the hand's half turn. Grasps: (cos 2 yaw, sin 2 yaw,
-    tilt vector, ...); shifts end with the push direction (cos, sin)."""
-    return encode_actions(primitive, torch.as_tensor(np.asarray(params, np.float32)), "periodic").double().numpy()
+        return self.validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source=src)
+                                              for q_value, p, r, c, a, src in candidates[:EXACT_CHECKS]], heightmap)
 
 
 _GRIDS: dict[Primitive, np.ndarray] = {}
