@@ -5,7 +5,9 @@ writes ``DIR/cells/<cell>.json`` (one per cell, so an interrupted run keeps what
 skips it) and ``DIR/tables.md`` with the paper's numbers beside ours. A cell is reused only while its
 policy file is the one it was run with (SHA-256) and its episodes and seed are the ones asked for; a
 retrained policy's cells run again, and with ``--no-run`` they are shown marked as from an earlier
-policy file.
+policy file. A policy is a file and how it decides (``--decisions``): "Ours, networks only" is the shipped
+file taking nothing from the heuristic. A cell whose policy file matches no file committed under
+``models/policies/`` (by SHA-256) is refused: every number names weights a reader can load.
 
     .venv/bin/python benchmarks/paper_tables.py --episodes 100 --workers 2 --out runs/tables
 """
@@ -13,8 +15,10 @@ policy file.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import subprocess
+import sys
 from pathlib import Path
 
 from picking import atomic
@@ -23,8 +27,14 @@ from picking.evaluation import METRICS, evaluate, policy_digest
 SETTINGS = {"random": ("random", "unseen"), "close_to_wall": ("close_to_wall", "unseen_close_to_wall")}
 VARIANTS = ("full", "G", "U")  # full policy, grasp only, unseen objects
 TITLES = {"random": "Table I: randomized bin", "close_to_wall": "Table II: close-to-wall bin"}
-POLICIES = {"Ours": "models/policies/default.pt", "Berscheid et al.": "models/policies/berscheid.pt",
-            "Heuristic": "heuristic"}
+# name -> (policy, --decisions); the cell files are named by SLUGS
+POLICIES = {"Ours": ("models/policies/default.pt", "shipped"),
+            "Ours, networks only": ("models/policies/default.pt", "networks"),
+            "Berscheid et al.": ("models/policies/berscheid.pt", "shipped"),
+            "Heuristic": ("heuristic", "shipped")}
+SLUGS = {"Ours": "ours", "Ours, networks only": "ours_networks", "Berscheid et al.": "berscheid",
+         "Heuristic": "heuristic"}
+REPO = Path(__file__).resolve().parents[1]
 # Paper, Tables I-II and appendix (clearance, completion, grasp success, action efficiency).
 PAPER = {
     ("random", "full", "Berscheid et al."): (72, 32, 30, 70), ("random", "full", "Ours"): (96, 85, 80, 76),
@@ -54,11 +64,42 @@ def code_version() -> str | None:
         return None
 
 
+def committed_policy_digests() -> dict[str, str]:
+    """{SHA-256: path} of every policy file committed under models/policies/ at HEAD."""
+    def git(*args: str) -> bytes:
+        return subprocess.run(["git", *args], capture_output=True, check=True, cwd=REPO).stdout
+
+    paths = git("ls-tree", "-r", "--name-only", "HEAD", "--", "models/policies").decode().split()
+    return {hashlib.sha256(git("show", f"HEAD:{path}")).hexdigest(): path for path in paths if path.endswith(".pt")}
+
+
+def refusal(key: str, result: dict, committed: dict[str, str]) -> str | None:
+    """Why a cell cannot be shown (its policy file is not a committed one), None when it can."""
+    digest = result.get("policy_sha256")
+    if digest is None or digest in committed:
+        return None
+    return (f"cell {key}: policy {result.get('policy')} has SHA-256 {digest[:12]}..., which matches no policy "
+            f"file committed under models/policies/; rerun the cell with a committed file")
+
+
 def cells(policies: list[str], variants: tuple[str, ...] = VARIANTS):
     for setting, (scene, unseen) in SETTINGS.items():
         for variant in variants:
             for name in policies:
                 yield setting, variant, name, (unseen if variant == "U" else scene), variant == "G"
+
+
+def _policy_names(text: str) -> list[str]:
+    """Names from POLICIES in ``text``, longest first so that "Ours, networks only" is one name."""
+    names, rest = [], text
+    while rest.strip(" ,;"):
+        rest = rest.strip(" ,;")
+        match = next((n for n in sorted(POLICIES, key=len, reverse=True) if rest.startswith(n)), None)
+        if match is None:
+            return names + [rest]  # unknown: reported by the caller
+        names.append(match)
+        rest = rest[len(match):]
+    return names
 
 
 def main() -> int:
@@ -67,7 +108,8 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--seed", type=int, default=1000, help="first episode seed (training used other seeds)")
     p.add_argument("--out", default="runs/tables")
-    p.add_argument("--policies", default="Ours,Berscheid et al.", help="comma-separated names from POLICIES")
+    p.add_argument("--policies", default="Ours,Ours, networks only,Berscheid et al.",
+                   help="names from POLICIES separated by ';' or ','")
     p.add_argument("--variants", default="full,G,U", help="comma-separated: full, G (grasp only), U (unseen)")
     p.add_argument("--settings", default="random,close_to_wall",
                    help="comma-separated settings to run; tables.md shows the finished cells of all")
@@ -75,7 +117,7 @@ def main() -> int:
     args = p.parse_args()
     out = Path(args.out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
-    names = [n.strip() for n in args.policies.split(",")]
+    names = _policy_names(args.policies)
     variants = tuple(v.strip() for v in args.variants.split(","))
     settings = tuple(v.strip() for v in args.settings.split(","))
     unknown = [v for v in variants if v not in VARIANTS] + [v for v in settings if v not in SETTINGS]
@@ -83,16 +125,23 @@ def main() -> int:
     if unknown:
         p.error(f"unknown {', '.join(map(repr, unknown))}; variants: {', '.join(VARIANTS)}; settings: "
                 f"{', '.join(SETTINGS)}; policies: {', '.join(POLICIES)}")
-    digests = {name: policy_digest(POLICIES[name]) for name in names}
+    digests = {name: policy_digest(POLICIES[name][0]) for name in names}
+    committed = committed_policy_digests()
     results, stale = {}, set()
     for setting, variant, name, scene, grasp_only in cells(names, variants):
-        key = f"{setting}-{variant}-{name.split()[0].lower()}"
+        key = f"{setting}-{variant}-{SLUGS[name]}"
         path = out / "cells" / f"{key}.json"
         run_here = not args.no_run and setting in settings
+        policy, decisions = POLICIES[name]
         if path.exists():
             result = json.loads(path.read_text())
+            why = refusal(key, result, committed)
+            if why:
+                print(f"paper_tables: {why}", file=sys.stderr)
+                return 2
             current = result.get("policy_sha256") == digests[name]
-            same_run = (result["episodes"], result["seed"]) == (args.episodes, args.seed)
+            same_run = ((result["episodes"], result["seed"], result.get("decisions", "shipped"))
+                        == (args.episodes, args.seed, decisions))
             if (current and same_run) or not run_here:
                 results[(setting, variant, name)] = result
                 if not current:
@@ -100,10 +149,14 @@ def main() -> int:
                 continue
         if not run_here:
             continue
-        print(f"== {key}: {POLICIES[name]} on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
+        if digests[name] is not None and digests[name] not in committed:
+            print(f"paper_tables: {policy} is not a committed policy file (SHA-256 {digests[name][:12]}...); "
+                  "commit it first", file=sys.stderr)
+            return 2
+        print(f"== {key}: {policy} ({decisions}) on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
         code = code_version()  # before the run: its workers import the code as it is now
-        result = evaluate(scene, POLICIES[name], episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
-                          workers=args.workers)
+        result = evaluate(scene, policy, episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
+                          workers=args.workers, decisions=decisions)
         result["code"] = code
         atomic.write_text(path, json.dumps(result, indent=1))
         results[(setting, variant, name)] = result

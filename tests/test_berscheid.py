@@ -441,3 +441,91 @@ def test_learner_acts_in_the_env(make_env):
     obs2, reward, terminated, _, info = env.step(a)
     learner.add(obs, a, reward, obs2, terminated, info)
     assert len(learner.replay) == 1 and learner.last_reward is not None
+
+
+# ---------------------------------------------------------------------- generic rules and exploration
+def _greedy_policy(tmp_path, **config):
+    learner = BerscheidLearner(small_config(**config), None, seed=5)
+    path = tmp_path / "policy.pt"
+    learner.export_policy(path)
+    return path
+
+
+def test_the_greedy_baseline_does_not_repeat_an_action_that_changed_nothing(tmp_path, monkeypatch):
+    """The generic rules (ours, shipped): the same scene after a failed grasp gets another grasp, away from
+    the first; --decisions paper (Berscheid's rule alone) repeats it."""
+    from picking.policies.berscheid.configuration import DECISION_MODES
+
+    path = _greedy_policy(tmp_path, act_on_objects=False)
+    obs = random_obs(np.random.default_rng(3))
+    g = np.full((48, H, W), 0.1, np.float32)
+    g[5, 20, 30] = 0.95
+    g[5, 21, 30] = 0.94  # next to it: the same neighbourhood
+    g[9, 40, 60] = 0.9
+    maps = {Primitive.GRASP: g, Primitive.SHIFT: np.zeros((8, H, W), np.float32)}
+    chosen = {}
+    for mode in ("shipped", "paper"):
+        policy = BerscheidPolicy(RejectRows(99), torch.load(path, weights_only=True), 0, DECISION_MODES[mode])
+        monkeypatch.setattr(policy._scorer, "score_maps", lambda hm: maps)
+        policy.reset(0)
+        actions = [policy.act(obs), policy.act(obs)]  # the mask did not change: the first grasp failed
+        chosen[mode] = [(a.row, a.col) for a in actions]
+        assert {a.source for a in actions} == {"berscheid"}
+    assert chosen == {"shipped": [(20, 30), (40, 60)], "paper": [(20, 30), (20, 30)]}
+
+
+def test_when_nothing_passes_the_baseline_searches_on_before_a_rejected_grasp(tmp_path, monkeypatch):
+    """stuck_exact_checks (ours, shipped): past its exact-check budget the baseline goes on down the whole
+    map's score order and finds its next-best feasible grasp; the paper's rule issues the best grasp, which the
+    env rejects."""
+    from picking.policies.berscheid.configuration import DECISION_MODES
+
+    path = _greedy_policy(tmp_path, act_on_objects=False, exact_checks=3)
+    obs = random_obs(np.random.default_rng(2))
+    g = np.full((48, H, W), 0.1, np.float32)
+    g[7, 34, 40] = g[11, 40, 20] = g[12, 44, 60] = 0.98  # three unreachable places use up the budget
+    g[3, 12, 12] = 0.2  # the best reachable grasp, far down the order
+    maps = {Primitive.GRASP: g, Primitive.SHIFT: np.zeros((8, H, W), np.float32)}
+    rows = {}
+    for mode in ("shipped", "paper"):
+        policy = BerscheidPolicy(ExactRejectsRows(30), torch.load(path, weights_only=True), 0, DECISION_MODES[mode])
+        monkeypatch.setattr(policy._scorer, "score_maps", lambda hm: maps)
+        a = policy.act(obs, grasp_only=True)
+        rows[mode] = (a.row, a.col)
+    assert rows == {"shipped": (12, 12), "paper": (34, 40)}
+
+
+def test_the_baselines_training_explores_with_the_heuristic_and_its_own_random_actions(monkeypatch):
+    """Settles who applies epsilon when the baseline trains: both, by design. The env worker hands a step to
+    the heuristic with probability epsilon (the same teacher as hybrid SAC's), and of the learner's own steps
+    the baseline takes a uniformly random feasible action with probability epsilon (Berscheid et al.'s
+    exploration). At epsilon 0.5: half the heuristic's, a quarter random, a quarter greedy."""
+    import picking.env
+    from picking.policies.heuristic import HeuristicPolicy
+    from picking.workers import EnvWorker
+
+    rng = np.random.default_rng(0)
+    observation = random_obs(rng)
+
+    class FakeEnv:
+        def __init__(self, scene, mode):
+            self.validator = RejectRows(99)
+
+        def reset(self, seed):
+            return observation, {}
+
+        def step(self, action):
+            info = {"feasible": True, "effective": False}
+            return observation, 0.0, False, False, info
+
+    monkeypatch.setattr(picking.env, "PickingEnv", FakeEnv)
+    monkeypatch.setattr(HeuristicPolicy, "act", lambda self, obs, step=0, grasp_only=False:
+                        Action(Primitive.GRASP, 1, 1, np.zeros(3), source="heuristic"))
+    learner = BerscheidLearner(small_config(epsilon_start=0.5, epsilon_end=0.5, explore_top_k=1), RejectRows(99), 0)
+    monkeypatch.setattr(learner, "score_maps", lambda hm: {Primitive.GRASP: np.zeros((48, H, W), np.float32),
+                                                           Primitive.SHIFT: np.zeros((8, H, W), np.float32)})
+    worker = EnvWorker("unused", "berscheid", 0, 0, 0.0, learner=learner)
+    sources = [t["source"] for t in worker.run(None, 400, 0)["transitions"]]
+    share = {s: sources.count(s) / len(sources) for s in ("heuristic", "random", "berscheid")}
+    assert abs(share["heuristic"] - 0.5) < 0.08 and abs(share["random"] - 0.25) < 0.08, share
+    assert abs(share["berscheid"] - 0.25) < 0.08, share

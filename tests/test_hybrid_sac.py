@@ -797,7 +797,8 @@ def test_failed_actions_are_remembered_and_their_poses_tried_last(monkeypatch):
         second = policy.act(obs)  # the mask did not change: the first grasp failed
         assert policy.memory.failed == [first]
         policy.memory.failed_poses = True
-        chosen[memory] = bool(policy.memory.like_failed(second.primitive, second.params[None], np.array([[second.row, second.col]]))[0])
+        where = np.array([[second.row, second.col]])
+        chosen[memory] = bool(policy.memory.like_failed(second.primitive, second.params[None], where)[0])
     assert chosen == {True: False, False: True}
 
 
