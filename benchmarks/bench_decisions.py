@@ -2,7 +2,7 @@
 over seeded episodes of a scene, with the env stepping between decisions. Also counts the exact checks
 each decision makes and how often the first candidate given to the exact check passes it.
 
-    .venv/bin/python benchmarks/bench_decisions.py --policy models/policies/default.pt --episodes 4
+    .venv/bin/python benchmarks/bench_decisions.py --policy models/policies/default.pt --episodes 4 [--decisions networks]
 
 ``PICKING_REACHABILITY=off`` in the environment gives the same without the reachability map.
 """
@@ -16,6 +16,7 @@ import time
 import numpy as np
 import torch
 
+from cli.arguments import add_decision_arguments, decision_overrides
 from picking import atomic
 from picking.env import PickingEnv
 from picking.policies import make_policy
@@ -29,10 +30,13 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--threads", type=int, default=2, help="torch threads")
     p.add_argument("--out", help="also write the JSON here")
+    add_decision_arguments(p)
     args = p.parse_args()
+    overrides = decision_overrides(args.policy_set)
     torch.set_num_threads(args.threads)
     env = PickingEnv(args.scene, mode="train")
-    policy = make_policy(args.policy, env, seed=args.seed, warm_up=True)  # as a controller starts
+    policy = make_policy(args.policy, env, seed=args.seed, warm_up=True, decisions=args.decisions,
+                         overrides=overrides)  # as a controller starts
     checks: list[bool] = []  # exact-check answers within the decision being timed
     deciding = [False]
 
@@ -60,8 +64,9 @@ def main() -> int:
             done = terminated or truncated
     t = np.array(times)
     result = {"policy": args.policy, "scene": args.scene, "seeds": [args.seed, args.seed + args.episodes - 1],
-              "threads": args.threads, "reachability_map": reachability is not None,
-              "decisions": len(t), "min_s": float(t.min()), "median_s": float(np.median(t)),
+              "decision_rules": args.decisions, "policy_overrides": overrides, "threads": args.threads,
+              "reachability_map": reachability is not None, "decisions": len(t), "min_s": float(t.min()),
+              "median_s": float(np.median(t)),
               "p90_s": float(np.percentile(t, 90)), "max_s": float(t.max()),
               "exact_checks_per_decision": float(np.mean(per_decision)),
               "first_exact_check_accepted": float(np.mean(first_ok)),

@@ -114,6 +114,7 @@ def main() -> int:
     p.add_argument("--settings", default="random,close_to_wall",
                    help="comma-separated settings to run; tables.md shows the finished cells of all")
     p.add_argument("--no-run", action="store_true", help="only assemble tables.md from the finished cells")
+    p.add_argument("--rerun", action="store_true", help="run the cells asked for even where a matching one exists")
     args = p.parse_args()
     out = Path(args.out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
@@ -142,7 +143,7 @@ def main() -> int:
             current = result.get("policy_sha256") == digests[name]
             same_run = ((result["episodes"], result["seed"], result.get("decisions", "shipped"))
                         == (args.episodes, args.seed, decisions))
-            if (current and same_run) or not run_here:
+            if (current and same_run and not args.rerun) or not run_here:
                 results[(setting, variant, name)] = result
                 if not current:
                     stale.add((setting, variant, name))

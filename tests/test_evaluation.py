@@ -211,3 +211,18 @@ def test_actions_are_counted_by_source():
     # the steps after the stopping rule are not counted
     cut = record_from_steps(1, 1, [{**G_OK, "source": "grid"}, {**G_OK, "source": "actor"}])
     assert list(cut.actions_by_source) == ["grid"]
+
+
+def test_cli_eval_decision_settings_are_checked_before_any_episode(capsys):
+    """--decisions and --set policy.FIELD=VALUE: a wrong one is a one-line error naming it, before any work."""
+    from cli.main import main
+
+    cases = ((["--policy", "heuristic", "--decisions", "networks"], "built-in policy"),
+             (["--policy", "models/policies/default.pt", "--set", "policy.lr=1e-3"], "policy.lr is not a decision field"),
+             (["--policy", "models/policies/default.pt", "--set", "tabu=false"], "expected policy.FIELD=VALUE"),
+             (["--policy", "models/policies/berscheid.pt", "--set", "policy.heuristic_when_stuck=false"],
+              "not a decision field of berscheid policies"))
+    for argv, says in cases:
+        assert main(["eval", *argv, "--scene", "cube_center", "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert says in err and len(err.splitlines()) == 1, err
