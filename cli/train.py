@@ -125,12 +125,6 @@ def main(args: argparse.Namespace) -> int:
     if args.print_config:
         print(json.dumps({"train": dataclasses.asdict(config), "policy": dataclasses.asdict(policy)}, indent=2))
         return 0
-    if config.learner_threads < 1:
-        raise SystemExit(f"--learner-threads must be >= 1, got {config.learner_threads}")
-    if not 0.0 <= config.heuristic_random_yaw <= 1.0:
-        raise SystemExit(f"--heuristic-random-yaw must lie in [0, 1], got {config.heuristic_random_yaw}")
-    if config.max_minutes is not None and config.max_minutes <= 0:
-        raise SystemExit(f"--max-minutes must be > 0, got {config.max_minutes}")
     torch.set_num_threads(config.learner_threads)
     try:
         trainer = Trainer(config, args.out, progress=not args.no_progress)

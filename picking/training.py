@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from picking import atomic
+from picking.typed_yaml import check_fields, spec
 from picking.workers import EnvWorker, make_learner
 
 CHECKPOINT_FORMAT = "picking.training"
@@ -55,27 +56,31 @@ def _lock(out: Path):
 class TrainConfig:
     scene: str = "train"  # scene file or name used for training episodes
     algo: str = "hybrid_sac"  # hybrid_sac (paper) or berscheid (baseline)
-    steps: int = 2000  # total env steps to train for (resuming counts the steps already done)
-    workers: int = 1  # env workers (Ray actors); each needs about one CPU core
-    steps_per_round: int = 4  # env steps each worker plays between weight syncs
-    updates_per_step: float = 1.0  # learner updates per collected env step
-    warmup_steps: int = 32  # env steps collected before the first update
-    checkpoint_every_s: float = 300.0  # wall seconds between checkpoints
-    heuristic_noise: float = 0.3  # randomness of the heuristic's exploration actions (0-1)
-    heuristic_random_yaw: float = 0.3  # ours: share of the heuristic's grasps with a uniformly random yaw (yaw
-    #                                    contrast in the data; 0: the heuristic's principal-axis yaw always)
+    steps: int = spec(2000, low=1)  # total env steps to train for (resuming counts the steps already done)
+    workers: int = spec(1, low=0)  # env workers (Ray actors); each needs about one CPU core
+    steps_per_round: int = spec(4, low=1)  # env steps each worker plays between weight syncs
+    updates_per_step: float = spec(1.0, low=0.0)  # learner updates per collected env step
+    warmup_steps: int = spec(32, low=0)  # env steps collected before the first update
+    checkpoint_every_s: float = spec(300.0, low=1.0)  # wall seconds between checkpoints
+    heuristic_noise: float = spec(0.3, low=0.0, high=1.0)  # randomness of the heuristic's exploration actions (0-1)
+    # ours: share of the heuristic's grasps with a uniformly random yaw (yaw contrast in the data; 0: the
+    # heuristic's principal-axis yaw always)
+    heuristic_random_yaw: float = spec(0.3, low=0.0, high=1.0)
     store_rejected: bool = False  # True: actions validation rejected are stored as r = 0, s' = s (the code before
     #                               this option); False: they never reach a replay memory (paper: discarded)
     heuristic_fallback: bool = True  # ours: a learner action that validation rejects is replaced by the heuristic's
     #                                  (it still counts in policy_rejected_100); False: the rejected action is
     #                                  stepped and the step is lost (the code before this option)
     seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
-    learner_threads: int = 1  # torch threads of the learner (it shares the machine with the env workers)
+    learner_threads: int = spec(1, low=1)  # torch threads of the learner (it shares the machine with the env workers)
     policy: dict = dataclasses.field(default_factory=dict)  # fields of the algorithm's config to override, e.g.
     #                                                          {"alpha_lr": 1e-3} (HybridSACConfig, BerscheidConfig)
     ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
-    batch_size: int | None = None  # learner mini-batch; None keeps the algorithm's default (16, paper)
-    max_minutes: float | None = None  # wall-time budget of the whole run (resumes count): stop at an episode end past it
+    batch_size: int | None = spec(None, low=1)  # learner mini-batch; None keeps the algorithm's default (16, paper)
+    max_minutes: float | None = spec(None, low=0.001)  # wall-time budget (resumes count): stop at an episode end past it
+
+    def __post_init__(self) -> None:
+        check_fields(self)  # the rules declared with the fields (spec)
 
 
 LOCAL_RAY_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # "0": Ray's node address is the loopback one

@@ -137,7 +137,12 @@ def build(cls: type, data: dict, source: str = "<config>", prefix: str = "") -> 
                and f.default_factory is dataclasses.MISSING]
     if missing:
         raise ConfigError(f"{source}: missing required field '{prefix}{missing[0]}'")
-    obj = cls(**kwargs)
+    try:
+        obj = cls(**kwargs)
+    except ConfigError as e:
+        raise ConfigError(f"{source}: {e}") from None
+    except ValueError as e:  # a check across fields in the class's __post_init__
+        raise ConfigError(f"{source}: {e}") from None
     check = getattr(obj, "validate", None)
     if check is not None:
         try:
@@ -145,6 +150,17 @@ def build(cls: type, data: dict, source: str = "<config>", prefix: str = "") -> 
         except ConfigError as e:
             raise ConfigError(f"{source}: {e}") from None
     return obj
+
+
+def check_fields(obj: Any, prefix: str = "") -> None:
+    """Checks each field of the dataclass instance ``obj`` declared with :func:`spec` against its type and
+    rules (``low``/``high``, ``choices``): a one-line ConfigError naming the field (``prefix`` + name) and what
+    is allowed. For a class's ``__post_init__``, so that the rule declared with the field holds however the
+    object is made (a config file, ``--set``, a saved policy file, code)."""
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        if "doc" in f.metadata:  # declared with spec()
+            _convert(getattr(obj, f.name), hints[f.name], prefix + f.name, type(obj).__name__, dict(f.metadata))
 
 
 class _Refused(Exception):

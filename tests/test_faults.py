@@ -182,6 +182,13 @@ def policy_files(tmp_path_factory):
         "h_nan": (hybrid, lambda c: c["networks"].__setitem__(first, poisoned(c["networks"][first], float("nan")))),
         "h_inf_setting": (hybrid, lambda c: c["config"].__setitem__("rgb_std", float("inf"))),
         "h_bad_setting": (hybrid, lambda c: c["config"].__setitem__("lr", "fast")),
+        # decision fields out of their declared range or type (the rule declared with the field)
+        "h_failures_negative": (hybrid, lambda c: c["config"].__setitem__("heuristic_after_failures", -1)),
+        "h_failures_text": (hybrid, lambda c: c["config"].__setitem__("heuristic_after_failures", "bogus")),
+        "h_floor_text": (hybrid, lambda c: c["config"].__setitem__("grasp_success_floor", "high")),
+        "h_tabu_text": (hybrid, lambda c: c["config"].__setitem__("tabu", "yes")),
+        "h_margin_negative": (hybrid, lambda c: c["config"].__setitem__("object_margin_cells", -3)),
+        "b_stuck_negative": (berscheid, lambda c: c["config"].__setitem__("stuck_exact_checks", -1)),
         "b_shape": (berscheid, lambda c: c["networks"]["grasp"].__setitem__("enc1.0.weight", torch.zeros(2))),
         "b_no_shift": (berscheid, lambda c: c["networks"].pop("shift")),
         "b_inf": (berscheid, lambda c: c["networks"]["grasp"].__setitem__(
@@ -205,6 +212,10 @@ BROKEN = {
     "h_nan": "non-finite", "h_inf_setting": "non-finite values in config.rgb_std", "h_bad_setting": "",
     "b_shape": "size mismatch", "b_no_shift": "'shift'", "b_inf": "non-finite", "b_version": "version 99",
     "b_version_text": "version", "junk": "torch.load failed",
+    "h_failures_negative": "'heuristic_after_failures': -1 is out of range; allowed [0, 1000]",
+    "h_failures_text": "'heuristic_after_failures': expected an integer", "h_floor_text": "'grasp_success_floor'",
+    "h_tabu_text": "'tabu': expected true or false", "h_margin_negative": "'object_margin_cells': -3 is out of range",
+    "b_stuck_negative": "'stuck_exact_checks': -1 is out of range",
 }
 
 
@@ -432,3 +443,21 @@ def test_the_registry_is_the_one_table_of_algorithms():
     add_arguments(parser)
     (algo,) = [a for a in parser._actions if a.dest == "algo"]
     assert tuple(algo.choices) == tuple(registry.ALGORITHMS)
+
+
+def test_train_set_checks_every_field_by_its_declared_range(tmp_path, capsys):
+    """train --set and --config: a value out of the field's declared range or of the wrong type is one line naming
+    the field and what is allowed, before anything starts (decision fields and the run's own fields alike)."""
+    from cli.main import main
+
+    cases = {"policy.grasp_success_floor=2.0": "policy.grasp_success_floor': 2.0 is out of range; allowed [0.0, 1.0]",
+             "policy.unlikely_grasps_after=bogus": "choose one of heuristic, grasps, shifts",
+             "policy.heuristic_after_failures=-1": "policy.heuristic_after_failures': -1 is out of range",
+             "batch_size=-3": "'batch_size': -3 is out of range", "batch_size=0": "'batch_size': 0 is out of range",
+             "steps_per_round=0": "'steps_per_round': 0 is out of range", "heuristic_noise=5": "'heuristic_noise'",
+             "updates_per_step=-1": "'updates_per_step'", "warmup_steps=-5": "'warmup_steps'"}
+    for item, says in cases.items():
+        assert main(["train", "--out", str(tmp_path / "run"), "--set", item, "--print-config"]) == 2, item
+        err = capsys.readouterr().err.strip()
+        assert says in err and len(err.splitlines()) == 1, (item, err)
+    assert not (tmp_path / "run").exists()

@@ -28,6 +28,7 @@ import numpy as np
 from picking import action_space as A
 from picking.action_space import Primitive
 from picking.policies.numerics import bf16_supported, config_from_dict, linear_schedule
+from picking.typed_yaml import check_fields, spec
 
 
 @dataclasses.dataclass
@@ -38,20 +39,20 @@ class BerscheidConfig:
     shift_directions: int = 8  # push directions over [-180, 180) deg
     shift_distance: float = 0.03  # m, fixed push length
     # --- decision rule ---
-    grasp_threshold: float = 0.5  # shift when the best feasible grasp probability is below this
+    grasp_threshold: float = spec(0.5, low=0.0, high=1.0)  # shift when the best feasible grasp probability is below this
     shift_window: int = 6  # cells: shift reward = change of max grasp prob. within +-window of the shift pixel
     shift_reward_feasible_only: bool = True  # ours: that max only over batch-feasible grasps (walls matter here)
-    act_on_objects: bool = True  # ours: rank pixels of the change-detection mask (+margin) before the rest
-    object_margin_cells: int = 1  # cells the mask is grown by for that ranking
-    exact_checks: int = 8  # grasps per decision given to the exact (IK + collision) check (those the map passes)
-    shift_exact_checks: int = 40  # the same for shifts: at walls they pass the batch check far more often than the
+    act_on_objects: bool = spec(True)  # ours: rank pixels of the change-detection mask (+margin) before the rest
+    object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
+    exact_checks: int = spec(8, low=1)  # grasps per decision given to the exact (IK + collision) check (those the map passes)
+    shift_exact_checks: int = spec(40, low=1)  # the same for shifts: at walls they pass the batch check far more often than the
     #                               exact one (the heuristic's budget too); 11 checks found one where 8 did not
     candidate_chunk: int = 512  # candidates per batch feasibility call while searching in score order
-    max_candidates: int = 8192  # stop searching for a feasible candidate after this many
+    max_candidates: int = spec(8192, low=1)  # stop searching for a feasible candidate after this many
     # --- the generic rules of a greedy decision (ours, the same as hybrid SAC's; none consults the heuristic) ---
-    tabu: bool = True  # an action that changed nothing near it is not repeated until the scene there changes
-    failed_pose_memory: bool = True  # poses like a failed action's (seen in the mask) go last for the episode
-    stuck_exact_checks: int = 64  # when nothing passes within exact_checks: this many more exact checks down
+    tabu: bool = spec(True)  # an action that changed nothing near it is not repeated until the scene there changes
+    failed_pose_memory: bool = spec(True)  # poses like a failed action's (seen in the mask) go last for the episode
+    stuck_exact_checks: int = spec(64, low=0)  # when nothing passes within exact_checks: this many more exact checks down
     #                               the whole map's score order, both primitives, before issuing a grasp the env
     #                               rejects (0: issue it at once, the code before)
     # --- exploration (training only) ---
@@ -71,7 +72,7 @@ class BerscheidConfig:
     # --- optimisation ---
     lr: float = 3e-4  # Adam, both networks
     weight_decay: float = 1e-5  # L2 on the weights (Adam weight_decay)
-    batch_size: int = 16
+    batch_size: int = spec(16, low=1)
     min_grasps: int = 16  # grasp transitions before update() starts
     min_shifts: int = 8  # shift transitions before the shift network trains
     balanced_sampling: bool = True  # half successes / half failures (shift: reward > 0 vs <= 0)
@@ -83,6 +84,7 @@ class BerscheidConfig:
     device: str = "cpu"
 
     def __post_init__(self) -> None:
+        check_fields(self)  # the rules declared with the fields (spec)
         self.grasp_widths = tuple(float(w) for w in self.grasp_widths)
         self.channels = tuple(int(c) for c in self.channels)
         low, high = A.GRASP_PARAMETERS[2].low, A.GRASP_PARAMETERS[2].high

@@ -11,6 +11,7 @@ from typing import Any
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
 from picking.policies.numerics import bf16_supported, config_from_dict, linear_schedule
+from picking.typed_yaml import check_fields, spec
 
 
 @dataclasses.dataclass
@@ -18,7 +19,7 @@ class HybridSACConfig:
     # --- optimisation (paper appendix "Training setting") ---
     lr: float = 1e-4  # Adam learning rate of every network (encoder, bridges, actor, critic)
     alpha_lr: float = 1e-3  # Adam learning rate of log(alpha) (ours; paper 1e-4, which barely moved alpha in 4,000 updates)
-    batch_size: int = 16  # mini-batch size of one update
+    batch_size: int = spec(16, low=1)  # mini-batch size of one update
     gamma: float = 0.99  # discount factor of the t < H Bellman target
     horizon: int = 2  # H: number of step networks Phi_0 .. Phi_{H-1}; the last one is BCE-trained
     alpha_init: float = 0.01  # initial entropy coefficient alpha (one per step network and primitive)
@@ -65,37 +66,32 @@ class HybridSACConfig:
     orientation_features: bool = True  # ours: the embedding also carries the height's local orientation (structure
     #                                    tensor, doubled angle) at each pixel; paper: the encoder's 64 channels only
     # --- decisions (ours) ---
-    act_on_objects: bool = True  # rank pixels of the change-detection mask first (the paper: exploration only)
-    object_margin_cells: int = 1  # cells the mask is grown by for that ranking (a grasp at an edge still holds)
-    critic_search: bool = True  # greedy decisions also score a fixed grid of parameters with the critic
-    search_fp32: bool = True  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
-    tabu: bool = True  # ours: after an action that changed nothing near it, the episode's next decisions avoid
+    act_on_objects: bool = spec(True)  # rank pixels of the change-detection mask first (the paper: exploration only)
+    object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
+    critic_search: bool = spec(True)  # greedy decisions also score a fixed grid of parameters with the critic
+    search_fp32: bool = spec(True)  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
+    tabu: bool = spec(True)  # ours: after an action that changed nothing near it, the episode's next decisions avoid
     #                    that pixel neighbourhood with similar parameters until the scene there changes
-    failed_pose_memory: bool = True  # ours: poses like a failed action's (seen in the mask) within 3 cm of it go to
+    failed_pose_memory: bool = spec(True)  # ours: poses like a failed action's (seen in the mask) within 3 cm of it go to
     #                                  the end of the critic search for the rest of the episode (grasps: closing
     #                                  axis within 20 deg, tilt within ~11 deg; shifts: push within 30 deg), so
     #                                  other parameters and the other primitive are tried first; False: the tabu only
-    heuristic_when_stuck: bool = True  # ours: when no candidate on the objects passes the checks (an object in a
+    heuristic_when_stuck: bool = spec(True)  # ours: when no candidate on the objects passes the checks (an object in a
     #                                    corner), the heuristic's wall and corner searches choose; False: the
     #                                    actor's action at the best feasible pixel, usually bare floor
-    grasp_success_floor: float = 0.25  # ours: in the critic search, grasps whose success probability by the last
-    #                                    step network (Phi_1, BCE-trained on whether a grasp held) is below this go
-    #                                    after likelier grasps (and shifts: unlikely_grasps_after); Phi_0 still
-    #                                    ranks within each group.
-    #                                    Close to the walls Phi_1 told the policy's grasps apart with AUC 0.95, Phi_0
-    #                                    with 0.81; 16 % of those below 0.25 held, 86 % of those from 0.25 to 0.5
-    #                                    (held-out seeds, README). 0: Phi_0 alone ranks (the paper)
-    unlikely_grasps_after: str = "heuristic"  # ours, with grasp_success_floor: "heuristic": after likelier
-    #                                        grasps, and when the chosen grasp is still unlikely the heuristic
-    #                                        decides, if its action passes the exact check (close to the walls and
-    #                                        on unseen objects ~12-24 points more grasps held; README); "grasps":
-    #                                        after likelier grasps only, the primitive chosen by Phi_0 as before;
-    #                                        "shifts": after every shift too, one shift at a time (on unseen
-    #                                        objects Phi_1 defers most grasps and completion fell)
-    heuristic_after_failures: int = 0  # ours: after this many failed actions in a row (seen in the mask: a grasp
-    #                                    that removed nothing, a shift that moved nothing) every other decision is
-    #                                    the heuristic's; 0: never (the paper, and the shipped default until measured)
-    heuristic_candidates: bool = True  # ours: the critic search also scores the heuristic's candidate poses (its
+    # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
+    # on whether a grasp held) is below this go after likelier grasps (and after shifts with
+    # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
+    # How the floor was chosen: docs/learner.md.
+    grasp_success_floor: float = spec(0.25, low=0.0, high=1.0)
+    # ours, with grasp_success_floor: "heuristic": after likelier grasps, and when the chosen grasp is still
+    # unlikely the heuristic decides, if its action passes the exact check; "grasps": after likelier grasps
+    # only, the primitive chosen by Phi_0 as before; "shifts": after every shift too, one shift at a time
+    unlikely_grasps_after: str = spec("heuristic", choices=("heuristic", "grasps", "shifts"))
+    # ours: after this many failed actions in a row (seen in the mask: a grasp that removed nothing, a shift
+    # that moved nothing) every other decision is the heuristic's; 0: never (the paper, and the default)
+    heuristic_after_failures: int = spec(0, low=0, high=1000)
+    heuristic_candidates: bool = spec(True)  # ours: the critic search also scores the heuristic's candidate poses (its
     #                                    grasp and shift searches per object, unchecked), so the critic ranks
     #                                    poses that fit the objects and walls; False: the actor and the grid only
     # --- exploration of the learner (ours where the paper is silent) ---
@@ -126,16 +122,12 @@ class HybridSACConfig:
     seed: int = 0  # seeds network init and the learner's generator (action sampling, pixels, rotations)
 
     def __post_init__(self) -> None:
+        check_fields(self)  # the rules declared with the fields (spec)
         self.heightmap_shape = tuple(int(v) for v in self.heightmap_shape)
         if self.horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
         if not 0.0 <= self.shift_share < 1.0:
             raise ValueError(f"shift_share must lie in [0, 1), got {self.shift_share}")
-        if not 0.0 <= self.grasp_success_floor <= 1.0:
-            raise ValueError(f"grasp_success_floor must lie in [0, 1], got {self.grasp_success_floor}")
-        if self.unlikely_grasps_after not in ("shifts", "grasps", "heuristic"):
-            raise ValueError("unlikely_grasps_after must be 'shifts', 'grasps' or 'heuristic', "
-                             f"got {self.unlikely_grasps_after!r}")
         if self.action_encoding not in ("normalized", "periodic"):
             raise ValueError(f"action_encoding must be 'normalized' or 'periodic', got {self.action_encoding!r}")
         if self.critic_fusion not in ("concat", "product"):

@@ -1,0 +1,77 @@
+"""The README's front table from the committed cells of Tables I-II (``docs/results/tables/cells/``): per
+setting, the shipped policy, its networks alone, the paper's row, the baseline and the heuristic, and who
+chose the shipped policy's executed actions.
+
+    python benchmarks/front_table.py [--cells docs/results/tables/cells]
+
+Figures are clearance / completion / grasp success / action efficiency in %, grasp success with held /
+attempted grasps beside it; a cell not run yet shows as "not run".
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from benchmarks.paper_tables import PAPER  # noqa: E402  (after the repo is on the path)
+
+ROWS = (("randomized bin", "random-full"), ("close to the walls", "close_to_wall-full"),
+        ("unseen objects, randomized", "random-U"), ("unseen objects, close to the walls", "close_to_wall-U"))
+COLUMNS = (("shipped policy", "ours"), ("networks only", "ours_networks"), ("Berscheid et al. baseline", "berscheid"),
+           ("scripted heuristic", "heuristic"))
+SOURCES = (("the heuristic's handoffs", "heuristic"), ("heuristic poses", "heuristic_pose"),
+           ("the critic's grid", "grid"), ("the actor", "actor"))
+
+
+def figures(cell: dict | None) -> str:
+    if cell is None:
+        return "not run"
+    s = cell["summary"]
+    return (f"{cell['clearance']:.1f} / {cell['completion']:.0f} / {cell['grasp_success']:.1f} "
+            f"({s['successful_grasps']}/{s['grasps']}) / {cell['action_efficiency']:.1f}")
+
+
+def shares(cell: dict | None) -> str:
+    """Shares of the executed actions by source (executed denominators)."""
+    if cell is None or "actions_by_source" not in cell["summary"]:
+        return "not counted"
+    by = cell["summary"]["actions_by_source"]
+    executed = sum(c["executed"] for c in by.values())
+    if not executed:
+        return "none executed"
+    return ", ".join(f"{100 * by.get(key, {}).get('executed', 0) / executed:.0f} %" for _, key in SOURCES) \
+        + f" of {executed:,}"
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cells", default=str(REPO / "docs/results/tables/cells"))
+    args = p.parse_args()
+    cells = Path(args.cells)
+
+    def load(name: str) -> dict | None:
+        path = cells / f"{name}.json"
+        return json.loads(path.read_text()) if path.exists() else None
+
+    head = ["bin"] + [title for title, _ in COLUMNS[:2]] + ["the paper's"] + [title for title, _ in COLUMNS[2:]]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for title, cell in ROWS:
+        setting, variant = cell.split("-")
+        row = [figures(load(f"{cell}-{slug}")) for _, slug in COLUMNS]
+        paper = PAPER.get((setting, variant, "Ours"))
+        row.insert(2, " / ".join(f"{v:g}" for v in paper) if paper else "")
+        lines.append(f"| {title} | " + " | ".join(row) + " |")
+    lines += ["", "Who chose the shipped policy's executed actions (" + ", ".join(t for t, _ in SOURCES) + "):", ""]
+    lines += [f"- {title}: {shares(load(f'{cell}-ours'))}" for title, cell in ROWS]
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
