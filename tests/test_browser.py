@@ -161,10 +161,10 @@ def test_web_viewer_shows_the_recording(web_viewer, tmp_path):
                     colours = _colours(png)
                     if colours >= MIN_COLOURS:
                         break
-            if png:
-                screenshot.write_bytes(png)
-            else:
-                page.screenshot(path=str(screenshot), timeout=120_000)
+            if not png:  # the stream was still growing at the timeout (busy cores): judge the picture as it is
+                png = page.screenshot(timeout=120_000)
+                colours = _colours(png)
+            screenshot.write_bytes(png)
         finally:
             browser.close()
     print(f"web viewer screenshot: {screenshot} ({colours} colours, viewer holds {held} bytes, "
