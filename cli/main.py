@@ -16,6 +16,7 @@ COMMANDS = {
     "eval": ("cli.eval", "evaluate a policy over seeded episodes"),
     "view": ("cli.view", "open a rerun recording (native or web viewer)"),
     "calibrate": ("cli.calibrate", "hand-eye calibration of the wrist camera with a ChArUco board"),
+    "reachability": ("cli.reachability", "build the map of where the arm reaches in a scene's cell"),
 }
 
 
@@ -23,12 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="picking-cli", description="Learned bin picking on a Franka Panda.")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module_name, help_text) in COMMANDS.items():
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as e:
-            if e.name != module_name:
-                raise
-            continue  # a command that has not landed yet
+        module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_text, description=help_text)
         module.add_arguments(p)
         p.set_defaults(_module=module)

@@ -64,7 +64,7 @@ def add_cell(plant: MultibodyPlant, scenario: Scenario, *, robot_only: bool = Fa
         ]
     added = {m.model_name: m.model_instance for m in ProcessModelDirectives(directives, plant, parser)}
     if scenario.board.enabled and not robot_only and "source_bin" in added:
-        from picking.calibration import add_board
+        from picking.board import add_board
 
         add_board(plant, parser, plant.GetFrameByName("bin", added["source_bin"]), scenario.board)
     (camera,) = parser.AddModels(str(MODELS_DIR / "d415" / "d415.sdf"))

@@ -179,9 +179,9 @@ def cell_key(validator, grid: ReachGrid) -> str:
     """Hash of what the map's answers depend on: every proximity geometry of the cell and robot (shape and
     pose in the world at the default posture), the IK model (joint limits, TCP at the ready posture),
     the exact check's constants and the grid."""
-    from picking import primitives, validation
+    from picking import primitives
     from picking.cell import TCP_FRAME
-    from picking.robot import READY_Q
+    from picking.robot import IK_LIMIT_MARGIN, MAX_JOINT_STEP, READY_Q
 
     plant, inspector = validator.plant, validator.scene_graph.model_inspector()
     context = plant.CreateDefaultContext()
@@ -199,7 +199,7 @@ def cell_key(validator, grid: ReachGrid) -> str:
         f"limits|{np.round(control.GetPositionLowerLimits(), 6).tolist()}|"
         f"{np.round(control.GetPositionUpperLimits(), 6).tolist()}",
         f"tcp|{np.round(X_tcp.GetAsMatrix34(), 6).tolist()}|ready|{READY_Q.tolist()}",
-        f"check|{validation.IK_LIMIT_MARGIN}|{validation.MAX_JOINT_STEP}|{primitives.APPROACH}|"
+        f"check|{IK_LIMIT_MARGIN}|{MAX_JOINT_STEP}|{primitives.APPROACH}|"
         f"{primitives.APPROACH_DISTANCE}|{LIFT_HEIGHT}|bin|{validator.X_W_bin.translation().round(6).tolist()}",
         f"grid|{dataclasses.astuple(grid)}|format|{FORMAT}",
     ]
@@ -240,15 +240,13 @@ def _answer(validator, grid: ReachGrid, primitive: Primitive, index: tuple[int, 
     return 1.0, float(clear), float(path[1][6])
 
 
-def arm_links_validator(scenario):
-    """A validator whose collision queries see only the arm's links against the cell: hand, fingers and
-    camera against the walls change within a centimetre, which the batch check's points resolve and a
-    nearest-cell lookup would not."""
+def arm_links_validator(validator_type: type, scenario):
+    """A new ``validator_type`` (``picking.validation.Validator``) of ``scenario``'s cell whose collision
+    queries see only the arm's links against the cell: hand, fingers and camera against the walls change
+    within a centimetre, which the batch check's points resolve and a nearest-cell lookup would not."""
     from pydrake.all import CollisionFilterDeclaration, GeometrySet
 
-    from picking.validation import Validator
-
-    v = Validator(scenario)
+    v = validator_type(scenario)
     plant, inspector = v.plant, v.scene_graph.model_inspector()
     hand = [g for m in (v.models.hand, v.models.camera) for b in plant.GetBodyIndices(m)
             for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))]
@@ -261,8 +259,8 @@ def arm_links_validator(scenario):
 _WORKER = {}
 
 
-def _worker_init(scenario, grid):
-    _WORKER["validator"], _WORKER["grid"] = arm_links_validator(scenario), grid
+def _worker_init(validator_type, scenario, grid):
+    _WORKER["validator"], _WORKER["grid"] = arm_links_validator(validator_type, scenario), grid
 
 
 def _worker_chunk(args):
@@ -285,9 +283,10 @@ def build(validator, grid: ReachGrid | None = None, processes: int | None = None
     if processes > 1:
         import multiprocessing
 
-        pool = multiprocessing.get_context("spawn").Pool(processes, _worker_init, (validator.scenario, grid))
+        pool = multiprocessing.get_context("spawn").Pool(processes, _worker_init,
+                                                         (type(validator), validator.scenario, grid))
     else:
-        pool, arm_links = None, arm_links_validator(validator.scenario)
+        pool, arm_links = None, arm_links_validator(type(validator), validator.scenario)
     try:
         for p, cells in work:
             chunks = [(p, cells[i:i + chunk]) for i in range(0, len(cells), chunk)]
@@ -345,36 +344,10 @@ def for_validator(validator, grid: ReachGrid | None = None, progress: bool = Tru
         if found is not None:
             return found
     print(f"reachability map: no map for this cell (key {key}); building it once (about 12 min on one core; "
-          f"`python -m picking.reachability --scene ...` uses every core), cached in {cache_dir()}", file=sys.stderr)
+          f"`picking-cli reachability --scene ...` uses every core), cached in {cache_dir()}", file=sys.stderr)
     # In this process: worker processes would re-import the caller's main module, which not every caller
-    # guards (``python -m picking.reachability`` uses both cores).
+    # guards (``picking-cli reachability`` uses both cores).
     m = build(validator, grid, processes=1, progress=progress)
     cache_dir().mkdir(parents=True, exist_ok=True)
     save(m, cache_dir() / f"{key}.npz")
     return m
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m picking.reachability [--scene S] [--processes N]``: builds the map of a scene's cell into
-    models/reachability/ (the shipped copy that fresh checkouts use)."""
-    import argparse
-
-    from picking.scenario import load_scenario
-    from picking.validation import Validator
-
-    p = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
-    p.add_argument("--scene", default="scenes/random.yaml")
-    p.add_argument("--processes", type=int, default=None)
-    args = p.parse_args(argv)
-    validator = Validator(load_scenario(args.scene))
-    m = build(validator, processes=args.processes)
-    SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
-    save(m, SHIPPED_DIR / f"{m.key}.npz")
-    share = {p.name.lower(): (round(float(m.path[p].mean()), 3), round(float((m.path[p] & m.clear[p]).mean()), 3))
-             for p in Primitive}
-    print(f"{SHIPPED_DIR / (m.key + '.npz')}: share of cells with a joint path, and with it clear: {share}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

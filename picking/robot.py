@@ -16,6 +16,8 @@ from picking.scenario import Scenario
 
 READY_Q = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])  # Franka's "ready" posture
 HAND_OPEN = 0.08  # m, the Franka Hand's full opening
+IK_LIMIT_MARGIN = 0.05  # rad an IK solution keeps from every joint limit, so differential IK has room to move
+MAX_JOINT_STEP = 0.6  # rad: a larger jump between neighbouring waypoints is not a continuous joint path
 
 
 def make_control_plant(scenario: Scenario) -> MultibodyPlant:

@@ -36,14 +36,12 @@ from picking import action_space as A
 from picking.action_space import Primitive
 from picking.cell import BIN_WALL_HEIGHT, FINGER_JOINTS, TCP_FRAME, add_cell
 from picking.primitives import Action, Plan, approach_offsets, interpolate, plan, push_offsets
-from picking.robot import READY_Q, make_control_plant, solve_arm_ik
+from picking.robot import IK_LIMIT_MARGIN, MAX_JOINT_STEP, READY_Q, make_control_plant, solve_arm_ik
 from picking.scenario import Scenario
 
 WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
 HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
 DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
-IK_LIMIT_MARGIN = 0.05  # rad kept from every joint limit, so differential IK has room to move
-MAX_JOINT_STEP = 0.6  # rad: a larger jump between neighbouring waypoints is not a continuous path
 # m of clearance the reachability test keeps between the sixth link's points (1 cm apart) and the walls, per
 # primitive. Joint 7 is interpolated between the map's cells (ReachabilityMap._q7), a degree or two off. On held-out
 # candidates (benchmarks/reachability_rates.py), grasp false rejects / false accepts: 0 mm 2.2 % / 8.2 %, 1 mm 3.5 % /

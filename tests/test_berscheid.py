@@ -381,7 +381,7 @@ def test_export_and_load_policy(tmp_path):
     assert set(policy.last_q_maps) == {Primitive.GRASP, Primitive.SHIFT}
 
     # through the generic loader
-    from picking.policies.loading import load_any_policy
+    from picking.policies.registry import load_any_policy
 
     env = types.SimpleNamespace(validator=None)
     again = load_any_policy(path, env, seed=1)
@@ -389,7 +389,7 @@ def test_export_and_load_policy(tmp_path):
 
 
 def test_bad_files_raise_value_error(tmp_path):
-    from picking.policies.loading import load_any_policy
+    from picking.policies.registry import load_any_policy
 
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"\x00 definitely not torch")
@@ -409,7 +409,7 @@ def test_bad_files_raise_value_error(tmp_path):
 
 
 def test_loader_dispatches_hybrid_sac(tmp_path, monkeypatch):
-    from picking.policies.loading import load_any_policy
+    from picking.policies.registry import load_any_policy
 
     seen = {}
 

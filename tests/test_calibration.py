@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from pydrake.all import RigidTransform, RollPitchYaw, RotationMatrix
 
-from picking.calibration import BoardSpec, board_pose, extrinsic_yaml, solve_hand_eye
+from picking.board import BoardSpec
+from picking.calibration import board_pose, extrinsic_yaml, solve_hand_eye
 
 TRUE_X_HC = RigidTransform(RollPitchYaw(np.radians([1.0, -2.0, 90.0])), [0.065, 0.004, 0.04])  # near the scene's
 X_B_BOARD = RigidTransform(RollPitchYaw(0.0, 0.0, 0.1), [0.42, -0.1, 0.01])  # the board lying in the bin
@@ -92,7 +93,7 @@ def test_board_pose_on_a_drake_render_of_the_board_mesh(tmp_path):
         RgbdSensor,
     )
 
-    from picking.calibration import X_QUAD_BOARD, write_board_mesh
+    from picking.board import X_QUAD_BOARD, write_board_mesh
 
     spec = BoardSpec()
     obj = write_board_mesh(tmp_path, spec)

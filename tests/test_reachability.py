@@ -30,7 +30,7 @@ def tiny(env):
 
 def test_cells_are_the_exact_checks_arm_test(env, tiny):
     v = env.validator
-    arm = R.arm_links_validator(v.scenario)  # its collision queries see the arm's links only
+    arm = R.arm_links_validator(type(v), v.scenario)  # its collision queries see the arm's links only
     for prim in Primitive:
         assert tiny.path[prim].shape == tiny.clear[prim].shape == TINY.shape(prim)
         for index in np.ndindex(*TINY.shape(prim)):
@@ -136,7 +136,7 @@ def test_switch_is_checked(env, monkeypatch):
 @pytest.mark.parametrize("scene", ["scenes/random.yaml", "scenes/close_to_wall.yaml", "scenes/train.yaml"])
 def test_the_shipped_map_is_the_one_for_our_scenes(make_env, scene):
     """A change of the cell's geometry must come with a rebuilt map in models/ (else every fresh checkout
-    builds it): ``python -m picking.reachability`` rebuilds it."""
+    builds it): ``picking-cli reachability`` rebuilds it."""
     validator = make_env(scene, mode="train").validator
     key = R.cell_key(validator, R.ReachGrid())
     assert R.load(R.SHIPPED_DIR / f"{key}.npz", R.ReachGrid(), key) is not None, key

@@ -53,7 +53,8 @@ def _make_policy(spec: str | Path, env, seed: int, decisions: str = "shipped", o
         return HeuristicPolicy(env.validator, seed=seed)
     if str(spec) == "random":
         return RandomPolicy(seed=seed)
-    from picking.policies.loading import PolicyFileMissing, load_any_policy
+    from picking.policies.loading import PolicyFileMissing
+    from picking.policies.registry import load_any_policy
 
     path = Path(spec)
     if not path.is_file():

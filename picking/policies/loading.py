@@ -1,6 +1,7 @@
 """Opens any policy file written by training and builds the matching policy, told apart by its "format".
 
-Which format belongs to which algorithm, and how its policy is built, is :mod:`picking.policies.registry`.
+Which format belongs to which algorithm, and how its policy is built, is :mod:`picking.policies.registry`
+(``load_any_policy``); this module knows no algorithm.
 
 Every policy file is read by :func:`read_checkpoint` (also ``hybrid_sac.load_policy`` and
 ``berscheid.load_berscheid_policy``): once, with ``torch.load(..., weights_only=True)`` (no arbitrary
@@ -87,20 +88,16 @@ def _non_finite(value: Any, where: str, depth: int = 0) -> str | None:
     return None
 
 
-def read_checkpoint(path: str | os.PathLike, formats: str | tuple[str, ...] | None = None,
+def read_checkpoint(path: str | os.PathLike, formats: str | tuple[str, ...],
                     required: tuple[str, ...] = (), max_version: int | None = None,
                     finite: tuple[str, ...] = ("config", "networks", "state")) -> dict[str, Any]:
-    """The checkpoint dict in ``path``, checked: format marker in ``formats`` (default: any algorithm's
-    policy file, :mod:`picking.policies.registry`), version at most
+    """The checkpoint dict in ``path``, checked: format marker in ``formats`` (every algorithm's:
+    ``registry.policy_formats()``), version at most
     ``max_version``, every key of ``required`` present, and no NaN or infinity in the entries named by
     ``finite`` (weights and settings; the metadata is free). Raises PolicyFileError naming the file."""
     import torch
 
     path = Path(path)
-    if formats is None:
-        from picking.policies import registry
-
-        formats = registry.policy_formats()
     formats = (formats,) if isinstance(formats, str) else tuple(formats)
     if not path.is_file():
         raise PolicyFileMissing(f"{path}: no such policy file")
@@ -144,22 +141,6 @@ def building(path: str | os.PathLike, what: str = "policy") -> Iterator[None]:
     except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as exc:
         raise PolicyFileError(f"{path}: a {what} file that does not fit this code: "
                               f"{describe_problem(exc)}") from None
-
-
-def load_any_policy(path: str | os.PathLike, env, seed: int = 0, decisions: str = "shipped",
-                    overrides: dict | None = None):
-    """The policy stored in ``path``, acting through ``env.validator`` (feasibility masks; None is
-    allowed for checking a file), deciding as ``decisions`` says with the decision fields of ``overrides``
-    (:func:`picking.policies.registry.decision_overrides`)."""
-    from picking.policies import registry
-
-    path = Path(path)
-    checkpoint = read_checkpoint(path)
-    algorithm = registry.by_format(checkpoint["format"])
-    checkpoint = read_checkpoint_version(path, checkpoint, algorithm.files()[1])
-    settings = registry.decision_overrides(algorithm, decisions, overrides, str(path))
-    with building(path, checkpoint["format"]):
-        return algorithm.policy(checkpoint, env.validator, seed, settings)
 
 
 def read_checkpoint_version(path: Path, checkpoint: dict[str, Any], max_version: int) -> dict[str, Any]:

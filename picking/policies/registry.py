@@ -145,3 +145,21 @@ def decision_overrides(algorithm: Algorithm, mode: str, overrides: dict | None, 
     except ValueError as e:  # a range check in the config's __post_init__
         raise ConfigError(f"{source}: {e}") from None
     return values
+
+
+def load_any_policy(path, env, seed: int = 0, decisions: str = "shipped",
+                    overrides: dict | None = None):
+    """The policy stored in ``path``, acting through ``env.validator`` (feasibility masks; None is
+    allowed for checking a file), deciding as ``decisions`` says with the decision fields of ``overrides``
+    (:func:`decision_overrides`)."""
+    from pathlib import Path
+
+    from picking.policies.loading import building, read_checkpoint, read_checkpoint_version
+
+    path = Path(path)
+    checkpoint = read_checkpoint(path, policy_formats())
+    algorithm = by_format(checkpoint["format"])
+    checkpoint = read_checkpoint_version(path, checkpoint, algorithm.files()[1])
+    settings = decision_overrides(algorithm, decisions, overrides, str(path))
+    with building(path, checkpoint["format"]):
+        return algorithm.policy(checkpoint, env.validator, seed, settings)
