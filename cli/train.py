@@ -60,10 +60,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="share of the heuristic's exploration grasps with a uniformly random yaw, 0-1 "
                         f"(default: {d.heuristic_random_yaw:g}; 0: always its principal-axis yaw)")
     p.add_argument("--store-rejected", action="store_true", default=S,
-                   help="store actions that validation rejected as r = 0, s' = s transitions (the code before; "
+                   help="store actions that validation rejected as r = 0, s' = s transitions (an older choice; "
                         "default: they are not stored)")
     p.add_argument("--no-heuristic-fallback", action="store_false", default=S,
-                   help="step a learner action that validation rejects (the code before; default: the heuristic's "
+                   help="step a learner action that validation rejects (an older choice; default: the heuristic's "
                         "action runs instead, and the rejection still counts in policy_rejected_100)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")

@@ -33,11 +33,6 @@ class ObjectFamily:
             return (size[1], size[0], size[0])  # long along x
         return (size[0], size[1], size[2])
 
-    def smallest_dimension(self, size: np.ndarray) -> float:
-        if self.shape == "box":
-            return float(min(self.box_size(size)))
-        return float(min(2 * size[0], size[1] if len(size) > 1 else np.inf))
-
     def half_extent(self, size: np.ndarray) -> float:
         """Radius of a sphere that bounds the object (for spawning without overlap)."""
         if self.shape == "box":

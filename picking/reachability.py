@@ -1,4 +1,4 @@
-"""Where the arm can put the hand: a precomputed map for the batch check (issue 17).
+"""Where the arm can put the hand: a precomputed map for the batch check.
 
 The batch check (:meth:`picking.validation.Validator.batch_feasible`) tests hand, fingers and camera against
 the bin and the heightmap, but not the arm: most candidates the exact check then rejects fail for the arm

@@ -66,11 +66,11 @@ class TrainConfig:
     # ours: share of the heuristic's grasps with a uniformly random yaw (yaw contrast in the data; 0: the
     # heuristic's principal-axis yaw always)
     heuristic_random_yaw: float = spec(0.3, low=0.0, high=1.0)
-    store_rejected: bool = False  # True: actions validation rejected are stored as r = 0, s' = s (the code before
-    #                               this option); False: they never reach a replay memory (paper: discarded)
+    store_rejected: bool = False  # True: actions validation rejected are stored as r = 0, s' = s (an older
+    #                               choice); False: they never reach a replay memory (paper: discarded)
     heuristic_fallback: bool = True  # ours: a learner action that validation rejects is replaced by the heuristic's
     #                                  (it still counts in policy_rejected_100); False: the rejected action is
-    #                                  stepped and the step is lost (the code before this option)
+    #                                  stepped and the step is lost
     seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
     learner_threads: int = spec(1, low=1)  # torch threads of the learner (it shares the machine with the env workers)
     policy: dict = dataclasses.field(default_factory=dict)  # fields of the algorithm's config to override, e.g.

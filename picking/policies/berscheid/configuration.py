@@ -54,7 +54,7 @@ class BerscheidConfig:
     failed_pose_memory: bool = spec(True)  # poses like a failed action's (seen in the mask) go last for the episode
     stuck_exact_checks: int = spec(64, low=0)  # when nothing passes within exact_checks: this many more exact checks down
     #                               the whole map's score order, both primitives, before issuing a grasp the env
-    #                               rejects (0: issue it at once, the code before)
+    #                               rejects (0: issue it at once, Berscheid et al.'s rule)
     # --- exploration (training only) ---
     epsilon_start: float = 1.0  # probability of a uniformly random feasible action at env step 0
     epsilon_end: float = 0.1  # reached after epsilon_decay_steps and kept
@@ -147,9 +147,6 @@ class DiscreteActions:
         """(yaw rad, width m) of grasp class k."""
         n = len(self.widths)
         return float(self.yaws[k // n]), float(self.widths[k % n])
-
-    def shift_direction(self, k: int) -> float:
-        return float(self.directions[k])
 
     def to_params(self, primitive: Primitive, k: int) -> np.ndarray:
         return self.params[Primitive(primitive)][int(k)].copy()

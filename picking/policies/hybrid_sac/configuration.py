@@ -96,7 +96,7 @@ class HybridSACConfig:
     #                                    poses that fit the objects and walls; False: the actor and the grid only
     # --- exploration of the learner (ours where the paper is silent) ---
     validate_exploration: bool = True  # sampled parameters go through the checks before they run (paper: infeasible
-    #                                    attempts are discarded); False: the code before, masks for the mean only
+    #                                    attempts are discarded); False: masks for the mean only, the sample unchecked
     exploration_pixels: int = 3  # best-ranked pixels per decision where the actor's Gaussian is sampled
     exploration_samples: int = 4  # samples per pixel; the first that passes the batch and exact checks runs,
     #                               else the greedy search (validated) decides

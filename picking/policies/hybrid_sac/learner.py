@@ -53,7 +53,7 @@ class HybridSACLearner:
         maps = self.agent.predict_maps(obs.heightmap, t=t, keep_embedding=True,  # one network pass per step
                                        pixels=np.argwhere(preferred) if sparse else None)
         _, masks = feasibility_masks(self.agent, self.validator, obs.heightmap, t, preferred=preferred, maps=maps)
-        if not cfg.validate_exploration:  # the code before: masks for the mean, the sample never checked
+        if not cfg.validate_exploration:  # masks for the mean only, the sample never checked
             decision = self.agent.act(obs.heightmap, masks, t=t, greedy=False, maps=maps)
             self.last_q_maps = decision.q_maps
             return Action(decision.primitive, decision.row, decision.col, decision.params,

@@ -375,12 +375,6 @@ class FCN(nn.Module):
         """(B*H*W, C) -> (B, C, H, W) (channels_last strides)."""
         return points.reshape(b, h, w, -1).permute(0, 3, 1, 2)
 
-    def actor_map(self, embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Pre-tanh Gaussian mean and log_std maps, each (B, |a|, H, W), float32."""
-        b, _, h, w = embedding.shape
-        mean, log_std = self.actor_points(self.to_points(embedding))
-        return self.to_map(mean, b, h, w), self.to_map(log_std, b, h, w)
-
     def _steered_map(self, embedding: torch.Tensor, actions: torch.Tensor) -> torch.Tensor | None:
         """Steered features at every pixel (B*H*W, 64) for per-pixel actions (B*H*W, |a|), or None."""
         if not self.steered:

@@ -169,7 +169,7 @@ class HybridSACPolicy:
                     action = self._heuristic_for_unlikely_grasp(observation, grasp_only) or action
                 return self.memory.remember(action)
             # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
-            # bare floor as a rule (a grasp of nothing, e.g. seed 1013's last cube in a corner). The
+            # bare floor as a rule (a grasp of nothing, e.g. beside a last cube in a corner). The
             # heuristic's searches find the shift out of the corner or the grasp along the wall (ours).
             stuck = preferred is not None and preferred.any() and self.heuristic is not None
             if stuck and self.agent.config.heuristic_when_stuck:
