@@ -55,15 +55,14 @@ class EnvWorker:
         with contextlib.suppress(OSError):
             os.setpriority(os.PRIO_PROCESS, 0, 0)
         from picking.env import PickingEnv
-        from picking.policies.heuristic import HeuristicPolicy
+        from picking.policies.handoffs import TrainingHandoffs
 
         self.env = PickingEnv(scene, mode="train")
         self.learner = learner if learner is not None else make_learner(algo, self.env.validator, seed, policy=policy)
-        self.heuristic = HeuristicPolicy(self.env.validator, seed=seed + 7919 * worker_id, noise=heuristic_noise,
-                                         random_yaw_share=heuristic_random_yaw)
+        self.handoffs = TrainingHandoffs(self.env.validator, seed + 7919 * worker_id, heuristic_noise,
+                                         heuristic_random_yaw, heuristic_fallback)
         self.worker_id = worker_id
         self.seed = seed
-        self.heuristic_fallback = heuristic_fallback
         self.rng = np.random.default_rng(seed + 104729 * (worker_id + 1))
         self.episode = 0
         self.obs = None
@@ -90,7 +89,7 @@ class EnvWorker:
         while k < n_steps or (finish_episode and self.obs is not None):
             if self.obs is None:
                 self.obs, _ = self.env.reset(self._episode_seed())
-                self.heuristic.reset(self._episode_seed())
+                self.handoffs.reset(self._episode_seed())
                 if hasattr(self.learner, "reset_episode"):
                     self.learner.reset_episode(self._episode_seed())
                 self.episode_step = 0
@@ -98,15 +97,14 @@ class EnvWorker:
             learner_rejected = False
             learner_primitive = None  # what the learner chose, when it chose (the heuristic may run instead)
             if use_heuristic:
-                action = self.heuristic.act(self.obs)
+                action = self.handoffs.explore(self.obs)
             else:
                 action = self.learner.act(self.obs, env_step + k, self.episode_step, explore=True)
                 if action.source != "heuristic":  # not a decision the policy handed to the heuristic
                     learner_primitive = int(action.primitive)
-                # The exact check is cached, so the env's own check of the same action costs nothing.
-                if self.heuristic_fallback and not self.env.validator.check(action, self.obs.heightmap).feasible:
-                    learner_rejected = True
-                    action = self.heuristic.act(self.obs)
+                replaced = self.handoffs.replace_rejected(action, self.obs)
+                if replaced is not None:
+                    learner_rejected, action = True, replaced
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             transitions.append({
                 "heightmap": self.obs.heightmap, "primitive": int(action.primitive), "pixel": (action.row, action.col),

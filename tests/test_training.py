@@ -253,7 +253,7 @@ def test_a_rejected_learner_action_is_replaced_by_the_heuristic(tmp_path):
     # the heuristic's grasp held or not, the learner's grasp choice held nothing
     assert tr["learner_primitive"] == 0 and list(trainer.policy_grasp_attempt_window) == [0.0]
     assert list(trainer.policy_grasp_window) == []
-    worker.heuristic_fallback = False  # the code before: the rejected action is stepped
+    worker.handoffs.fallback = False  # without the fallback: the rejected action is stepped
     worker.obs = None
     (tr,) = worker.run(None, 1, 1)["transitions"]
     assert not tr["learner_rejected"] and tr["source"] == "policy" and not tr["feasible"]

@@ -29,6 +29,7 @@ from picking import action_space as A
 from picking.action_space import Primitive
 from picking.perception import object_pixels
 from picking.policies.episode_memory import EpisodeMemory
+from picking.policies.handoffs import DecisionHandoffs
 from picking.primitives import Action
 
 from .algorithm import HybridSAC
@@ -88,12 +89,7 @@ class HybridSACPolicy:
         self.step_network = step_network  # receding horizon: always one step of look-ahead (Phi_0)
         self.full_maps = full_maps  # heads at every pixel every time (whole Q-maps for a viewer); same choices
         self.last_q_maps: dict[Primitive, np.ndarray] = {}
-        self.heuristic = None
-        wanted = agent.config.heuristic_candidates or agent.config.heuristic_after_failures or agent.config.heuristic_when_stuck
-        if wanted and validator is not None:
-            from picking.policies.heuristic import HeuristicPolicy
-
-            self.heuristic = HeuristicPolicy(validator, seed=seed)
+        self.handoffs = DecisionHandoffs(agent.config, validator, seed)  # every handoff to the heuristic
         self.reset(seed)
 
     @classmethod
@@ -126,8 +122,12 @@ class HybridSACPolicy:
         self.rng = np.random.default_rng(int(seed))  # breaks ties between equal critic values
         self.memory = EpisodeMemory(tabu=self.agent.config.tabu, failed_poses=self.agent.config.failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
-        if self.heuristic is not None:
-            self.heuristic.reset(seed)
+        self.handoffs.reset(seed)
+
+    @property
+    def heuristic(self):
+        """The heuristic the handoffs use (None when none is switched on)."""
+        return self.handoffs.heuristic
 
     @property
     def failures_in_a_row(self) -> int:
@@ -137,11 +137,8 @@ class HybridSACPolicy:
     def act(self, observation, step: int = 0, grasp_only: bool = False) -> Action:
         mask = getattr(observation, "mask", None)
         self.memory.observe(mask)
-        n = self.agent.config.heuristic_after_failures
-        if n and self.heuristic is not None and self.failures_in_a_row >= n and (self.failures_in_a_row - n) % 2 == 0:
-            action = self.heuristic.act(observation, step, grasp_only)  # the policy and it take turns from here
-            action.why = f"{self.failures_in_a_row} failed actions in a row"
-        else:
+        action = self.handoffs.after_failures(observation, self.failures_in_a_row, step, grasp_only)
+        if action is None:
             action = self._decide(observation, grasp_only)
         self.memory.chose(action, mask)
         return action
@@ -165,16 +162,11 @@ class HybridSACPolicy:
             searched = self._critic_search(heightmap, t, preferred, maps, pixels, observation, grasp_only)
             if searched is not None:
                 action, unlikely = searched
-                if unlikely and self.agent.config.unlikely_grasps_after == "heuristic":
-                    action = self._heuristic_for_unlikely_grasp(observation, grasp_only) or action
+                if unlikely:
+                    action = self.handoffs.for_unlikely_grasp(observation, grasp_only) or action
                 return self.memory.remember(action)
-            # Nothing on the objects passes the checks: the fallback below would take the best feasible pixel,
-            # bare floor as a rule (a grasp of nothing, e.g. beside a last cube in a corner). The
-            # heuristic's searches find the shift out of the corner or the grasp along the wall (ours).
-            stuck = preferred is not None and preferred.any() and self.heuristic is not None
-            if stuck and self.agent.config.heuristic_when_stuck:
-                scripted = self.heuristic.act(observation, 0, grasp_only)
-                scripted.why = "nothing on the objects passed the checks"
+            scripted = self.handoffs.when_stuck(observation, grasp_only, preferred)  # nothing on the objects passed
+            if scripted is not None:
                 return self.memory.remember(scripted)
         if sparse:  # the feasibility masks rank every pixel
             maps = self._whole_maps(heightmap, t, maps)
@@ -209,19 +201,6 @@ class HybridSACPolicy:
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
         return self.memory.remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
-
-    def _heuristic_for_unlikely_grasp(self, observation, grasp_only: bool) -> Action | None:
-        """The heuristic's action in place of a grasp that the critic search chose although it is below
-        ``grasp_success_floor`` (no likelier grasp passed the checks; 16 % of those held close to the walls):
-        its grasp along an object's principal axis or its shift off the wall. None when there is no
-        heuristic or mask, or when its action fails the exact check (the policy's grasp stands then)."""
-        if self.heuristic is None or getattr(observation, "mask", None) is None:  # the heuristic reads the mask
-            return None
-        scripted = self.heuristic.act(observation, 0, grasp_only)
-        if self.validator.first_feasible([scripted], observation.heightmap) is None:
-            return None
-        scripted.why = f"the likeliest feasible grasp holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
-        return scripted
 
     def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
         """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
@@ -261,13 +240,8 @@ class HybridSACPolicy:
         a failed action's go last, then unlikely grasps, then pixels off the objects; Phi_0 ranks within
         each group."""
         found = []  # (sort key, q, primitive, row, col, params, source)
-        proposals = []
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
-        if self.agent.config.heuristic_candidates and self.heuristic is not None and observation is not None:
-            for prim, a, w in self.heuristic.candidates(observation, grasp_only):
-                fresh = np.array([not self.memory.was_tried(prim, int(r), int(c)) for r, c in w], bool)
-                if fresh.any():
-                    proposals.append((prim, np.asarray(a, np.float64)[fresh], np.asarray(w)[fresh]))
+        proposals = self.handoffs.candidate_poses(observation, grasp_only, self.memory.was_tried)
         for p, pixels in pixels_by_primitive.items():
             actor = maps[p]["action"][0].numpy()
             grid = search_grid(p)
