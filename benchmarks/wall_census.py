@@ -88,7 +88,7 @@ class PartPoints:
 
     def __init__(self, validator):
         from picking.cell import TCP_FRAME
-        from picking.validation import _shape_points
+        from picking.validation_geometry import shape_points as _shape_points
 
         self.validator = validator
         plant, models = validator.plant, validator.models

@@ -17,19 +17,14 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import cv2
 import numpy as np
 from pydrake.all import (
     AddMultibodyPlantSceneGraph,
-    Box,
-    Capsule,
     CollisionFilterDeclaration,
-    Cylinder,
     DiagramBuilder,
     GeometrySet,
     RigidTransform,
     RotationMatrix,
-    Sphere,
 )
 
 from picking import action_space as A
@@ -38,6 +33,7 @@ from picking.cell import BIN_WALL_HEIGHT, FINGER_JOINTS, TCP_FRAME, add_cell
 from picking.primitives import Action, Plan, approach_offsets, interpolate, plan, push_offsets
 from picking.robot import IK_LIMIT_MARGIN, MAX_JOINT_STEP, READY_Q, make_control_plant, solve_arm_ik
 from picking.scenario import Scenario
+from picking.validation_geometry import padded_height, rotations, shape_points, transform, window_max
 
 WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
 HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
@@ -92,40 +88,6 @@ def _key(action: Action) -> tuple:
     return int(action.primitive), action.row, action.col, np.asarray(action.params).tobytes()
 
 
-def _shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndarray:
-    """Points on the surface of a collision shape, in its body frame."""
-    if isinstance(shape, Box):
-        half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
-        axes = [np.linspace(-h, h, max(2, int(np.ceil(2 * h / spacing)) + 1)) for h in half]
-        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        on_surface = np.any(np.isclose(np.abs(grid), half, atol=1e-9), axis=1)
-        pts = grid[on_surface]
-    elif isinstance(shape, (Cylinder, Capsule)):
-        r, length = shape.radius(), shape.length()
-        theta = np.linspace(0, 2 * np.pi, max(12, int(np.ceil(2 * np.pi * r / spacing))), endpoint=False)
-        zs = np.linspace(-length / 2, length / 2, max(2, int(np.ceil(length / spacing)) + 1))
-        pts = [[r * np.cos(t), r * np.sin(t), z] for z in zs for t in theta]
-        # The ends too: a cylinder's flat faces and a capsule's half spheres, as rings.
-        n_rings = max(1, int(np.ceil(r / spacing)) - 1)
-        for side in (1.0, -1.0):
-            if isinstance(shape, Capsule):
-                angles = np.linspace(0.0, np.pi / 2, n_rings + 2)[1:-1]
-                rings = [(r * np.cos(a), length / 2 + r * np.sin(a)) for a in angles]
-                tip = length / 2 + r
-            else:
-                rings = [(r * (1 - k / (n_rings + 1)), length / 2) for k in range(1, n_rings + 1)]
-                tip = length / 2
-            pts += [[rho * np.cos(t), rho * np.sin(t), side * z] for rho, z in rings for t in theta]
-            pts.append([0.0, 0.0, side * tip])
-        pts = np.array(pts)
-    elif isinstance(shape, Sphere):
-        r = shape.radius()
-        pts = np.array([[r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0], [0, 0, r], [0, 0, -r]])
-    else:
-        return np.zeros((0, 3))
-    return (X_BG.rotation().matrix() @ pts.T).T + X_BG.translation()
-
-
 class Validator:
     """Collision-query model of the cell (no objects, no renderer) plus the IK model of the arm."""
 
@@ -165,7 +127,7 @@ class Validator:
             X_TB = X_TW @ plant.EvalBodyPoseInWorld(default, body)
             pts = []
             for g in plant.GetCollisionGeometriesForBody(body):
-                pts.append(_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g)))
+                pts.append(shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g)))
             if not pts:
                 continue
             pts = np.vstack(pts)
@@ -194,7 +156,7 @@ class Validator:
         plant = self.plant
         link6 = self._arm_joints[6].parent_body()
         # 1 cm apart: the link meets a wall's top edge at a corner, a few millimetres deep
-        pts_L6 = np.vstack([_shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g), spacing=0.01)
+        pts_L6 = np.vstack([shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g), spacing=0.01)
                             for g in plant.GetCollisionGeometriesForBody(link6)])
         joint = self._arm_joints[6]
         angles = np.arange(joint.position_lower_limits()[0], joint.position_upper_limits()[0] + 1e-9,
@@ -222,7 +184,7 @@ class Validator:
         """Per point: would it hit a wall, the floor (unless ``floor`` is False), the table, or what the
         heightmap shows? ``points_W`` is (..., 3) in world; returns (...) bool."""
         p = points_W - self.X_W_bin.translation()
-        padded = None if heightmap is None else _padded_height(heightmap)
+        padded = None if heightmap is None else padded_height(heightmap)
         return self._hits(p[..., 0], p[..., 1], points_W[..., 2], padded, floor=floor)
 
     def _hits(self, x: np.ndarray, y: np.ndarray, z_world: np.ndarray, padded: np.ndarray | None,
@@ -270,10 +232,10 @@ class Validator:
         names = [p.name for p in A.PARAMETERS[prim]]
         get = lambda n: values[:, names.index(n)] if n in names else np.zeros(len(values))
         roll, pitch, yaw = get("roll"), get("pitch"), get("yaw")
-        R = _rotations(roll, pitch, yaw)  # (N, 3, 3)
+        R = rotations(roll, pitch, yaw)  # (N, 3, 3)
         x, y = A.pixel_to_xy(pixels[:, 0], pixels[:, 1])
         depth = A.GRASP_DEPTH if prim == Primitive.GRASP else A.SHIFT_DEPTH
-        top = _window_max(heightmap[3], A.HEIGHT_WINDOW)[pixels[:, 0], pixels[:, 1]]
+        top = window_max(heightmap[3], A.HEIGHT_WINDOW)[pixels[:, 0], pixels[:, 1]]
         widths = get("width") if prim == Primitive.GRASP else np.zeros(len(values))
         z = np.maximum(top - depth, A.min_tcp_height(R, widths))
         p_target = np.stack([x, y, np.zeros_like(x)], 1) + self.X_W_bin.translation()
@@ -290,7 +252,7 @@ class Validator:
         poses = self.candidate_poses(prim, params, heightmap, pixels)
         pixels, params, R, widths, p_target = poses.pixels, poses.params, poses.R, poses.widths, poses.p_target
         feasible = np.ones(len(pixels), bool)
-        padded = None if heightmap is None else _padded_height(heightmap)
+        padded = None if heightmap is None else padded_height(heightmap)
         t_bin = self.X_W_bin.translation()
         R32 = R.astype(np.float32)
         # Fingers depend on the width; group candidates by rounded width to share point sets.
@@ -420,16 +382,16 @@ class Validator:
         # Objects (via the heightmap): everything at the pre-pose, hand and camera along the descent.
         body, fingers = self.gripper_points(p.width, with_fingers=False), self.finger_points(p.width)
         full = np.vstack([body, fingers])
-        if self._points_hit(_transform(p.pre, full), heightmap).any():
+        if self._points_hit(transform(p.pre, full), heightmap).any():
             return "pre-pose collides with the bin or the objects"
         for s in np.linspace(0, 1, DESCENT_SAMPLES + 1)[1:]:
             X = interpolate(p.pre, p.target, s)
-            if self._points_hit(_transform(X, body), heightmap).any():
+            if self._points_hit(transform(X, body), heightmap).any():
                 return "descent: hand or camera would hit the bin or an object"
             # The fingers are meant to reach around or press on the objects, and a fingertip meeting the floor
             # only stops the descent early (contact), but a finger must never come down into a wall (ours:
             # the check left the fingers out here, so such grasps failed only in execution).
-            if self._points_hit(_transform(X, fingers), None, floor=False).any():
+            if self._points_hit(transform(X, fingers), None, floor=False).any():
                 return "descent: a finger would hit a wall"
         return self.arm_path(p)
 
@@ -477,32 +439,8 @@ class Validator:
         return [path[name] for name in ("pre", "target", *legs)]
 
 
-def _transform(X: RigidTransform, pts: np.ndarray) -> np.ndarray:
-    return (X.rotation().matrix() @ pts.T).T + X.translation()
-
-
 def _flip(p: Plan) -> Plan:
     """The same gripper pose turned half a turn about the tool axis (the camera on the other side)."""
     half = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
     return dataclasses.replace(p, pre=p.pre @ half, target=p.target @ half, end=p.end @ half,
                                retreat=p.retreat @ half)
-
-
-def _rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Vectorized :func:`picking.action_space.gripper_rotation`."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    n = len(roll)
-    one, zero = np.ones(n), np.zeros(n)
-    rz = np.stack([np.stack([cy, -sy, zero], -1), np.stack([sy, cy, zero], -1), np.stack([zero, zero, one], -1)], 1)
-    ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], 1)
-    rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1), np.stack([zero, sr, cr], -1)], 1)
-    return rz @ ry @ rx @ np.diag([1.0, -1.0, -1.0])
-
-
-def _padded_height(heightmap: np.ndarray) -> np.ndarray:
-    """The height channel with a border of -inf (outside the map nothing is seen), float32."""
-    return np.pad(heightmap[3].astype(np.float32), 1, constant_values=-np.inf)
-
-
-def _window_max(height: np.ndarray, k: int) -> np.ndarray:
-    return cv2.dilate(height.astype(np.float32), np.ones((2 * k + 1, 2 * k + 1), np.uint8))

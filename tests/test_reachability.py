@@ -230,7 +230,7 @@ def test_the_sixth_link_table_poses_the_link_as_the_arm_does(env):
     in the TCP frame must put them where the arm's own kinematics does, whatever the other joints."""
     from picking.cell import TCP_FRAME
     from picking.robot import READY_Q, solve_arm_ik
-    from picking.validation import _shape_points
+    from picking.validation_geometry import shape_points as _shape_points
 
     v = env.validator
     plant, context = v.plant, v.plant.CreateDefaultContext()
@@ -262,7 +262,7 @@ def test_shape_points_cover_sides_and_ends(kind):
     edge meets the link's end or rim a few millimetres deep, between points 3 cm apart on the side only."""
     from pydrake.all import Capsule, Cylinder, RigidTransform
 
-    from picking.validation import _shape_points
+    from picking.validation_geometry import shape_points as _shape_points
 
     r, length, spacing = 0.05, 0.12, 0.01
     shape = Cylinder(r, length) if kind == "cylinder" else Capsule(r, length)

@@ -3,7 +3,8 @@
 from .algorithm import POLICY_FORMAT, TRAINING_FORMAT, Decision, HybridSAC
 from .configuration import HybridSACConfig, bf16_supported
 from .files import load_policy, load_training_state, save_policy, save_training_state
-from .model import FCN, HybridPolicyNetworks, PixelEncoder, PointwiseMLP, ResBlock, squashed_gaussian
+from .layers import PixelEncoder, PointwiseMLP, ResBlock
+from .model import FCN, HybridPolicyNetworks, squashed_gaussian
 from .processing import augment_batch, draw_rotations, rotate_actions, rotate_heightmaps, rotate_masks, rotate_pixels
 from .replay import ReplayMemory
 

@@ -127,19 +127,6 @@ class HybridSAC:
             x = x.contiguous(memory_format=torch.channels_last)
         return x
 
-    def _masks(self, feasible_masks: Any, shape: tuple[int, int]) -> torch.Tensor | None:
-        """(2, H, W) bool indexed by primitive, from an array or a {Primitive | int | name: (H, W)} dict."""
-        if feasible_masks is None:
-            return None
-        if isinstance(feasible_masks, dict):
-            out = torch.ones((len(PRIMITIVES), *shape), dtype=torch.bool)
-            for key, mask in feasible_masks.items():
-                p = Primitive[key.upper()] if isinstance(key, str) else Primitive(int(key))
-                if mask is not None:
-                    out[int(p)] = torch.as_tensor(np.asarray(mask, dtype=bool))
-            return out.to(self.device)
-        return torch.as_tensor(np.asarray(feasible_masks, dtype=bool)).reshape(len(PRIMITIVES), *shape).to(self.device)
-
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
     def predict_maps(self, heightmaps: Any, t: int = 0, bf16: bool | None = None, keep_embedding: bool = False,
@@ -181,22 +168,10 @@ class HybridSAC:
         return self.networks.q_value(k, raw).cpu().numpy()
 
     @torch.no_grad()
-    def act(
-        self,
-        heightmap: Any,
-        feasible_masks: Any = None,
-        t: int = 0,
-        greedy: bool = True,
-        bf16: bool | None = None,
-        maps: dict | None = None,
-    ) -> Decision:
-        """Decision for one heightmap (4, H, W) (or (1, 4, H, W) / (H, W, 4)).
-
-        ``feasible_masks``: (2, H, W) bool indexed by primitive, or {Primitive: (H, W)}; if they exclude
-        every pixel of both primitives they are ignored. ``bf16`` overrides the configured precision.
-        ``maps``: this heightmap's ``predict_maps(..., t=t, keep_embedding=True)``, already computed (for
-        the feasibility masks), so the networks do not run a second time.
-        """
+    def act(self, heightmap: Any, feasible_masks: Any = None, t: int = 0, greedy: bool = True,
+            bf16: bool | None = None, maps: dict | None = None) -> Decision:
+        """The decision for one heightmap (:func:`.decision.decide`): the primitive and pixel with the highest
+        Q over both maps, pixels outside ``feasible_masks`` excluded, with that pixel's parameters."""
         return decide(self, heightmap, feasible_masks, t, greedy, bf16, maps)
 
     # ------------------------------------------------------------------ learning

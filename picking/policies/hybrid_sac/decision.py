@@ -29,12 +29,17 @@ class Decision(NamedTuple):
 @torch.no_grad()
 def decide(agent, heightmap: Any, feasible_masks: Any = None, t: int = 0, greedy: bool = True,
            bf16: bool | None = None, maps: dict | None = None) -> Decision:
-    """:meth:`HybridSAC.act` (its docstring has the arguments) for ``agent``, a :class:`HybridSAC`."""
+    """The decision of ``agent`` (a :class:`HybridSAC`) for one heightmap (4, H, W) (or (1, 4, H, W) / (H, W, 4)).
+
+    ``feasible_masks``: (2, H, W) bool indexed by primitive, or {Primitive: (H, W)}; if they exclude every
+    pixel of both primitives they are ignored. ``bf16`` overrides the configured precision. ``maps``: this
+    heightmap's ``predict_maps(..., t=t, keep_embedding=True)``, already computed (for the feasibility
+    masks), so the networks do not run a second time."""
     x = agent._heightmaps(heightmap)
     if x.shape[0] != 1:
         raise ValueError(f"act takes one heightmap, got a batch of {x.shape[0]}")
     shape = tuple(x.shape[-2:])
-    masks = agent._masks(feasible_masks, shape)
+    masks = feasible_mask_tensor(feasible_masks, shape, agent.device)
     if masks is not None and not bool(masks.any()):
         masks = None
     k = agent.networks.network_index(t)
@@ -63,3 +68,17 @@ def decide(agent, heightmap: Any, feasible_masks: Any = None, t: int = 0, greedy
         raw = networks.fcn(k, primitive).query(maps[primitive]["embedding"], pixel, params[None].to(agent.device))
         q_value = float(agent.networks.q_value(k, raw)[0])
     return Decision(primitive, int(row), int(col), params.cpu().numpy().astype(np.float64), q_value, q_maps)
+
+
+def feasible_mask_tensor(feasible_masks: Any, shape: tuple[int, int], device) -> torch.Tensor | None:
+    """(2, H, W) bool indexed by primitive, from an array or a {Primitive | int | name: (H, W)} dict."""
+    if feasible_masks is None:
+        return None
+    if isinstance(feasible_masks, dict):
+        out = torch.ones((len(PRIMITIVES), *shape), dtype=torch.bool)
+        for key, mask in feasible_masks.items():
+            p = Primitive[key.upper()] if isinstance(key, str) else Primitive(int(key))
+            if mask is not None:
+                out[int(p)] = torch.as_tensor(np.asarray(mask, dtype=bool))
+        return out.to(device)
+    return torch.as_tensor(np.asarray(feasible_masks, dtype=bool)).reshape(len(PRIMITIVES), *shape).to(device)

@@ -1,0 +1,66 @@
+"""Geometry of the batch check (:class:`picking.validation.Validator`): points on collision shapes, rigid
+transforms of point sets, vectorized gripper rotations and the heightmap's padded and windowed heights."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from pydrake.all import Box, Capsule, Cylinder, RigidTransform, Sphere
+
+
+def shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndarray:
+    """Points on the surface of a collision shape, in its body frame."""
+    if isinstance(shape, Box):
+        half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+        axes = [np.linspace(-h, h, max(2, int(np.ceil(2 * h / spacing)) + 1)) for h in half]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        on_surface = np.any(np.isclose(np.abs(grid), half, atol=1e-9), axis=1)
+        pts = grid[on_surface]
+    elif isinstance(shape, (Cylinder, Capsule)):
+        r, length = shape.radius(), shape.length()
+        theta = np.linspace(0, 2 * np.pi, max(12, int(np.ceil(2 * np.pi * r / spacing))), endpoint=False)
+        zs = np.linspace(-length / 2, length / 2, max(2, int(np.ceil(length / spacing)) + 1))
+        pts = [[r * np.cos(t), r * np.sin(t), z] for z in zs for t in theta]
+        # The ends too: a cylinder's flat faces and a capsule's half spheres, as rings.
+        n_rings = max(1, int(np.ceil(r / spacing)) - 1)
+        for side in (1.0, -1.0):
+            if isinstance(shape, Capsule):
+                angles = np.linspace(0.0, np.pi / 2, n_rings + 2)[1:-1]
+                rings = [(r * np.cos(a), length / 2 + r * np.sin(a)) for a in angles]
+                tip = length / 2 + r
+            else:
+                rings = [(r * (1 - k / (n_rings + 1)), length / 2) for k in range(1, n_rings + 1)]
+                tip = length / 2
+            pts += [[rho * np.cos(t), rho * np.sin(t), side * z] for rho, z in rings for t in theta]
+            pts.append([0.0, 0.0, side * tip])
+        pts = np.array(pts)
+    elif isinstance(shape, Sphere):
+        r = shape.radius()
+        pts = np.array([[r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0], [0, 0, r], [0, 0, -r]])
+    else:
+        return np.zeros((0, 3))
+    return (X_BG.rotation().matrix() @ pts.T).T + X_BG.translation()
+
+
+def transform(X: RigidTransform, pts: np.ndarray) -> np.ndarray:
+    return (X.rotation().matrix() @ pts.T).T + X.translation()
+
+
+def rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Vectorized :func:`picking.action_space.gripper_rotation`."""
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    n = len(roll)
+    one, zero = np.ones(n), np.zeros(n)
+    rz = np.stack([np.stack([cy, -sy, zero], -1), np.stack([sy, cy, zero], -1), np.stack([zero, zero, one], -1)], 1)
+    ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], 1)
+    rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1), np.stack([zero, sr, cr], -1)], 1)
+    return rz @ ry @ rx @ np.diag([1.0, -1.0, -1.0])
+
+
+def padded_height(heightmap: np.ndarray) -> np.ndarray:
+    """The height channel with a border of -inf (outside the map nothing is seen), float32."""
+    return np.pad(heightmap[3].astype(np.float32), 1, constant_values=-np.inf)
+
+
+def window_max(height: np.ndarray, k: int) -> np.ndarray:
+    return cv2.dilate(height.astype(np.float32), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
