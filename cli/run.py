@@ -198,7 +198,7 @@ def _main(args: argparse.Namespace) -> int:
             if getattr(env, "dry_run", False):
                 ended = "dry run: one decision validated and recorded; no motion was commanded"
             else:
-                ended = _why_it_ended(step_info, scenario, terminated, index, args.max_actions)
+                ended = env.tally.why_it_ended(args.max_actions)
             print(ended, file=out)
         except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: stop here and finish the recording
             if not began:
@@ -249,23 +249,6 @@ def _hardware_arguments_problem(args, scenario) -> str | None:
     if args.save_reference and not args.dry_run:
         return "--save-reference needs --dry-run (capture the empty bin without moving)"
     return None
-
-
-def _why_it_ended(step_info: dict, scenario, emptied: bool, actions: int, max_actions: int | None = None) -> str:
-    """One line for the person watching: the bin is empty, or which limit stopped it (the episode's, or
-    ``--max-actions``)."""
-    if emptied:
-        return f"the source bin is empty after {actions} actions"
-    failures, limit = step_info.get("consecutive_failures", 0), scenario.episode.max_consecutive_failures
-    if failures >= limit:
-        return (f"stopped after {actions} actions: {failures} failed actions in a row "
-                f"(episode.max_consecutive_failures = {limit}); {step_info.get('objects_left', '?')} objects left")
-    if "action_cap" in step_info and actions >= step_info["action_cap"]:
-        return (f"stopped at the action cap, {step_info['action_cap']} actions "
-                f"({scenario.episode.max_actions_per_object} per object); {step_info['objects_left']} objects left")
-    if actions == max_actions:
-        return f"stopped after {actions} actions (--max-actions); {step_info.get('objects_left', '?')} objects left"
-    return f"stopped after {actions} actions"
 
 
 def _hardware_stops(scenario) -> tuple:

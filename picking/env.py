@@ -17,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from picking.action_space import HEIGHTMAP_SHAPE, Primitive
+from picking.episode import EpisodeTally
 from picking.execution import Executor
 from picking.perception import Intrinsics, Observation, add_depth_noise, make_observation
 from picking.primitives import SHIFT_MOVED_CELLS, Action
@@ -40,7 +41,7 @@ class PickingEnv:
         self._noise_rng = np.random.default_rng(0)
         self.reference = self._empty_bin_heightmap()
         self.observation: Observation | None = None
-        self._episode: dict = {}
+        self.tally: EpisodeTally | None = None  # this episode's counters and stopping rules
 
     def _empty_bin_heightmap(self) -> np.ndarray:
         st = self.station
@@ -67,16 +68,13 @@ class PickingEnv:
         stats = self.station.reset(seed)
         self.observation = self.capture()
         n = self.objects_left()
-        self._episode = {"seed": seed, "objects": n, "actions": 0, "grasps": 0, "successful_grasps": 0,
-                         "shifts": 0, "consecutive_failures": 0,
-                         "action_cap": n * self.scenario.episode.max_actions_per_object}
-        info = {**self._episode, "objects_left": n, "reset": stats}
+        self.tally = EpisodeTally.for_scene(seed, n, self.scenario.episode)
+        info = {**self.tally.counters(), "objects_left": n, "reset": stats}
         return self.observation, info
 
     def step(self, action: Action) -> tuple[Observation, float, bool, bool, dict]:
         if self.observation is None:
             raise RuntimeError("call reset(seed) before step()")
-        ep = self._episode
         t_start = time.perf_counter()
         before = self.observation
         validation = self.validator.check(action, before.heightmap)
@@ -98,20 +96,12 @@ class PickingEnv:
         if action.primitive == Primitive.SHIFT and validation.feasible:
             changed = int(np.count_nonzero(self.observation.mask != before.mask))
             effective = changed >= SHIFT_MOVED_CELLS
-        ep["actions"] += 1
-        ep["grasps"] += action.primitive == Primitive.GRASP
-        ep["shifts"] += action.primitive == Primitive.SHIFT
-        ep["successful_grasps"] += int(success)
-        failed = not (success or effective)
-        ep["consecutive_failures"] = ep["consecutive_failures"] + 1 if failed else 0
         left = self.objects_left()
-        terminated = left == 0
-        truncated = not terminated and (
-            ep["consecutive_failures"] >= self.scenario.episode.max_consecutive_failures
-            or ep["actions"] >= ep["action_cap"])
+        failed = self.tally.record(action.primitive.name.lower(), success, effective, objects_left=left)
+        terminated, truncated = self.tally.terminated, self.tally.truncated
         timings["step_s"] = time.perf_counter() - t_start
         info = {
-            **ep, "step": ep["actions"] - 1, "primitive": action.primitive.name.lower(),
+            **self.tally.counters(), "step": self.tally.actions - 1, "primitive": action.primitive.name.lower(),
             "feasible": validation.feasible, "reason": validation.reason, "success": success,
             "effective": effective, "failed": failed, "objects_left": left,
             "held": outcome.held if outcome else None, "contact": outcome.contact if outcome else False,

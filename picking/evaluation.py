@@ -42,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-CONSECUTIVE_FAILURES = "consecutive_failures"
-ACTION_CAP = "action_cap"
+from picking.episode import EpisodeTally
+
 METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
 METRIC_LABELS = {"clearance": "Clearance", "completion": "Completion", "grasp_success": "Grasp success",
                  "action_efficiency": "Action efficiency"}
@@ -173,42 +173,26 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     cut at the step where the bin is empty, at the ``max_consecutive_failures``-th failure in a row, or at
     ``action_cap`` actions (default: no cap), like :class:`~picking.env.PickingEnv`.
     """
-    left = int(objects)
-    actions = grasps = successes = shifts = scripted = rejected = scripted_rejected = run = 0
-    reason: str | None = None
+    tally = EpisodeTally(int(seed), int(objects), max_consecutive_failures, action_cap)
+    scripted = rejected = scripted_rejected = 0
     counted = []  # the steps the stopping rules leave
     for step in steps:
-        if left == 0:
+        if tally.terminated or tally.truncated:
             break
         prim = step.get("primitive", "grasp")
         name = prim.lower() if isinstance(prim, str) else getattr(prim, "name", str(prim)).lower()
-        success = bool(step.get("success", False))
-        effective = bool(step.get("effective", False))
-        failed = bool(step["failed"]) if "failed" in step else not (success or effective)
-        actions += 1
-        grasps += name == "grasp"
-        shifts += name == "shift"
         counted.append(step)
         heuristic, refused = step.get("source", "actor") == "heuristic", not step.get("feasible", True)
         scripted += heuristic
         rejected += refused
         scripted_rejected += refused and heuristic
-        successes += int(success)
-        left = int(step["objects_left"]) if "objects_left" in step else max(left - int(success), 0)
-        run = run + 1 if failed else 0
-        if left == 0:
-            break
-        if run >= max_consecutive_failures:
-            reason = CONSECUTIVE_FAILURES
-            break
-        if action_cap is not None and actions >= action_cap:
-            reason = ACTION_CAP
-            break
-    return EpisodeRecord(seed=int(seed), objects=int(objects), cleared=int(objects) - left, actions=actions,
-                         grasps=grasps, successful_grasps=successes, shifts=shifts,
-                         completed=left == 0 and reason is None, truncated_reason=reason, wall_s=float(wall_s),
-                         scripted=scripted, rejected=rejected, scripted_rejected=scripted_rejected,
-                         actions_by_source=actions_by_source(counted))
+        tally.record(name, bool(step.get("success", False)), bool(step.get("effective", False)),
+                     failed=step.get("failed"), objects_left=step.get("objects_left"))
+    return EpisodeRecord(seed=int(seed), objects=int(objects), cleared=int(objects) - tally.objects_left,
+                         actions=tally.actions, grasps=tally.grasps, successful_grasps=tally.successful_grasps,
+                         shifts=tally.shifts, completed=tally.terminated, truncated_reason=tally.truncated_reason,
+                         wall_s=float(wall_s), scripted=scripted, rejected=rejected,
+                         scripted_rejected=scripted_rejected, actions_by_source=actions_by_source(counted))
 
 
 # ---------------------------------------------------------------------- running episodes
@@ -228,7 +212,7 @@ def run_episode(env, policy, seed: int, grasp_only: bool = False) -> EpisodeReco
                      | {"source": action.source})
     record = record_from_steps(seed, objects, steps, env.scenario.episode.max_consecutive_failures, action_cap,
                                wall_s=time.perf_counter() - start)
-    if record.actions != len(steps):  # the stopping rules live in the env and here: they must agree
+    if record.actions != len(steps):  # the env and the log apply the same EpisodeTally: a bug if they differ
         raise RuntimeError(f"episode {seed}: the env played {len(steps)} actions, its stopping rules say "
                            f"{record.actions}")
     return record

@@ -6,9 +6,8 @@ import json
 
 import pytest
 
+from picking.episode import ACTION_CAP, CONSECUTIVE_FAILURES
 from picking.evaluation import (
-    ACTION_CAP,
-    CONSECUTIVE_FAILURES,
     EpisodeRecord,
     action_efficiency,
     clearance,

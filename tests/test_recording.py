@@ -184,15 +184,31 @@ def test_q_maps_of_a_learned_policy_are_recorded(make_env, tmp_path):
     assert {"/q/grasp", "/q/grasp/chosen", "/q/grasp/best", "/q/shift", "/metrics/q_chosen"} <= paths
 
 
-def test_a_session_says_why_it_ended():
-    from cli.run import _why_it_ended
+def test_an_episode_says_why_it_ended():
+    """The one tally (picking.episode) that the env, the real cell's session, evaluation and picking-cli run
+    share: its stopping rules and the line a session ends with."""
+    from picking.episode import EpisodeTally
     from picking.scenario import load_scenario
 
-    scenario = load_scenario("random")
-    limit, per_object = scenario.episode.max_consecutive_failures, scenario.episode.max_actions_per_object
-    assert _why_it_ended({}, scenario, True, 5) == "the source bin is empty after 5 actions"
-    failing = {"consecutive_failures": limit, "objects_left": 2, "action_cap": 20}
-    assert f"{limit} failed actions in a row" in _why_it_ended(failing, scenario, False, 12)
-    capped = {"consecutive_failures": 1, "objects_left": 1, "action_cap": 4 * per_object}
-    assert _why_it_ended(capped, scenario, False, 4 * per_object).startswith(
-        f"stopped at the action cap, {4 * per_object} actions ({per_object} per object); 1 objects left")
+    episode = load_scenario("random").episode
+    limit, per_object = episode.max_consecutive_failures, episode.max_actions_per_object
+    emptied = EpisodeTally.for_scene(0, 2, episode)
+    assert not emptied.record("grasp", True) and not emptied.terminated
+    emptied.record("shift", False, effective=True)
+    emptied.record("grasp", True)
+    assert emptied.terminated and emptied.truncated_reason is None
+    assert emptied.why_it_ended() == "the source bin is empty after 3 actions"
+    failing = EpisodeTally.for_scene(0, 2, episode)
+    for _ in range(limit):
+        assert failing.record("grasp", False)  # a refused grasp: attempted, did not hold
+    assert (failing.truncated_reason, failing.grasps) == ("consecutive_failures", limit)
+    assert f"{limit} failed actions in a row" in failing.why_it_ended()
+    capped = EpisodeTally.for_scene(0, 1, episode)
+    for _ in range(per_object):
+        capped.record("shift", False, effective=True)
+    assert capped.truncated_reason == "action_cap"
+    assert capped.why_it_ended() == (f"stopped at the action cap, {per_object} actions ({per_object} per object); "
+                                     "1 objects left")
+    short = EpisodeTally.for_scene(0, 3, episode)
+    short.record("grasp", True)
+    assert short.why_it_ended(max_actions=1) == "stopped after 1 actions (--max-actions); 2 objects left"

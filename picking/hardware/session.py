@@ -7,7 +7,9 @@ changed, and a grasp succeeded when the hand stayed open after the lift, as in s
 
 ``dry_run``: perceive, decide and validate; nothing moves (the arm is not even sent to the observation
 pose), so a session is one decision. ``ask``: called before every action with its description; "no" skips
-it (counted as a failure), :class:`StopSession` from it ends the session.
+it (counted as a failure), :class:`StopSession` from it ends the session. The episode is counted and
+stopped as everywhere else (:mod:`picking.episode`): a refused or skipped grasp counts as a grasp that did
+not hold, and the action cap applies.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import cv2
 import numpy as np
 
 from picking.action_space import Primitive
+from picking.episode import EpisodeTally
 from picking.execution import Executor
 from picking.perception import Observation, make_observation
 from picking.primitives import SHIFT_MOVED_CELLS, Action
@@ -65,12 +68,11 @@ class HardwareSession:
         self._to_observation_pose()
         self.observation = self.capture()
         n = self.objects_left(self.observation)
-        self._episode = {"seed": seed, "objects": n, "actions": 0, "grasps": 0, "successful_grasps": 0,
-                         "shifts": 0, "consecutive_failures": 0}
-        return self.observation, {**self._episode, "objects_left": n}
+        self.tally = EpisodeTally.for_scene(seed, n, self.scenario.episode)
+        return self.observation, {**self.tally.counters(), "objects_left": n}
 
     def step(self, action: Action) -> tuple[Observation, float, bool, bool, dict]:
-        ep, before = self._episode, self.observation
+        before = self.observation
         validation = self.validator.check(action, before.heightmap)
         executed, outcome, reason = False, None, validation.reason
         if validation.feasible and self.dry_run:
@@ -87,17 +89,11 @@ class HardwareSession:
         success = bool(outcome and outcome.success)
         effective = bool(executed and action.primitive == Primitive.SHIFT
                          and np.count_nonzero(self.observation.mask != before.mask) >= SHIFT_MOVED_CELLS)
-        ep["actions"] += 1
-        ep["grasps"] += int(executed and action.primitive == Primitive.GRASP)
-        ep["shifts"] += int(executed and action.primitive == Primitive.SHIFT)
-        ep["successful_grasps"] += int(success)
-        failed = not (success or effective)
-        ep["consecutive_failures"] = ep["consecutive_failures"] + 1 if failed else 0
         left = self.objects_left(self.observation)
-        terminated = left == 0
-        truncated = not terminated and (self.dry_run
-                                        or ep["consecutive_failures"] >= self.scenario.episode.max_consecutive_failures)
-        info = {**ep, "step": ep["actions"] - 1, "primitive": action.primitive.name.lower(),
+        failed = self.tally.record(action.primitive.name.lower(), success, effective, objects_left=left)
+        terminated = self.tally.terminated
+        truncated = not terminated and (self.dry_run or self.tally.truncated)
+        info = {**self.tally.counters(), "step": self.tally.actions - 1, "primitive": action.primitive.name.lower(),
                 "feasible": validation.feasible, "executed": executed, "reason": reason, "success": success,
                 "effective": effective, "failed": failed, "objects_left": left, "held": None,
                 "contact": bool(outcome and outcome.contact), "width": outcome.width if outcome else None,
