@@ -3,18 +3,22 @@
 The arm visits collision-checked viewpoints over the board, the board is detected in each colour image, and
 the camera's pose in the hand is solved (``picking/calibration.py``). The result is written as the
 ``camera.extrinsic`` block of a scene file; ``--check`` compares it with the scene's current extrinsic
-instead, so a user knows when a cell needs recalibrating. This drives the simulated station; a hardware
-station plugs in through the same interface once it exists.
+instead, so a user knows when a cell needs recalibrating. This drives the simulated station only: a scene
+with a ``hardware:`` section is refused (calibrating its simulated twin would write the simulator's answer as
+the real cell's extrinsic). Every argument is checked before the arm moves; the estimate is printed before
+``--out`` is written, so a file that cannot be written loses nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
-from cli.arguments import non_negative_int, positive_int
+from cli.arguments import non_negative_float, non_negative_int, positive_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--poses", type=positive_int, default=12, help="viewpoints to use (default: 12, at least 3)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the viewpoints")
     p.add_argument("--methods", default="tsai,park", help="cv2.calibrateHandEye methods to compare")
-    p.add_argument("--image-noise", type=float, default=0.0,
+    p.add_argument("--image-noise", type=non_negative_float, default=0.0,
                    help="Gaussian noise added to each colour image, grey levels 0-255 (default: 0, the render's)")
     p.add_argument("--out", help="write the camera.extrinsic block here (YAML, to paste into a scene)")
     p.add_argument("--check", action="store_true",
@@ -30,15 +34,51 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
+def _problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the arguments, before anything runs (None when nothing is)."""
+    from picking.calibration import METHODS
+    from picking.scenario import load_scenario
+
+    if args.poses < 3:
+        return "--poses must be at least 3"
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if not methods or unknown:
+        return (f"--methods {args.methods!r}: {'unknown ' + ', '.join(unknown) if unknown else 'no method'}; "
+                f"choose one or more of {', '.join(METHODS)} (comma-separated)")
+    if args.out:
+        out = Path(args.out)
+        if out.is_dir():
+            return f"--out {out} is a folder; give the path of the YAML file to write"
+        if not out.parent.is_dir():
+            return f"--out: folder {out.parent} does not exist"
+        if not os.access(out.parent, os.W_OK):
+            return f"--out: folder {out.parent} is not writable"
+    scenario = load_scenario(args.scene)
+    if scenario.hardware is not None:
+        return (f"{scenario.source} has a hardware: section; picking-cli calibrate runs in the simulated cell only "
+                "and would write the simulator's answer as the real cell's extrinsic")
+    return None
+
+
+def _finite(value):
+    """``value`` with NaN and infinity turned into None, so that the report is JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
 def main(args: argparse.Namespace) -> int:
     from picking import atomic
     from picking.calibration import calibrate, extrinsic_yaml
 
-    if args.poses < 3:
-        print("picking-cli calibrate: --poses must be at least 3", file=sys.stderr)
-        return 2
-    if args.out and not Path(args.out).parent.is_dir():
-        print(f"picking-cli calibrate: --out: folder {Path(args.out).parent} does not exist", file=sys.stderr)
+    problem = _problem(args)
+    if problem:
+        print(f"picking-cli calibrate: {problem}", file=sys.stderr)
         return 2
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     try:
@@ -47,19 +87,27 @@ def main(args: argparse.Namespace) -> int:
         print(f"picking-cli calibrate: {exc}", file=sys.stderr)
         return 2
     X_HC = report.pop("X_HC")
+    report = _finite(report)
     if args.out:
-        atomic.write_text(args.out, f"# picking-cli calibrate --scene {args.scene} --poses {args.poses} "
-                          f"--seed {args.seed}: {report['method']}, board spread {report['spread_mm']} mm\n"
-                          + extrinsic_yaml(X_HC))
         report["out"] = args.out
     if args.json:
-        print(json.dumps(report, indent=1))
+        print(json.dumps(report, indent=1, allow_nan=False), flush=True)
     else:
         e = report["extrinsic"]
         print(f"camera in hand: xyz {e['xyz']} m, rpy {e['rpy_deg']} deg ({report['method']}, {report['poses']} "
               f"views; board poses agree to {report['spread_mm']} mm / {report['spread_deg']} deg)")
         label = "differs from the scene's extrinsic by" if args.check else "against the scene's extrinsic:"
-        print(f"{label} {report['error_vs_scene_mm']} mm, {report['error_vs_scene_deg']} deg")
+        print(f"{label} {report['error_vs_scene_mm']} mm, {report['error_vs_scene_deg']} deg", flush=True)
+        print(extrinsic_yaml(X_HC), end="", flush=True)  # the estimate itself, whatever happens to --out
+    if args.out:
+        try:
+            atomic.write_text(args.out, f"# picking-cli calibrate --scene {args.scene} --poses {args.poses} "
+                              f"--seed {args.seed}: {report['method']}, board spread {report['spread_mm']} mm\n"
+                              + extrinsic_yaml(X_HC))
+        except OSError as exc:
+            print(f"picking-cli calibrate: could not write --out {args.out}: {exc.strerror or exc}; the estimate "
+                  "is printed above", file=sys.stderr)
+            return 1
     if args.check:
         return 0 if report["error_vs_scene_mm"] <= 2.0 and report["error_vs_scene_deg"] <= 0.5 else 1
     return 0

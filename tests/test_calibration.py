@@ -143,3 +143,33 @@ def test_picking_cli_calibrate_in_the_simulated_cell(tmp_path, capsys):
     assert main(["calibrate", "--check", "--poses", "4"]) == 0  # the scene's extrinsic is still right
     assert main(["calibrate", "--scene", "cube_center", "--poses", "4"]) == 2  # no board there
     assert "board.enabled" in capsys.readouterr().err
+
+
+def test_calibrate_refuses_bad_arguments_before_the_arm_moves(tmp_path, capsys):
+    """Each bad argument is one line naming it, before any view is taken; a hardware scene is refused (its
+    simulated twin's answer is not the real cell's extrinsic); a failed write leaves no temporary file."""
+    from cli.main import main
+
+    (tmp_path / "folder").mkdir()
+    cases = {("--methods", ","): "--methods ',': no method", ("--methods", "tsai,bogus"): "unknown bogus",
+             ("--out", str(tmp_path / "folder")): "is a folder",
+             ("--out", str(tmp_path / "missing" / "x.yaml")): "does not exist",
+             ("--scene", "real_cell"): "has a hardware: section"}
+    for argv, says in cases.items():
+        assert main(["calibrate", *argv]) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert says in err and len(err.splitlines()) == 1, (argv, err)
+    for noise in ("nan", "-5", "inf"):
+        with pytest.raises(SystemExit) as e:
+            main(["calibrate", "--image-noise", noise])
+        assert e.value.code == 2 and "--image-noise" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder"]
+
+
+def test_an_atomic_write_that_fails_leaves_nothing_behind(tmp_path):
+    from picking import atomic
+
+    (tmp_path / "taken").mkdir()
+    with pytest.raises(IsADirectoryError):
+        atomic.write_text(tmp_path / "taken", "x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
