@@ -21,13 +21,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from picking.collect import CollectConfig, collect
+    import sys
+
+    from picking.collect import CollectConfig, Interrupted, collect
     from picking.scenario import load_scenario
 
     load_scenario(args.scene)  # a bad scene fails here, in one line, before any worker starts
     config = CollectConfig(scene=args.scene, steps=args.steps, workers=args.workers, seed=args.seed,
                            noise=args.noise, random_yaw_share=args.random_yaw_share)
-    summary = collect(config, args.out)
+    try:
+        summary = collect(config, args.out)
+    except ValueError as e:
+        print(f"picking-cli collect: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as e:
+        print(f"picking-cli collect: interrupted; the workers stopped and {args.out} holds no part of this run",
+              file=sys.stderr)
+        return 143 if isinstance(e, Interrupted) else 130
     print(json.dumps(summary) if args.json else
           f"collected {summary['steps']} env steps ({summary['stored']} stored, {summary['rejected']} rejected) "
           f"in {summary['wall_s']} s: {summary['replay']}")

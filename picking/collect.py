@@ -9,14 +9,18 @@ pixels as its bootstrap mask, and for shifts whether they moved the objects. ``b
 fits critics on it, its episodes split into train and held out.
 
 Every worker plays its own episode seeds (``seed * 1_000_003 + worker * 100_003 + k``) and writes its part
-atomically; the parts are merged in worker order, so a dataset depends only on its arguments.
+atomically; the parts are merged in worker order, so a dataset depends only on its arguments. An interrupted
+collection (Ctrl-C, SIGTERM: :class:`Interrupted`) stops its workers and leaves the folder as it was before,
+without parts; a rerun writes the whole dataset again.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import multiprocessing
+import signal
 import time
 from pathlib import Path
 
@@ -34,6 +38,19 @@ class CollectConfig:
     noise: float = 0.3  # the heuristic's exploration noise (training's heuristic_noise)
     random_yaw_share: float = 0.5  # share of grasps with a uniformly random yaw (ours)
     object_margin_cells: int = 1  # the next state's object mask is grown by this for the bootstrap mask
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: the workers are stopped and nothing half-done stays on disk."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Interrupted()
+
+
+def _ignore_interrupts() -> None:
+    """Pool workers leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
@@ -99,19 +116,40 @@ def collect(config: CollectConfig, out: str | Path) -> dict:
     if config.workers < 1:
         raise ValueError(f"workers must be >= 1, got {config.workers}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; give a dataset folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{id(config):x}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
     shares = [config.steps // config.workers + (w < config.steps % config.workers) for w in range(config.workers)]
     jobs = [(config, w, n, str(out / PART.format(worker=w))) for w, n in enumerate(shares) if n > 0]
     start = time.perf_counter()
-    if len(jobs) == 1:
-        reports = [_play(*jobs[0])]
-    else:
-        with multiprocessing.get_context("spawn").Pool(len(jobs)) as pool:
-            reports = pool.starmap(_play, jobs)
     parts = [Path(j[3]) for j in jobs]
-    stored = _merge(parts, out / "replay.npz")
-    for p in parts:
-        p.unlink()
+    previous = signal.getsignal(signal.SIGTERM)
+    with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        if len(jobs) == 1:
+            reports = [_play(*jobs[0])]
+        else:
+            pool = multiprocessing.get_context("spawn").Pool(len(jobs), _ignore_interrupts)
+            try:
+                reports = pool.starmap(_play, jobs)
+                pool.close()
+            finally:
+                pool.terminate()  # on an interrupt too: no worker goes on to write its part later
+                pool.join()
+        stored = _merge(parts, out / "replay.npz")
+    finally:
+        with contextlib.suppress(ValueError):
+            signal.signal(signal.SIGTERM, previous)
+        for p in parts:
+            with contextlib.suppress(OSError):
+                p.unlink()
     summary = {"config": dataclasses.asdict(config), "workers": reports, "stored": stored,
                "steps": sum(r["steps"] for r in reports), "rejected": sum(r["rejected"] for r in reports),
                "wall_s": round(time.perf_counter() - start, 1), "replay": str(out / "replay.npz")}

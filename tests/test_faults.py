@@ -461,3 +461,45 @@ def test_train_set_checks_every_field_by_its_declared_range(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert says in err and len(err.splitlines()) == 1, (item, err)
     assert not (tmp_path / "run").exists()
+
+
+# ---------------------------------------------------------------------- picking-cli collect
+def test_collect_refuses_an_out_that_is_a_file(tmp_path, capsys):
+    from cli.main import main
+
+    target = tmp_path / "dataset"
+    target.write_text("not a folder")
+    assert main(["collect", "--out", str(target), "--scene", CUBE, "--steps", "2"]) == 2
+    assert "is a file" in _one_line(capsys.readouterr().err)
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
+    """SIGTERM or Ctrl-C to `picking-cli collect`: it exits with one line, no worker keeps playing, and no
+    part of the dataset appears later."""
+    import psutil
+
+    out = tmp_path / "dataset"
+    process = subprocess.Popen([sys.executable, "-m", "cli.main", "collect", "--out", str(out), "--scene", CUBE,
+                                "--steps", "400", "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        parent = psutil.Process(process.pid)
+        deadline = time.monotonic() + 120
+        while len(parent.children(recursive=True)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.5)
+        children = parent.children(recursive=True)
+        assert len(children) >= 2, "the workers never started"
+        time.sleep(3)  # the workers are building their cells or playing
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == code, err[-3000:]
+    assert "interrupted" in err and "Traceback" not in err, err[-3000:]
+    _, alive = psutil.wait_procs(children, timeout=10)
+    assert not alive, f"still running after the command ended: {alive}"
+    time.sleep(2)
+    assert not list(out.glob("part-*")), sorted(p.name for p in out.iterdir())
