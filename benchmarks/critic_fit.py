@@ -45,6 +45,7 @@ import argparse
 import contextlib
 import json
 import math
+import sys
 import time
 
 import numpy as np
@@ -243,7 +244,12 @@ def main() -> int:
         if e not in VARIANTS:
             p.error(f"--variants: {e!r} is not one of {sorted(VARIANTS)}")
     torch.set_num_threads(args.threads)
-    memory = ReplayMemory.load(args.replay)
+    try:
+        memory = ReplayMemory.load(args.replay)
+        extra = ReplayMemory.load(args.extra_replay) if args.extra_replay else None
+    except ValueError as e:  # missing, truncated or not a replay memory: one line, no traceback
+        print(f"critic_fit: {e}", file=sys.stderr)
+        return 2
     if args.first is not None:
         if not 1 <= args.first <= len(memory):
             p.error(f"--first: {args.first} is outside 1..{len(memory)}, the transitions in {args.replay}")
@@ -251,7 +257,7 @@ def main() -> int:
     train, test = split_episodes(memory, args.held_out, args.seed)
     if args.extra_replay:
         n = len(memory)
-        memory = ReplayMemory.concatenate([memory, ReplayMemory.load(args.extra_replay)])
+        memory = ReplayMemory.concatenate([memory, extra])
         train = np.concatenate([train, n + np.flatnonzero(memory.primitive[n:len(memory)] == int(Primitive.GRASP))])
     axes = {int(i): a for i in test
             if (a := long_axis(memory.height[i].astype(np.float32), memory.pixel[i], args.elongation)) is not None}

@@ -270,7 +270,10 @@ def _hardware_session(args, scenario, observer, out):
     from picking.hardware.station import make_hardware_station
 
     if args.reference:
-        reference = np.load(args.reference)
+        try:
+            reference = np.load(args.reference, allow_pickle=False)  # never unpickle a user's file
+        except (ValueError, OSError) as e:
+            raise ValueError(f"--reference {args.reference}: not a heightmap .npy file ({e})") from None
         if reference.shape != (4, 60, 80):
             raise ValueError(f"{args.reference}: expected a (4, 60, 80) heightmap, got {reference.shape}")
     else:

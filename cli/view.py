@@ -70,7 +70,8 @@ def main(args: argparse.Namespace) -> int:
     if not args.no_verify:
         ok, message = verify_recording(path)
         if not ok:
-            print(f"picking-cli view: {path} is not a valid rerun recording:\n{message}", file=sys.stderr)
+            detail = " ".join(message.split())[-400:]  # one line: rerun's own words, shortened
+            print(f"picking-cli view: {path} is not a valid rerun recording: {detail}", file=sys.stderr)
             return 2
     if args.web:
         for option, port in (("--web-port", args.web_port), ("--grpc-port", args.grpc_port)):

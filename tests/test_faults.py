@@ -503,3 +503,52 @@ def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
     assert not alive, f"still running after the command ended: {alive}"
     time.sleep(2)
     assert not list(out.glob("part-*")), sorted(p.name for p in out.iterdir())
+
+
+def test_view_refuses_a_recording_cut_after_its_header(tmp_path, capsys):
+    """`rerun rrd verify` says "0 files verified without error" (exit 0) of a file cut after its first bytes;
+    that is no recording."""
+    import rerun as rr
+
+    from cli.main import main
+    from picking.recording import verify_recording
+
+    good = tmp_path / "good.rrd"
+    stream = rr.RecordingStream("picking-test")
+    stream.save(str(good))
+    for i in range(20):
+        stream.log("x", rr.Scalars(float(i)))
+    stream.flush()
+    del stream
+    deadline = time.monotonic() + 10
+    while not verify_recording(good)[0] and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert verify_recording(good)[0]
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(good.read_bytes()[:64])
+    ok, message = verify_recording(cut)
+    assert not ok and "cut short" in message
+    assert main(["view", str(cut), "--web"]) != 0
+    assert str(cut) in _one_line(capsys.readouterr().err)
+
+
+def test_run_reference_that_needs_pickle_names_the_file(tmp_path, capsys):
+    import numpy as np
+
+    from cli.main import main
+
+    bad = tmp_path / "reference.npy"
+    np.save(bad, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    assert main(["run", "--scene", "real_cell", "--dry-run", "--reference", str(bad),
+                 "--record", str(tmp_path / "session.rrd")]) != 0
+    line = _one_line(capsys.readouterr().err)
+    assert str(bad) in line and "--reference" in line
+
+
+def test_critic_fit_on_a_truncated_dataset_is_one_line(tmp_path):
+    bad = tmp_path / "replay.npz"
+    bad.write_bytes(b"PK\x03\x04 truncated")
+    result = subprocess.run([sys.executable, "benchmarks/critic_fit.py", "--replay", str(bad)], cwd=ROOT,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert str(bad) in _one_line(result.stderr)

@@ -56,6 +56,10 @@ def verify_recording(path: str | Path, timeout: float = 120.0) -> tuple[bool, st
     result = subprocess.run([rerun_executable(), "rrd", "verify", str(path)], capture_output=True, text=True,
                             timeout=timeout)
     text = (result.stdout + result.stderr).strip()
+    # A file cut right after its header verifies "without error" as 0 files: nothing in it was verified.
+    verified = re.search(r"(\d+) files? verified", text)
+    if result.returncode == 0 and (verified is None or int(verified.group(1)) < 1):
+        return False, f"{path}: no recording data in it ({text or 'rerun rrd verify verified nothing'}); cut short?"
     return result.returncode == 0, text
 
 
