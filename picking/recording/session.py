@@ -84,11 +84,16 @@ class SessionRecorder:
         self._objects_at_start = 0
         self._successes = 0
         self._closed = False
+        self._last_time = float("-inf")  # the sim_time of the last logged row (_time)
 
     # ------------------------------------------------------------------ time
     def _time(self, decision: int | None = None) -> None:
+        """Sets the timelines for what is logged next: the station's clock, a microsecond past the last row
+        when the clock has not moved (a rejected action moves nothing), so log rows keep their order."""
         self.stream.reset_time()
-        self.stream.set_time("sim_time", duration=float(self.station.time()))  # the station's clock
+        t = max(float(self.station.time()), self._last_time + 1e-6)
+        self._last_time = t
+        self.stream.set_time("sim_time", duration=t)
         if decision is not None:
             self.stream.set_time("decision", sequence=int(decision))
 
@@ -236,13 +241,23 @@ class SessionRecorder:
                      rejected: Iterable[dict] = (), q_kind: str = "Q", note: str = "") -> None:
         """What the policy saw and chose, before the action runs. ``q_maps`` {Primitive: (60, 80)};
         ``q_kind`` "Q" or "feasibility" (stand-in maps, see :func:`feasibility_maps`)."""
-        st = self.station
-        X_W_bin = st.X_W_source_bin
         self.snapshot(index)
         self._time(index)
-        obs = observation
+        self._log_camera(observation)
+        self._log_heightmap(observation)
+        label = self._log_choice(observation, action)
+        self._log_q_maps(action, q_maps, q_kind, label)
+        self._log_rejected(index, observation, rejected)
+        q_text = f"{action.q_value:.3f}" if action.q_value is not None else "n/a"
+        maps = {"Q": "Q-maps", "feasibility": "q/* show batch feasibility (no Q-maps)"}.get(q_kind, q_kind)
+        self.log("log/actions", rr.TextLog(
+            f"#{index} decision: {action.describe()} Q={q_text} source={action.source} ({maps})"
+            + (f"; {note}" if note else ""), level=rr.TextLogLevel.INFO))
+        self.log("metrics/q_chosen", rr.Scalars(float(action.q_value) if action.q_value is not None else np.nan))
 
-        # The wrist camera and the cloud.
+    def _log_camera(self, obs) -> None:
+        """The wrist camera (pose, pinhole, colour and depth images) and its point cloud."""
+        st = self.station
         h, w = obs.depth.shape
         k = st.intrinsics()  # the camera's pinhole (both stations, picking.perception.Intrinsics)
         self.log("world/camera", _transform(obs.X_WC), rr.Pinhole(
@@ -257,7 +272,7 @@ class SessionRecorder:
             points, colors = points[keep], colors[keep]
         self.log("world/points", rr.Points3D(points, colors=colors, radii=0.0015))
 
-        # The heightmap.
+    def _log_heightmap(self, obs) -> None:
         hm = obs.heightmap
         rgb = (np.clip(hm[:3].transpose(1, 2, 0), 0, 1) * 255).astype(np.uint8)
         self.log("heightmap/rgb", rr.Image(rgb))
@@ -265,10 +280,11 @@ class SessionRecorder:
         self.log("heightmap/mask", rr.AnnotationContext(MASK_CLASSES), static=False)
         self.log("heightmap/mask", rr.SegmentationImage(obs.mask.astype(np.uint8)))
 
-        # The choice, and the plan it implies.
-        from picking.primitives import Action
+    def _log_choice(self, obs, action) -> str:
+        """The chosen pixel and the plan it implies, on the heightmap and in the cell; returns its label."""
         from picking.primitives import plan as make_plan
 
+        hm, X_W_bin = obs.heightmap, self.station.X_W_source_bin
         prim = Primitive(action.primitive)
         chosen_px = [_pixel_centre(action.row, action.col)]
         plan = make_plan(action, hm, X_W_bin)
@@ -290,8 +306,12 @@ class SessionRecorder:
         self.log("world/decision/plan", rr.LineStrips3D([waypoints], colors=[(255, 0, 255)], radii=0.002),
                  rr.Points3D(waypoints, radii=0.005, colors=[(255, 0, 255)],
                              labels=["pre", "target", "end", "retreat"], show_labels=False))
+        return label
 
-        # Q-maps (shared colour scale over both primitives), chosen pixel and each map's best.
+    def _log_q_maps(self, action, q_maps: dict | None, q_kind: str, label: str) -> None:
+        """Q-maps (one colour scale over both primitives), the chosen pixel and each map's best."""
+        prim = Primitive(action.primitive)
+        chosen_px = [_pixel_centre(action.row, action.col)]
         if q_maps:
             arrays = {Primitive(p): _as_numpy(v).reshape(A.HEIGHTMAP_SHAPE) for p, v in q_maps.items()}
             finite = [a[np.isfinite(a)] for a in arrays.values()]
@@ -322,7 +342,11 @@ class SessionRecorder:
             for p in ("grasp", "shift"):
                 self.log(f"q/{p}", rr.Clear(recursive=True))
 
-        # Candidates the policy rejected on the way (and why).
+    def _log_rejected(self, index: int, obs, rejected: Iterable[dict]) -> None:
+        """The candidates the policy's checks rejected on the way to its choice, and why."""
+        from picking.primitives import Action
+
+        hm, X_W_bin = obs.heightmap, self.station.X_W_source_bin
         rejected = list(rejected)
         pts3, pts2, labels = [], [], []
         for r in rejected:
@@ -347,11 +371,6 @@ class SessionRecorder:
             summary = "; ".join(f"{n}x {reason}" for reason, n in reasons.items())
             self.log("log/actions", rr.TextLog(f"#{index} {len(rejected)} candidates rejected before the choice: "
                                                f"{summary}", level=rr.TextLogLevel.DEBUG))
-        maps = {"Q": "Q-maps", "feasibility": "q/* show batch feasibility (no Q-maps)"}.get(q_kind, q_kind)
-        self.log("log/actions", rr.TextLog(
-            f"#{index} decision: {action.describe()} Q={q_text} source={action.source} ({maps})"
-            + (f"; {note}" if note else ""), level=rr.TextLogLevel.INFO))
-        self.log("metrics/q_chosen", rr.Scalars(float(action.q_value) if action.q_value is not None else np.nan))
 
     def log_outcome(self, index: int, action, info: dict) -> str:
         """After ``env.step``: the validation result and what happened; returns the outcome text."""
