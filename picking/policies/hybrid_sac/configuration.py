@@ -15,7 +15,47 @@ from picking.typed_yaml import check_fields, spec
 
 
 @dataclasses.dataclass
-class HybridSACConfig:
+class DecisionConfig:
+    """The fields a greedy decision reads and nothing the networks learned (all ours; the paper's choice of
+    each is in ``PAPER``). ``picking-cli eval`` and ``run`` set them on a policy file with ``--set
+    policy.FIELD=VALUE`` and ``--decisions`` (``DECISION_MODES``), ``train`` with the same ``--set``; the
+    learner's config extends this class, so a policy file stores them with the rest of its config."""
+
+    act_on_objects: bool = spec(True)  # rank pixels of the change-detection mask first (the paper: exploration only)
+    object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
+    critic_search: bool = spec(True)  # greedy decisions also score a fixed grid of parameters with the critic
+    search_fp32: bool = spec(True)  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
+    tabu: bool = spec(True)  # ours: after an action that changed nothing near it, the episode's next decisions avoid
+    #                    that pixel neighbourhood with similar parameters until the scene there changes
+    failed_pose_memory: bool = spec(True)  # ours: poses like a failed action's (seen in the mask) within 3 cm of it go to
+    #                                  the end of the critic search for the rest of the episode (grasps: closing
+    #                                  axis within 20 deg, tilt within ~11 deg; shifts: push within 30 deg), so
+    #                                  other parameters and the other primitive are tried first; False: the tabu only
+    heuristic_when_stuck: bool = spec(True)  # ours: when no candidate on the objects passes the checks (an object in a
+    #                                    corner), the heuristic's wall and corner searches choose; False: the
+    #                                    actor's action at the best feasible pixel, usually bare floor
+    # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
+    # on whether a grasp held) is below this go after likelier grasps (and after shifts with
+    # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
+    # How the floor was chosen: docs/learner.md.
+    grasp_success_floor: float = spec(0.25, low=0.0, high=1.0)
+    # ours, with grasp_success_floor: "heuristic": after likelier grasps, and when the chosen grasp is still
+    # unlikely the heuristic decides, if its action passes the exact check; "grasps": after likelier grasps
+    # only, the primitive chosen by Phi_0 as before; "shifts": after every shift too, one shift at a time
+    unlikely_grasps_after: str = spec("heuristic", choices=("heuristic", "grasps", "shifts"))
+    # ours: after this many failed actions in a row (seen in the mask: a grasp that removed nothing, a shift
+    # that moved nothing) every other decision is the heuristic's; 0: never (the paper, and the default)
+    heuristic_after_failures: int = spec(0, low=0, high=1000)
+    heuristic_candidates: bool = spec(True)  # ours: the critic search also scores the heuristic's candidate poses (its
+    #                                    grasp and shift searches per object, unchecked), so the critic ranks
+    #                                    poses that fit the objects and walls; False: the actor and the grid only
+
+    def __post_init__(self) -> None:
+        check_fields(self)  # the rules declared with the fields (spec)
+
+
+@dataclasses.dataclass
+class HybridSACConfig(DecisionConfig):
     # --- optimisation (paper appendix "Training setting") ---
     lr: float = 1e-4  # Adam learning rate of every network (encoder, bridges, actor, critic)
     alpha_lr: float = 1e-3  # Adam learning rate of log(alpha) (ours; paper 1e-4, which barely moved alpha in 4,000 updates)
@@ -65,35 +105,6 @@ class HybridSACConfig:
     steered_reach: int = 2  # ours: cells along the hand's long axis either side of the pixel (points every 2 cells)
     orientation_features: bool = True  # ours: the embedding also carries the height's local orientation (structure
     #                                    tensor, doubled angle) at each pixel; paper: the encoder's 64 channels only
-    # --- decisions (ours) ---
-    act_on_objects: bool = spec(True)  # rank pixels of the change-detection mask first (the paper: exploration only)
-    object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
-    critic_search: bool = spec(True)  # greedy decisions also score a fixed grid of parameters with the critic
-    search_fp32: bool = spec(True)  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
-    tabu: bool = spec(True)  # ours: after an action that changed nothing near it, the episode's next decisions avoid
-    #                    that pixel neighbourhood with similar parameters until the scene there changes
-    failed_pose_memory: bool = spec(True)  # ours: poses like a failed action's (seen in the mask) within 3 cm of it go to
-    #                                  the end of the critic search for the rest of the episode (grasps: closing
-    #                                  axis within 20 deg, tilt within ~11 deg; shifts: push within 30 deg), so
-    #                                  other parameters and the other primitive are tried first; False: the tabu only
-    heuristic_when_stuck: bool = spec(True)  # ours: when no candidate on the objects passes the checks (an object in a
-    #                                    corner), the heuristic's wall and corner searches choose; False: the
-    #                                    actor's action at the best feasible pixel, usually bare floor
-    # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
-    # on whether a grasp held) is below this go after likelier grasps (and after shifts with
-    # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
-    # How the floor was chosen: docs/learner.md.
-    grasp_success_floor: float = spec(0.25, low=0.0, high=1.0)
-    # ours, with grasp_success_floor: "heuristic": after likelier grasps, and when the chosen grasp is still
-    # unlikely the heuristic decides, if its action passes the exact check; "grasps": after likelier grasps
-    # only, the primitive chosen by Phi_0 as before; "shifts": after every shift too, one shift at a time
-    unlikely_grasps_after: str = spec("heuristic", choices=("heuristic", "grasps", "shifts"))
-    # ours: after this many failed actions in a row (seen in the mask: a grasp that removed nothing, a shift
-    # that moved nothing) every other decision is the heuristic's; 0: never (the paper, and the default)
-    heuristic_after_failures: int = spec(0, low=0, high=1000)
-    heuristic_candidates: bool = spec(True)  # ours: the critic search also scores the heuristic's candidate poses (its
-    #                                    grasp and shift searches per object, unchecked), so the critic ranks
-    #                                    poses that fit the objects and walls; False: the actor and the grid only
     # --- exploration of the learner (ours where the paper is silent) ---
     validate_exploration: bool = True  # sampled parameters go through the checks before they run (paper: infeasible
     #                                    attempts are discarded); False: masks for the mean only, the sample unchecked
@@ -174,11 +185,9 @@ DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_me
                   "grasp_success_floor", "unlikely_grasps_after")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 
-# The fields that shape a greedy decision and nothing the networks learned: ``picking-cli eval`` and
-# ``run`` may set them on a policy file (``--set policy.FIELD=VALUE``, ``--decisions``) without copying it.
-DECISION_FIELDS = ("act_on_objects", "object_margin_cells", "critic_search", "search_fp32", "tabu",
-                   "failed_pose_memory", "heuristic_when_stuck", "grasp_success_floor", "unlikely_grasps_after",
-                   "heuristic_after_failures", "heuristic_candidates")
+# The fields that shape a greedy decision (DecisionConfig's): ``picking-cli eval`` and ``run`` may set them
+# on a policy file (``--set policy.FIELD=VALUE``, ``--decisions``) without copying it.
+DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(DecisionConfig))
 # ``--decisions``: "shipped" is the file's own; "networks" takes nothing from the heuristic (no handoff, no
 # heuristic pose) and keeps the rules that do not consult it (object ranking, critic search, tabu, failed-pose
 # memory, the floor's ordering); "paper" is the paper's inference: argmax over the Q-maps of the pixels that
