@@ -1203,7 +1203,7 @@ def test_decision_overrides_are_checked_against_the_decision_fields():
     assert registry.decision_overrides(hybrid, "networks", {"tabu": False}, "f.pt")["tabu"] is False
     assert registry.decision_overrides(hybrid, "paper", None, "f.pt")["critic_search"] is False
     for mode, overrides, says in (("shipped", {"lr": 1.0}, "policy.lr is not a decision field"),
-                                  ("shipped", {"grasp_success_floor": 2.0}, "grasp_success_floor must lie in [0, 1]"),
+                                  ("shipped", {"grasp_success_floor": 2.0}, "policy.grasp_success_floor': 2.0 is out of range"),
                                   ("shipped", {"tabu": "maybe"}, "policy.tabu"),
                                   ("greedy", None, "choose one of shipped, networks, paper")):
         with pytest.raises(ConfigError, match=re.escape(says)) as e:
