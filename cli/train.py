@@ -16,55 +16,47 @@ import sys
 
 from picking.policies.registry import ALGORITHMS
 
-# Command-line flags and the TrainConfig field each sets.
-FLAGS = {
-    "scene": "scene", "steps": "steps", "workers": "workers", "ray_address": "ray_address", "algo": "algo",
-    "max_minutes": "max_minutes", "seed": "seed", "updates_per_step": "updates_per_step",
-    "checkpoint_every": "checkpoint_every_s", "learner_threads": "learner_threads", "warmup": "warmup_steps",
-    "heuristic_random_yaw": "heuristic_random_yaw", "store_rejected": "store_rejected",
-    "no_heuristic_fallback": "heuristic_fallback",
-}
+# Older names of generated flags, kept working.
+ALIASES = {"checkpoint_every_s": ("--checkpoint-every",), "warmup_steps": ("--warmup",)}
+
+
+def _config_flags(p: argparse.ArgumentParser) -> None:
+    """One flag per TrainConfig field, generated from its declaration (type, default, range, doc line), so
+    that a new field is a flag without a line here. Only flags given override the file and the defaults."""
+    import typing
+
+    from picking.training import TrainConfig
+
+    hints = typing.get_type_hints(TrainConfig)
+    defaults = TrainConfig()
+    for f in dataclasses.fields(TrainConfig):
+        if "doc" not in f.metadata:
+            continue
+        tp = hints[f.name]
+        base = next((a for a in typing.get_args(tp) if a is not type(None)), tp)  # X | None -> X
+        meta, default = f.metadata, getattr(defaults, f.name)
+        low, high = meta["low"], meta["high"]
+        bounds = "" if low is None and high is None else \
+            f"; {low if low is not None else ''}..{high if high is not None else ''}"
+        if f.name == "algo":
+            bounds = "; " + "; ".join(f"{a.name}: {a.doc}" for a in ALGORITHMS.values())
+        shown = "none" if default is None else (f"{default:g}" if isinstance(default, float) else default)
+        names = ("--" + f.name.replace("_", "-"), *ALIASES.get(f.name, ()))
+        kwargs = {"dest": f.name, "default": argparse.SUPPRESS, "help": f"{meta['doc']} (default: {shown}{bounds})"}
+        if base is bool:
+            p.add_argument(*names, action=argparse.BooleanOptionalAction, **kwargs)
+        else:
+            p.add_argument(*names, type=base, metavar={int: "N", float: "X"}.get(base, "TEXT"), **kwargs)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from picking.training import TrainConfig
-
-    d = TrainConfig()
-    S = argparse.SUPPRESS  # only flags given on the command line override the file and the defaults
     p.add_argument("--out", required=True, help="run folder, e.g. runs/hybrid (checkpoints, metrics, policy.pt)")
     p.add_argument("--config", default=None, help="YAML file of TrainConfig fields and a policy: section (configs/)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one field after the file and the flags, e.g. steps=500 or policy.alpha_lr=1e-3 "
                         "(repeatable; the value is read as YAML)")
     p.add_argument("--print-config", action="store_true", help="print the resolved configuration and exit")
-    p.add_argument("--scene", default=S, help=f"training scene (default: {d.scene}, 1-4 cubes and rods)")
-    p.add_argument("--steps", type=int, default=S, help=f"total env steps (default: {d.steps})")
-    p.add_argument("--workers", type=int, default=S,
-                   help=f"env workers as Ray actors (default: {d.workers}; 0 runs one worker in-process without Ray)")
-    p.add_argument("--ray-address", default=S, help="join this Ray cluster instead of starting a local Ray")
-    p.add_argument("--algo", default=S, choices=tuple(ALGORITHMS),
-                   help="; ".join(f"{a.name}: {a.doc}" for a in ALGORITHMS.values()) + f" (default: {d.algo})")
-    p.add_argument("--max-minutes", type=float, default=S,
-                   help="wall-time budget of the whole run, resumes counted: past it, the workers finish their "
-                        "episodes and training stops (default: none, --steps alone decides)")
-    p.add_argument("--seed", type=int, default=S, help=f"(default: {d.seed})")
-    p.add_argument("--updates-per-step", type=float, default=S,
-                   help=f"learner updates per env step (default: {d.updates_per_step:g})")
-    p.add_argument("--checkpoint-every", type=float, default=S,
-                   help=f"seconds between checkpoints (default: {d.checkpoint_every_s:g})")
-    p.add_argument("--learner-threads", type=int, default=S,
-                   help=f"torch threads of the learner (default: {d.learner_threads}, it shares the machine with the "
-                        "env workers; 2 made an update 1.4x faster here while the one worker waits for the learner)")
-    p.add_argument("--warmup", type=int, default=S, help=f"env steps before the first update (default: {d.warmup_steps})")
-    p.add_argument("--heuristic-random-yaw", type=float, default=S,
-                   help="share of the heuristic's exploration grasps with a uniformly random yaw, 0-1 "
-                        f"(default: {d.heuristic_random_yaw:g}; 0: always its principal-axis yaw)")
-    p.add_argument("--store-rejected", action="store_true", default=S,
-                   help="store actions that validation rejected as r = 0, s' = s transitions (an older choice; "
-                        "default: they are not stored)")
-    p.add_argument("--no-heuristic-fallback", action="store_false", default=S,
-                   help="step a learner action that validation rejects (an older choice; default: the heuristic's "
-                        "action runs instead, and the rejection still counts in policy_rejected_100)")
+    _config_flags(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
 
@@ -87,9 +79,9 @@ def resolve(args: argparse.Namespace):
             raise typed_yaml.ConfigError(f"{path}: expected a mapping of TrainConfig fields")
         values.update(data)
         source = f"{path} and the command line"
-    for flag, field in FLAGS.items():
-        if hasattr(args, flag):
-            values[field] = getattr(args, flag)
+    for f in dataclasses.fields(TrainConfig):
+        if hasattr(args, f.name):  # given on the command line (the generated flags' dest is the field)
+            values[f.name] = getattr(args, f.name)
     for item in args.set:
         key, sep, text = item.partition("=")
         if not sep or not key:

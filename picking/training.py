@@ -54,30 +54,36 @@ def _lock(out: Path):
 
 @dataclasses.dataclass
 class TrainConfig:
-    scene: str = "train"  # scene file or name used for training episodes
-    algo: str = "hybrid_sac"  # hybrid_sac (paper) or berscheid (baseline)
-    steps: int = spec(2000, low=1)  # total env steps to train for (resuming counts the steps already done)
-    workers: int = spec(1, low=0)  # env workers (Ray actors); each needs about one CPU core
-    steps_per_round: int = spec(4, low=1)  # env steps each worker plays between weight syncs
-    updates_per_step: float = spec(1.0, low=0.0)  # learner updates per collected env step
-    warmup_steps: int = spec(32, low=0)  # env steps collected before the first update
-    checkpoint_every_s: float = spec(300.0, low=1.0)  # wall seconds between checkpoints
-    heuristic_noise: float = spec(0.3, low=0.0, high=1.0)  # randomness of the heuristic's exploration actions (0-1)
-    # ours: share of the heuristic's grasps with a uniformly random yaw (yaw contrast in the data; 0: the
-    # heuristic's principal-axis yaw always)
-    heuristic_random_yaw: float = spec(0.3, low=0.0, high=1.0)
-    store_rejected: bool = False  # True: actions validation rejected are stored as r = 0, s' = s (an older
-    #                               choice); False: they never reach a replay memory (paper: discarded)
-    heuristic_fallback: bool = True  # ours: a learner action that validation rejects is replaced by the heuristic's
-    #                                  (it still counts in policy_rejected_100); False: the rejected action is
-    #                                  stepped and the step is lost
-    seed: int = 0  # seeds the learner, the workers' episodes and the exploration draws
-    learner_threads: int = spec(1, low=1)  # torch threads of the learner (it shares the machine with the env workers)
+    """Everything ``picking-cli train`` runs with; each field is a flag of the command (``--steps``), a key of
+    a ``--config`` file and of ``--set`` (``policy.*`` are the algorithm's config fields)."""
+
+    scene: str = spec("train", doc="training scene, a file or a name in scenes/ (train: 1-4 cubes and rods)")
+    algo: str = spec("hybrid_sac", doc="the algorithm (picking/policies/registry.py)")
+    steps: int = spec(2000, low=1, doc="total env steps to train for (a resume counts the steps already done; "
+                                       "the shipped run: configs/final.yaml)")
+    workers: int = spec(1, low=0, doc="env workers as Ray actors, about one core each (0: one in-process, no Ray)")
+    steps_per_round: int = spec(4, low=1, doc="env steps each worker plays between weight syncs")
+    updates_per_step: float = spec(1.0, low=0.0, doc="learner updates per collected env step")
+    warmup_steps: int = spec(32, low=0, doc="env steps collected before the first update")
+    checkpoint_every_s: float = spec(300.0, low=1.0, doc="wall seconds between checkpoints")
+    heuristic_noise: float = spec(0.3, low=0.0, high=1.0, doc="randomness of the heuristic's exploration actions")
+    heuristic_random_yaw: float = spec(0.3, low=0.0, high=1.0,
+                                       doc="share of the heuristic's exploration grasps with a uniformly random yaw "
+                                           "(ours: yaw contrast in the data; 0: always its principal-axis yaw)")
+    store_rejected: bool = spec(False, doc="store actions that validation rejected as r = 0, s' = s transitions (an "
+                                           "older choice; off: they never reach a replay memory, the paper's)")
+    heuristic_fallback: bool = spec(True, doc="a learner action that validation rejects is replaced by the "
+                                              "heuristic's (ours; it still counts in policy_rejected_100); off: the "
+                                              "rejected action is stepped and the step is lost")
+    seed: int = spec(0, low=0, doc="seeds the learner, the workers' episodes and the exploration draws")
+    learner_threads: int = spec(1, low=1, doc="torch threads of the learner (it shares the machine with the env "
+                                              "workers; 2 made an update 1.4x faster here)")
     policy: dict = dataclasses.field(default_factory=dict)  # fields of the algorithm's config to override, e.g.
     #                                                          {"alpha_lr": 1e-3} (HybridSACConfig, BerscheidConfig)
-    ray_address: str | None = None  # join a Ray cluster; None starts a local Ray
-    batch_size: int | None = spec(None, low=1)  # learner mini-batch; None keeps the algorithm's default (16, paper)
-    max_minutes: float | None = spec(None, low=0.001)  # wall-time budget (resumes count): stop at an episode end past it
+    ray_address: str | None = spec(None, doc="join this Ray cluster instead of starting a local Ray")
+    batch_size: int | None = spec(None, low=1, doc="learner mini-batch (none: the algorithm's own, 16 as the paper)")
+    max_minutes: float | None = spec(None, low=0.001, doc="wall-time budget of the whole run, resumes counted: past "
+                                                          "it the workers finish their episodes and training stops")
 
     def __post_init__(self) -> None:
         check_fields(self)  # the rules declared with the fields (spec)
