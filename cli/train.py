@@ -125,6 +125,14 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if trainer.env_steps:
         print(f"resuming {args.out} at env step {trainer.env_steps} ({trainer.updates} updates)")
+    if trainer.out_of_time():
+        print(f"picking-cli train: {args.out} has spent its wall-time budget ({config.max_minutes:g} min; it ran "
+              f"{trainer.wall_s / 60:.1f} min); nothing to do. Give a larger --max-minutes to go on.", file=sys.stderr)
+        return 0
+    if trainer.env_steps >= config.steps:
+        print(f"picking-cli train: {args.out} is at env step {trainer.env_steps}, --steps is {config.steps}; "
+              "nothing to do. Give a larger --steps to go on.", file=sys.stderr)
+        return 0
     summary = trainer.train()
     print(json.dumps(summary) if args.json else
           f"trained {summary['env_steps']} env steps, {summary['updates']} updates in {summary['wall_s']} s; "

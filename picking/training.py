@@ -151,7 +151,7 @@ class Trainer:
 
     def _resume(self) -> None:
         if not self.checkpoint_path.exists():
-            atomic.write_text(self.out / "config.json", json.dumps(dataclasses.asdict(self.config), indent=2))
+            self._write_config()
             return
         try:
             data = torch.load(self.checkpoint_path, map_location="cpu", weights_only=True)
@@ -184,6 +184,11 @@ class Trainer:
         saved = list(data["worker_states"])
         n = max(self.config.workers, 1)
         self.worker_states = (saved + [None] * n)[:n]
+        self._write_config()  # a resume's own configuration (a larger budget or step count)
+
+    def _write_config(self) -> None:
+        """The configuration this command runs with, into the run folder."""
+        atomic.write_text(self.out / "config.json", json.dumps(dataclasses.asdict(self.config), indent=2))
 
     def checkpoint(self) -> None:
         # Replay first: a checkpoint never points at a replay memory older than itself.

@@ -330,3 +330,22 @@ def test_the_run_folder_keeps_the_resolved_config(tmp_path):
     saved = json.loads((tmp_path / "run" / "config.json").read_text())
     assert saved["learner_threads"] == 2 and saved["policy"] == {"alpha_lr": 0.002}
     assert trainer.learner.config.alpha_lr == 0.002
+
+
+def test_a_spent_budget_says_so_and_a_new_one_is_recorded(tmp_path, capsys):
+    """Resuming a run whose --steps or --max-minutes is spent says so in one line and how to go on; the
+    configuration of the command that resumes (a larger budget) is what config.json records."""
+    from cli.main import main
+
+    out = tmp_path / "run"
+    Trainer(_config(1), out, progress=False).train()
+    base = ["train", "--out", str(out), "--scene", SCENE, "--workers", "0", "--set", "warmup_steps=2",
+            "--set", "batch_size=2", "--no-progress"]
+    assert main([*base, "--steps", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "nothing to do" in err and "larger --steps" in err
+    assert main([*base, "--steps", "5", "--max-minutes", "0.001"]) == 0
+    err = capsys.readouterr().err
+    assert "spent its wall-time budget" in err and "larger --max-minutes" in err
+    saved = json.loads((out / "config.json").read_text())
+    assert (saved["steps"], saved["max_minutes"]) == (5, 0.001)
