@@ -4,6 +4,7 @@ viewer on 127.0.0.1 and print the address to open. Runs until the viewer is clos
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import socket
 import subprocess
@@ -92,6 +93,10 @@ def main(args: argparse.Namespace) -> int:
         command = [rerun, "--web-viewer" if args.open else "--serve-web", "--bind", "127.0.0.1",
                    "--web-viewer-port", str(args.web_port), "--port", str(args.grpc_port), str(path)]
     else:
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
+            print(f"picking-cli view: no display here (DISPLAY and WAYLAND_DISPLAY are unset) for the native viewer; "
+                  f"`picking-cli view {path} --web` serves it to a browser instead", file=sys.stderr)
+            return 2
         command = [rerun, str(path)]
     # Stop the viewer on SIGTERM as on Ctrl-C.
     signal.signal(signal.SIGTERM, _interrupt)

@@ -552,3 +552,14 @@ def test_critic_fit_on_a_truncated_dataset_is_one_line(tmp_path):
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert str(bad) in _one_line(result.stderr)
+
+
+def test_view_without_a_display_points_to_the_browser(tmp_path, capsys, monkeypatch):
+    from cli.main import main
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    recording = tmp_path / "r.rrd"
+    recording.write_bytes(b"RRF2 not checked")
+    assert main(["view", str(recording), "--no-verify"]) == 2
+    assert "--web" in _one_line(capsys.readouterr().err)
