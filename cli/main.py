@@ -20,9 +20,16 @@ COMMANDS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """A wrong argument is one line naming it and what is allowed (``--help`` shows the usage)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="picking-cli", description="Learned bin picking on a Franka Panda.")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="picking-cli", description="Learned bin picking on a Franka Panda.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, (module_name, help_text) in COMMANDS.items():
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_text, description=help_text)

@@ -563,3 +563,13 @@ def test_view_without_a_display_points_to_the_browser(tmp_path, capsys, monkeypa
     recording.write_bytes(b"RRF2 not checked")
     assert main(["view", str(recording), "--no-verify"]) == 2
     assert "--web" in _one_line(capsys.readouterr().err)
+
+
+def test_a_wrong_argument_is_one_line_without_the_usage_block(capsys):
+    from cli.main import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["eval", "--policy", "heuristic", "--episodes", "0"])
+    assert e.value.code == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "--episodes" in line and "at least 1" in line and "usage:" not in line
