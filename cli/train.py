@@ -38,11 +38,14 @@ def _config_flags(p: argparse.ArgumentParser) -> None:
         low, high = meta["low"], meta["high"]
         bounds = "" if low is None and high is None else \
             f"; {low if low is not None else ''}..{high if high is not None else ''}"
-        if f.name == "algo":
+        extra = {}
+        if f.name == "algo":  # the registry is the one table of algorithms
             bounds = "; " + "; ".join(f"{a.name}: {a.doc}" for a in ALGORITHMS.values())
+            extra["choices"] = tuple(ALGORITHMS)
         shown = "none" if default is None else (f"{default:g}" if isinstance(default, float) else default)
         names = ("--" + f.name.replace("_", "-"), *ALIASES.get(f.name, ()))
-        kwargs = {"dest": f.name, "default": argparse.SUPPRESS, "help": f"{meta['doc']} (default: {shown}{bounds})"}
+        kwargs = {"dest": f.name, "default": argparse.SUPPRESS, "help": f"{meta['doc']} (default: {shown}{bounds})",
+                  **extra}
         if base is bool:
             p.add_argument(*names, action=argparse.BooleanOptionalAction, **kwargs)
         else:
