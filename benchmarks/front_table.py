@@ -29,12 +29,16 @@ SOURCES = (("the heuristic's handoffs", "heuristic"), ("heuristic poses", "heuri
            ("the critic's grid", "grid"), ("the actor", "actor"))
 
 
-def figures(cell: dict | None) -> str:
+# Where a cell has not been run with today's code yet, the earlier one stands in, marked.
+EARLIER = {"berscheid": ("baseline_before_rules", "†"), "ours": ("ours_before_rerun", "")}
+
+
+def figures(cell: dict | None, mark: str = "") -> str:
     if cell is None:
-        return "not run"
+        return "not run yet"
     s = cell["summary"]
     return (f"{cell['clearance']:.1f} / {cell['completion']:.0f} / {cell['grasp_success']:.1f} "
-            f"({s['successful_grasps']}/{s['grasps']}) / {cell['action_efficiency']:.1f}")
+            f"({s['successful_grasps']}/{s['grasps']}) / {cell['action_efficiency']:.1f}{mark}")
 
 
 def shares(cell: dict | None) -> str:
@@ -55,20 +59,28 @@ def main() -> int:
     args = p.parse_args()
     cells = Path(args.cells)
 
-    def load(name: str) -> dict | None:
-        path = cells / f"{name}.json"
+    def load(name: str, folder: Path = cells) -> dict | None:
+        path = folder / f"{name}.json"
         return json.loads(path.read_text()) if path.exists() else None
+
+    def cell_or_earlier(name: str, slug: str) -> tuple[dict | None, str]:
+        found = load(name)
+        if found is None and slug in EARLIER:
+            folder, mark = EARLIER[slug]
+            return load(name, cells.parent / folder), mark
+        return found, ""
 
     head = ["bin"] + [title for title, _ in COLUMNS[:2]] + ["the paper's"] + [title for title, _ in COLUMNS[2:]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for title, cell in ROWS:
         setting, variant = cell.split("-")
-        row = [figures(load(f"{cell}-{slug}")) for _, slug in COLUMNS]
+        row = [figures(*cell_or_earlier(f"{cell}-{slug}", slug)) for _, slug in COLUMNS]
         paper = PAPER.get((setting, variant, "Ours"))
         row.insert(2, " / ".join(f"{v:g}" for v in paper) if paper else "")
         lines.append(f"| {title} | " + " | ".join(row) + " |")
     lines += ["", "Who chose the shipped policy's executed actions (" + ", ".join(t for t, _ in SOURCES) + "):", ""]
     lines += [f"- {title}: {shares(load(f'{cell}-ours'))}" for title, cell in ROWS]
+    lines += ["", "† the baseline before its generic decision rules (docs/results/tables/baseline_before_rules/)."]
     print("\n".join(lines))
     return 0
 
