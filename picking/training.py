@@ -113,10 +113,6 @@ class Trainer:
         self.out = Path(out)
         if self.out.exists() and not self.out.is_dir():
             raise TrainingError(f"--out {self.out} is a file, not a run folder")
-        if config.steps < 1:
-            raise TrainingError(f"--steps must be >= 1, got {config.steps}")
-        if config.workers < 0:
-            raise TrainingError(f"--workers must be >= 0, got {config.workers}")
         try:
             self.out.mkdir(parents=True, exist_ok=True)
             self._lock = _lock(self.out)

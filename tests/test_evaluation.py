@@ -98,7 +98,8 @@ def test_metrics_edge_cases():
 
 
 def _strip_timing(result: dict) -> dict:
-    out = {k: v for k, v in result.items() if k not in ("wall_s", "workers", "summary", "report")}
+    # the code's commit too: what is compared is the episodes, not when they ran
+    out = {k: v for k, v in result.items() if k not in ("wall_s", "workers", "summary", "report", "code")}
     out["records"] = [{k: v for k, v in r.items() if k != "wall_s"} for r in result["records"]]
     return out
 

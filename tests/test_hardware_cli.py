@@ -82,7 +82,9 @@ def test_a_dry_run_decides_and_records_without_commanding_motion(cell, tmp_path,
     out = capsys.readouterr()
     assert rc == 0, out.err
     summary = json.loads(out.out)
-    assert summary["actions"] == 1 and summary["grasps"] == 0 and summary["objects"] == 1
+    # the one decision counts as everywhere (picking.episode): an action, and a grasp if it was one, that held nothing
+    assert summary["actions"] == 1 and summary["grasps"] + summary["shifts"] == 1 and summary["objects"] == 1
+    assert summary["successful_grasps"] == 0
     assert "dry run" in out.err and "not executed (dry run" in out.err
     assert cell["station"].sent == {"arm": 0, "hand": 0}  # not one message to the arm or the hand
     assert np.load(reference).shape == (4, 60, 80)

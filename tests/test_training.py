@@ -186,7 +186,9 @@ def test_bad_run_folders_and_checkpoints_are_one_line_errors(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(TrainingError, match="is a file"):
         Trainer(_config(2), tmp_path / "file", progress=False)
-    with pytest.raises(TrainingError, match="--steps"):
+    from picking.typed_yaml import ConfigError
+
+    with pytest.raises(ConfigError, match="'steps': 0 is out of range"):  # the field's own range, declared with it
         Trainer(_config(0), tmp_path / "zero", progress=False)
     run = tmp_path / "run"
     run.mkdir()

@@ -106,7 +106,8 @@ def test_no_accepted_descent_puts_a_finger_into_a_wall(make_env, monkeypatch, pr
     come in sideways, and the finger test is what rejects some of those."""
     from picking import primitives
     from picking.primitives import Action, interpolate
-    from picking.validation import DESCENT_SAMPLES, _transform
+    from picking.validation import DESCENT_SAMPLES
+    from picking.validation_geometry import transform as _transform
 
     monkeypatch.setattr(primitives, "APPROACH", approach)
     env = make_env("scenes/can_at_wall.yaml")
