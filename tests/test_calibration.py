@@ -173,3 +173,38 @@ def test_an_atomic_write_that_fails_leaves_nothing_behind(tmp_path):
     with pytest.raises(IsADirectoryError):
         atomic.write_text(tmp_path / "taken", "x")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+
+
+def _canned_report(**extra):
+    from pydrake.all import RigidTransform
+
+    return {"scene": "calibration", "poses": 3, "seed": 0, "image_noise": 0.0, "method": "tsai", "per_method": {},
+            "spread_mm": float("nan"), "spread_deg": float("nan"), "reprojection_px": 0.1,
+            "extrinsic": {"xyz": [0.05, 0.0, 0.06], "rpy_deg": [0.0, 0.0, 90.0]}, "error_vs_scene_mm": 0.2,
+            "error_vs_scene_deg": 0.01, "X_HC": RigidTransform([0.05, 0.0, 0.06]), **extra}
+
+
+def test_calibrate_prints_the_estimate_before_a_write_that_fails(tmp_path, capsys, monkeypatch):
+    """The estimate is printed first; an --out that cannot be written is one line (exit 1), nothing is lost;
+    --json is strict JSON (NaN from a single-method spread becomes null)."""
+    import json
+
+    import picking.atomic
+    import picking.calibration
+    from cli.main import main
+
+    monkeypatch.setattr(picking.calibration, "calibrate", lambda *a, **k: _canned_report())
+
+    def refuse(path, text):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(picking.atomic, "write_text", refuse)
+    assert main(["calibrate", "--out", str(tmp_path / "extrinsic.yaml")]) == 1
+    out = capsys.readouterr()
+    assert "camera:\n  extrinsic:" in out.out and "xyz: [0.050000, 0.000000, 0.060000]" in out.out
+    assert "could not write --out" in out.err and len(out.err.strip().splitlines()) == 1
+    monkeypatch.undo()
+    monkeypatch.setattr(picking.calibration, "calibrate", lambda *a, **k: _canned_report())
+    assert main(["calibrate", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in --json"))
+    assert report["spread_mm"] is None and report["method"] == "tsai"
