@@ -15,7 +15,7 @@ from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .files import save_policy
 from .model import squashed_gaussian
-from .policy import CANDIDATES, HybridSACPolicy, feasibility_masks, preferred_pixels
+from .policy import CANDIDATES, HybridSACPolicy, feasibility_masks, preferred_pixels, ranked_feasible
 from .replay import ReplayMemory
 
 
@@ -59,12 +59,9 @@ class HybridSACLearner:
             return Action(decision.primitive, decision.row, decision.col, decision.params,
                           q_value=decision.q_value, source="actor")
         self.policy.memory.note_scene(obs.heightmap)
-        ranked = []  # (key, primitive, row, col): object pixels first, then by Q; tabu pixels skipped
-        for p, mask in masks.items():
-            q = maps[p]["q"][0].numpy()
-            ranked += [((preferred is not None and not preferred[r, c], -float(q[r, c])), p, int(r), int(c))
-                       for r, c in np.argwhere(mask) if not self.policy.memory.was_tried(p, int(r), int(c))]
-        ranked.sort(key=lambda item: item[0])
+        # The greedy decision's ranking (object pixels first, then by Q), tabu pixels skipped.
+        ranked = [item for item in ranked_feasible(maps, masks, preferred)
+                  if not self.policy.memory.was_tried(item[1], item[2], item[3])]
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         self.last_exploration = {"sampled": 0, "exact_checks": 0, "fallback": False}
         for _, p, r, c in ranked[: cfg.exploration_pixels]:

@@ -78,6 +78,17 @@ def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int
     return maps, masks
 
 
+def ranked_feasible(maps: dict, masks: dict, preferred: np.ndarray | None) -> list[tuple[float, Primitive, int, int]]:
+    """(q, primitive, row, col) of every pixel its mask passes, preferred (object) pixels of either primitive
+    first, then by descending Q: the one ranking of the greedy fallback and the learner's exploration."""
+    ranked = []
+    for p, mask in masks.items():
+        q = maps[p]["q"][0].numpy()
+        ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
+    ranked.sort(key=lambda item: (preferred is not None and not preferred[item[2], item[3]], -item[0]))
+    return ranked
+
+
 class HybridSACPolicy:
     """``act(observation, step, grasp_only)`` for evaluation and bin sessions (greedy)."""
 
@@ -176,15 +187,8 @@ class HybridSACPolicy:
             maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only,
                                             candidates=heightmap.shape[-2] * heightmap.shape[-1],
                                             preferred=preferred, maps=maps)
-        ranked = []  # (q, primitive, row, col) of every pixel that passed the batch check
-        self.last_q_maps = {}
-        for p, mask in masks.items():
-            q = maps[p]["q"][0].numpy()
-            self.last_q_maps[p] = np.where(mask, q, -np.inf)
-            ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
-        # Preferred (object) pixels of either primitive first, then by Q.
-        ranked.sort(key=lambda item: (preferred is not None and not preferred[item[2], item[3]], -item[0]))
-        ranked = self.memory.untried(ranked)
+        self.last_q_maps = {p: np.where(mask, maps[p]["q"][0].numpy(), -np.inf) for p, mask in masks.items()}
+        ranked = self.memory.untried(ranked_feasible(maps, masks, preferred))
         if not ranked:  # nothing passes the batch check: answer with the best grasp anyway
             q = maps[Primitive.GRASP]["q"][0].numpy()
             r, c = np.unravel_index(int(np.argmax(q)), q.shape)
