@@ -49,21 +49,6 @@ PAPER = {
 }
 
 
-def code_version() -> str | None:
-    """The commit the cells run with (``+dirty`` when the work tree differs), None outside a git checkout:
-    a cell's JSON names the code as well as the policy file."""
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).parent).stdout.strip()
-
-    try:
-        # the policy files are named by their own SHA-256; a freshly copied one does not make the code dirty
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ":/", ":(exclude,top)models/policies")
-        return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
 def committed_policy_digests() -> dict[str, str]:
     """{SHA-256: path} of every policy file committed under models/policies/ at HEAD."""
     def git(*args: str) -> bytes:
@@ -155,10 +140,8 @@ def main() -> int:
                   "commit it first", file=sys.stderr)
             return 2
         print(f"== {key}: {policy} ({decisions}) on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
-        code = code_version()  # before the run: its workers import the code as it is now
         result = evaluate(scene, policy, episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
                           workers=args.workers, decisions=decisions)
-        result["code"] = code
         atomic.write_text(path, json.dumps(result, indent=1))
         results[(setting, variant, name)] = result
     lines = [f"Seeds from {args.seed}, episodes per cell in the last column; "

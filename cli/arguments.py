@@ -48,7 +48,9 @@ def share(text: str) -> float:
 
 def add_decision_arguments(p: argparse.ArgumentParser) -> None:
     """``--decisions`` and ``--set policy.FIELD=VALUE``: how a policy file decides, without copying it."""
-    p.add_argument("--decisions", choices=("shipped", "networks", "paper"), default="shipped",
+    from picking.policies.registry import DECISION_MODES
+
+    p.add_argument("--decisions", choices=DECISION_MODES, default="shipped",
                    help="how a policy file decides: shipped (its own rules), networks (nothing taken from the "
                         "heuristic), paper (argmax over the feasible Q-maps); default: shipped")
     p.add_argument("--set", action="append", default=[], metavar="policy.FIELD=VALUE", dest="policy_set",

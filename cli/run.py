@@ -93,7 +93,6 @@ def main(args: argparse.Namespace) -> int:
 
 def _main(args: argparse.Namespace) -> int:
     from picking.env import PickingEnv
-    from picking.evaluation import actions_by_source
     from picking.policies import make_policy
     from picking.recording import CandidateLog, SessionRecorder, check_record_path, feasibility_maps
     from picking.scenario import load_scenario
@@ -158,7 +157,6 @@ def _main(args: argparse.Namespace) -> int:
     objects = 0
     step_info: dict = {}
     index = 0
-    steps: list[dict] = []  # who chose each action and what came of it (the summary's actions_by_source)
     try:
         try:
             obs, info = env.reset(args.seed)
@@ -188,8 +186,6 @@ def _main(args: argparse.Namespace) -> int:
                 q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
                 valid = "ok" if step_info["feasible"] else f"rejected ({step_info['reason']})"
                 why = f": {action.why}" if action.why else ""
-                steps.append({"primitive": action.primitive, "source": action.source,
-                              "feasible": step_info["feasible"], "success": step_info["success"]})
                 print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
                       f"({time.perf_counter() - t0:.1f} s)  [{action.source}{why}]", file=out, flush=True)
                 index += 1
@@ -210,7 +206,7 @@ def _main(args: argparse.Namespace) -> int:
         summary = _summary(args, scenario, policy_name, objects, step_info, record, t_start)
         summary["ended"] = ended
         summary["decisions"], summary["policy_overrides"] = args.decisions, overrides
-        summary["actions_by_source"] = actions_by_source(steps)
+        summary["actions_by_source"] = dict(sorted(env.tally.by_source.items())) if env.tally else {}
         if stopped is not None:
             summary["stopped"] = f"{type(stopped).__name__}: {stopped}"
         if interrupted is not None:

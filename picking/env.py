@@ -97,7 +97,8 @@ class PickingEnv:
             changed = int(np.count_nonzero(self.observation.mask != before.mask))
             effective = changed >= SHIFT_MOVED_CELLS
         left = self.objects_left()
-        failed = self.tally.record(action.primitive.name.lower(), success, effective, objects_left=left)
+        failed = self.tally.record(action.primitive.name.lower(), success, effective, objects_left=left,
+                                   source=action.source, feasible=validation.feasible)
         terminated, truncated = self.tally.terminated, self.tally.truncated
         timings["step_s"] = time.perf_counter() - t_start
         info = {

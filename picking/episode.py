@@ -3,7 +3,8 @@
 
 Counting rules, written down once:
 
-* every action counts, whether validation let it run or not (a refused action moves nothing);
+* every action counts, whether validation let it run or not (a refused action moves nothing), and is
+  counted by who chose it (``by_source``: {source: {executed, rejected, grasps, grasps_held}});
 * a grasp counts as attempted whether it ran or not: a refused grasp is a grasp that did not hold, so a
   policy cannot raise its grasp success by choosing grasps the arm cannot make;
 * an action *fails* when it neither held an object (grasp) nor moved the objects (shift: at least
@@ -19,6 +20,7 @@ import dataclasses
 
 CONSECUTIVE_FAILURES = "consecutive_failures"
 ACTION_CAP = "action_cap"
+SOURCE_COUNTS = ("executed", "rejected", "grasps", "grasps_held")
 
 
 @dataclasses.dataclass
@@ -34,6 +36,7 @@ class EpisodeTally:
     consecutive_failures: int = 0
     objects_left: int = -1  # -1 until set: the objects at the start
     per_object: int | None = None  # the scene's max_actions_per_object behind the cap, for why_it_ended
+    by_source: dict = dataclasses.field(default_factory=dict)  # {source: {executed, rejected, grasps, grasps_held}}
 
     def __post_init__(self) -> None:
         if self.objects_left < 0:
@@ -46,10 +49,14 @@ class EpisodeTally:
                    per_object=episode.max_actions_per_object)
 
     def record(self, primitive: str, success: bool, effective: bool = False, failed: bool | None = None,
-               objects_left: int | None = None) -> bool:
-        """Counts one action (``primitive`` "grasp" or "shift"); returns whether it failed. ``failed``
-        overrides the rule above (a log's own verdict); ``objects_left`` the count after it (else each held
-        grasp clears one object)."""
+               objects_left: int | None = None, source: str = "actor", feasible: bool = True) -> bool:
+        """Counts one action (``primitive`` "grasp" or "shift") that ``source`` chose and validation let run
+        (``feasible``) or refused; returns whether it failed. ``failed`` overrides the rule above (a log's
+        own verdict); ``objects_left`` the count after it (else each held grasp clears one object)."""
+        counts = self.by_source.setdefault(str(source), dict.fromkeys(SOURCE_COUNTS, 0))
+        counts["executed" if feasible else "rejected"] += 1
+        counts["grasps"] += primitive == "grasp"
+        counts["grasps_held"] += primitive == "grasp" and bool(success)
         self.actions += 1
         self.grasps += primitive == "grasp"
         self.shifts += primitive == "shift"

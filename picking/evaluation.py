@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from picking.episode import EpisodeTally
+from picking.episode import SOURCE_COUNTS, EpisodeTally
 
 METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
 METRIC_LABELS = {"clearance": "Clearance", "completion": "Completion", "grasp_success": "Grasp success",
@@ -131,9 +131,6 @@ def metrics(records: Sequence[EpisodeRecord]) -> dict[str, float]:
     return out
 
 
-SOURCE_COUNTS = ("executed", "rejected", "grasps", "grasps_held")
-
-
 def sum_by_source(tallies: Iterable[dict[str, dict[str, int]]]) -> dict[str, dict[str, int]]:
     """The sum of ``actions_by_source`` tallies, sources in sorted order."""
     total: dict[str, dict[str, int]] = {}
@@ -143,20 +140,6 @@ def sum_by_source(tallies: Iterable[dict[str, dict[str, int]]]) -> dict[str, dic
             for key in SOURCE_COUNTS:
                 into[key] += int(counts.get(key, 0))
     return dict(sorted(total.items()))
-
-
-def actions_by_source(steps: Iterable[dict[str, Any]]) -> dict[str, dict[str, int]]:
-    """{source: {executed, rejected, grasps, grasps_held}} of per-action log entries (the keys of
-    :func:`record_from_steps`; a step without ``source`` is the actor's)."""
-    tally: dict[str, dict[str, int]] = {}
-    for step in steps:
-        prim = step.get("primitive", "grasp")
-        grasp = (prim.lower() if isinstance(prim, str) else getattr(prim, "name", str(prim)).lower()) == "grasp"
-        counts = tally.setdefault(str(step.get("source", "actor")), dict.fromkeys(SOURCE_COUNTS, 0))
-        counts["executed" if step.get("feasible", True) else "rejected"] += 1
-        counts["grasps"] += grasp
-        counts["grasps_held"] += grasp and bool(step.get("success", False))
-    return dict(sorted(tally.items()))
 
 
 def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
@@ -174,25 +157,27 @@ def record_from_steps(seed: int, objects: int, steps: Iterable[dict[str, Any]],
     ``action_cap`` actions (default: no cap), like :class:`~picking.env.PickingEnv`.
     """
     tally = EpisodeTally(int(seed), int(objects), max_consecutive_failures, action_cap)
-    scripted = rejected = scripted_rejected = 0
-    counted = []  # the steps the stopping rules leave
     for step in steps:
         if tally.terminated or tally.truncated:
             break
         prim = step.get("primitive", "grasp")
         name = prim.lower() if isinstance(prim, str) else getattr(prim, "name", str(prim)).lower()
-        counted.append(step)
-        heuristic, refused = step.get("source", "actor") == "heuristic", not step.get("feasible", True)
-        scripted += heuristic
-        rejected += refused
-        scripted_rejected += refused and heuristic
         tally.record(name, bool(step.get("success", False)), bool(step.get("effective", False)),
-                     failed=step.get("failed"), objects_left=step.get("objects_left"))
-    return EpisodeRecord(seed=int(seed), objects=int(objects), cleared=int(objects) - tally.objects_left,
+                     failed=step.get("failed"), objects_left=step.get("objects_left"),
+                     source=step.get("source", "actor"), feasible=step.get("feasible", True))
+    return record_from_tally(tally, wall_s)
+
+
+def record_from_tally(tally: EpisodeTally, wall_s: float = 0.0) -> EpisodeRecord:
+    """The record of an episode its tally counted (the heuristic's and the refused actions from its sources)."""
+    by_source = dict(sorted(tally.by_source.items()))
+    heuristic = by_source.get("heuristic", dict.fromkeys(SOURCE_COUNTS, 0))
+    return EpisodeRecord(seed=tally.seed, objects=tally.objects, cleared=tally.objects - tally.objects_left,
                          actions=tally.actions, grasps=tally.grasps, successful_grasps=tally.successful_grasps,
                          shifts=tally.shifts, completed=tally.terminated, truncated_reason=tally.truncated_reason,
-                         wall_s=float(wall_s), scripted=scripted, rejected=rejected,
-                         scripted_rejected=scripted_rejected, actions_by_source=actions_by_source(counted))
+                         wall_s=float(wall_s), scripted=heuristic["executed"] + heuristic["rejected"],
+                         rejected=sum(c["rejected"] for c in by_source.values()),
+                         scripted_rejected=heuristic["rejected"], actions_by_source=by_source)
 
 
 # ---------------------------------------------------------------------- running episodes
@@ -201,21 +186,11 @@ def run_episode(env, policy, seed: int, grasp_only: bool = False) -> EpisodeReco
     start = time.perf_counter()
     obs, info = env.reset(seed)
     policy.reset(seed)
-    objects, action_cap = int(info["objects"]), info.get("action_cap")
-    steps = []
     terminated = truncated = int(info["objects_left"]) == 0
     while not (terminated or truncated):
-        action = policy.act(obs, step=len(steps), grasp_only=grasp_only)
+        action = policy.act(obs, step=env.tally.actions, grasp_only=grasp_only)
         obs, _, terminated, truncated, info = env.step(action)
-        steps.append({key: info[key] for key in ("primitive", "success", "effective", "failed", "objects_left",
-                                                 "feasible")}
-                     | {"source": action.source})
-    record = record_from_steps(seed, objects, steps, env.scenario.episode.max_consecutive_failures, action_cap,
-                               wall_s=time.perf_counter() - start)
-    if record.actions != len(steps):  # the env and the log apply the same EpisodeTally: a bug if they differ
-        raise RuntimeError(f"episode {seed}: the env played {len(steps)} actions, its stopping rules say "
-                           f"{record.actions}")
-    return record
+    return record_from_tally(env.tally, wall_s=time.perf_counter() - start)  # the env's own count
 
 
 class EvaluationError(RuntimeError):
@@ -307,7 +282,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
     ``policy_sha256`` (of the policy file; None for a built-in policy), ``decisions`` and
     ``policy_overrides`` (how the file decided, :func:`picking.policies.make_policy`), ``seed``, ``grasp_only``,
-    ``workers``, ``wall_s``, ``code`` (the checkout's commit, "+" when it has changes), ``summary`` (counts,
+    ``workers``, ``wall_s``, ``code`` (:func:`code_version`), ``summary`` (counts,
     see :func:`metrics`) and ``records`` (per-episode dicts,
     ordered by seed). ``workers > 1`` runs that many "spawn" processes, each building its own env and
     policy once; ``workers=1`` runs in this process.
@@ -325,6 +300,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     scene_name = _scene_name(scene)  # a bad scene fails here, in this process, in one line
     overrides = dict(overrides or {})
     check_policy(policy_spec, decisions, overrides)  # as does a bad policy file or setting, before any work
+    code = code_version()  # before the episodes: the workers import the code as it is now
     tasks = [(seed + i, bool(grasp_only)) for i in range(episodes)]
     records: list[EpisodeRecord] = []
     start = time.perf_counter()
@@ -365,7 +341,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "grasp_only": bool(grasp_only),
         "workers": workers,
         "wall_s": time.perf_counter() - start,
-        "code": code_version(),
+        "code": code,
         "summary": summary,
         "records": [r.to_dict() for r in records],
     }
@@ -380,15 +356,16 @@ def policy_digest(policy_spec: str) -> str | None:
 
 
 def code_version() -> str | None:
-    """The checkout's commit (short), with "+" when tracked files differ from it; None outside a git checkout."""
+    """The checkout's commit (short), "+dirty" when tracked files differ from it; None outside a git checkout.
+    The policy files are named by their own SHA-256: a freshly copied one does not make the code dirty."""
     import subprocess
 
-    root = Path(__file__).resolve().parents[1]
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10, check=True,
+                              cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
-                                timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ":/", ":(exclude,top)models/policies")
+        return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return None
-    return commit + ("+" if dirty else "") if commit else None

@@ -139,9 +139,7 @@ def build(cls: type, data: dict, source: str = "<config>", prefix: str = "") -> 
         raise ConfigError(f"{source}: missing required field '{prefix}{missing[0]}'")
     try:
         obj = cls(**kwargs)
-    except ConfigError as e:
-        raise ConfigError(f"{source}: {e}") from None
-    except ValueError as e:  # a check across fields in the class's __post_init__
+    except ValueError as e:  # the class's __post_init__: a field's declared rule, or a check across fields
         raise ConfigError(f"{source}: {e}") from None
     check = getattr(obj, "validate", None)
     if check is not None:

@@ -44,7 +44,7 @@ class HardwareSession:
         self.validator = Validator(scenario)
         self.executor = Executor(station, teleport=False, observer=observer)
         self.observation: Observation | None = None
-        self._episode: dict = {}
+        self.tally: EpisodeTally | None = None  # this session's counters and stopping rules
 
     def capture(self) -> Observation:
         frame = self.station.capture()
@@ -90,7 +90,8 @@ class HardwareSession:
         effective = bool(executed and action.primitive == Primitive.SHIFT
                          and np.count_nonzero(self.observation.mask != before.mask) >= SHIFT_MOVED_CELLS)
         left = self.objects_left(self.observation)
-        failed = self.tally.record(action.primitive.name.lower(), success, effective, objects_left=left)
+        failed = self.tally.record(action.primitive.name.lower(), success, effective, objects_left=left,
+                                   source=action.source, feasible=validation.feasible)
         terminated = self.tally.terminated
         truncated = not terminated and (self.dry_run or self.tally.truncated)
         info = {**self.tally.counters(), "step": self.tally.actions - 1, "primitive": action.primitive.name.lower(),

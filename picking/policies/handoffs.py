@@ -47,16 +47,18 @@ class DecisionHandoffs:
         action.why = f"{failures_in_a_row} failed actions in a row"
         return action
 
-    def candidate_poses(self, observation, grasp_only: bool, was_tried) -> list[tuple]:
-        """``heuristic_candidates``: the heuristic's unchecked candidate poses at pixels ``was_tried(primitive,
-        row, col)`` does not exclude, as (primitive, normalized params (N, |a|), pixels (N, 2))."""
+    def candidate_poses(self, observation, grasp_only: bool, memory) -> list[tuple]:
+        """``heuristic_candidates``: the heuristic's unchecked candidate poses at pixels the episode's
+        ``memory`` (an ``EpisodeMemory``) has not tried in this scene, as (primitive, normalized params
+        (N, |a|), pixels (N, 2))."""
         if not self.config.heuristic_candidates or self.heuristic is None or observation is None:
             return []
         proposals = []
         for prim, a, w in self.heuristic.candidates(observation, grasp_only):
-            fresh = np.array([not was_tried(prim, int(r), int(c)) for r, c in w], bool)
+            w = np.asarray(w)
+            fresh = ~memory.tried_mask(prim, w[:, 0], w[:, 1]) if len(w) else np.zeros(0, bool)
             if fresh.any():
-                proposals.append((prim, np.asarray(a, np.float64)[fresh], np.asarray(w)[fresh]))
+                proposals.append((prim, np.asarray(a, np.float64)[fresh], w[fresh]))
         return proposals
 
     def when_stuck(self, observation, grasp_only: bool, preferred: np.ndarray | None) -> Action | None:

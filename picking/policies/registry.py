@@ -138,12 +138,7 @@ def decision_overrides(algorithm: Algorithm, mode: str, overrides: dict | None, 
             raise ConfigError(f"{source}: policy.{name} is not a decision field of {algorithm.name} policies; "
                               f"--set can change: {', '.join('policy.' + f for f in fields)}")
     values = {**modes[mode], **overrides}
-    try:
-        build(cls, values, source, "policy.")  # types and ranges, as a config file's fields are checked
-    except ConfigError:
-        raise
-    except ValueError as e:  # a range check in the config's __post_init__
-        raise ConfigError(f"{source}: {e}") from None
+    build(cls, values, source, "policy.")  # types and ranges, as a config file's fields are checked
     return values
 
 

@@ -245,7 +245,7 @@ class HybridSACPolicy:
         each group."""
         found = []  # (sort key, q, primitive, row, col, params, source)
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
-        proposals = self.handoffs.candidate_poses(observation, grasp_only, self.memory.was_tried)
+        proposals = self.handoffs.candidate_poses(observation, grasp_only, self.memory)
         for p, pixels in pixels_by_primitive.items():
             actor = maps[p]["action"][0].numpy()
             grid = search_grid(p)
