@@ -171,17 +171,50 @@ def test_q_maps_of_a_learned_policy_are_recorded(make_env, tmp_path):
     q_grasp = np.linspace(0.0, 1.0, HEIGHTMAP_SHAPE[0] * HEIGHTMAP_SHAPE[1]).reshape(HEIGHTMAP_SHAPE)
     q_grasp[:10] = -np.inf
     q_shift = np.full(HEIGHTMAP_SHAPE, -np.inf)  # no feasible shift at all
-    action = Action(Primitive.GRASP, 59, 79, np.zeros(3), q_value=1.0, source="policy")
+    action = Action(Primitive.GRASP, 59, 79, np.zeros(3), q_value=1.0, source="actor")
     path = tmp_path / "q.rrd"
     with SessionRecorder(path) as recorder:
+        logged = []  # (decision index or None, entity, archetype) of every row
+        decision = [None]
+        log, set_time = recorder.log, recorder.stream.set_time
+
+        def spy_time(timeline, **kw):
+            if timeline == "decision":
+                decision[0] = kw["sequence"]
+            set_time(timeline, **kw)
+
+        def spy_log(entity, *archetypes, **kw):
+            logged.extend((decision[0], entity, a) for a in archetypes)
+            log(entity, *archetypes, **kw)
+
+        recorder.log, recorder.stream.set_time = spy_log, spy_time
+        recorder.stream.reset_time = lambda reset=recorder.stream.reset_time: (decision.__setitem__(0, None),
+                                                                                 reset())
         recorder.attach(env.station)
         recorder.begin_session(env, info, policy="fake")
         recorder.log_decision(0, obs, action, q_maps={Primitive.GRASP: q_grasp, Primitive.SHIFT: q_shift})
         recorder.log_outcome(0, action, {"feasible": False, "reason": "target: out of reach", "plan": None,
                                          "objects_left": 1, "successful_grasps": 0})
+        recorder.end_session({"clearance": 0.0})
     assert verify_recording(path)[0]
     paths = set(entity_paths(path))
-    assert {"/q/grasp", "/q/grasp/chosen", "/q/grasp/best", "/q/shift", "/metrics/q_chosen"} <= paths
+    assert {"/q/grasp", "/q/grasp/chosen", "/q/grasp/best", "/q/shift", "/metrics/q_chosen", "/q/grasp/scale",
+            "/q/grasp/scale/labels", "/heightmap/height/scale", "/world/camera/depth/scale/labels"} <= paths
+
+    def labels(entity):
+        (archetype,) = [a for _, e, a in logged if e == entity]
+        return [str(t) for t in archetype.labels.as_arrow_array().to_pylist()]
+
+    # The Q-maps' scale spans their finite values, left to right; the height's its own range.
+    lo = q_grasp[np.isfinite(q_grasp)].min()
+    assert labels("q/grasp/scale/labels") == [f"{lo + f * (1 - lo):.3g}" for f in (0.1, 0.5, 0.9)]
+    height = obs.heightmap[3]
+    middle = (height.min() + height.max()) / 2
+    assert labels("heightmap/height/scale/labels")[1] == f"{middle:.3f} m"
+    # The decision timeline: the decision's rows at 0, the session's end (and the cell as it ended) at 1.
+    ends = [d for d, e, a in logged if e == "log/actions" and "session ended" in str(a.text.as_arrow_array())]
+    assert ends == [1]
+    assert {d for d, e, _ in logged if e == "q/grasp"} == {0}
 
 
 def test_an_episode_says_why_it_ended():
@@ -212,3 +245,18 @@ def test_an_episode_says_why_it_ended():
     short = EpisodeTally.for_scene(0, 3, episode)
     short.record("grasp", True)
     assert short.why_it_ended(max_actions=1) == "stopped after 1 actions (--max-actions); 2 objects left"
+
+
+def test_colour_scale_runs_from_low_to_high_in_the_maps_own_colours():
+    from picking.recording.geometry import colorize, colour_scale, value_range
+
+    bar, labels = colour_scale(0.0, 2.0, width=80, height=60, unit=" m")
+    xy = np.array(bar.positions.as_arrow_array().to_pylist())
+    assert np.all(np.diff(xy[:, 0]) > 0) and np.all(xy[:, 1] > 60)  # left to right, under the image
+    packed = np.array(bar.colors.as_arrow_array().to_pylist(), dtype=np.uint32)
+    rgb = np.stack([(packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255], axis=1)
+    assert np.array_equal(rgb, colorize((xy[:, 0] / 80 * 2.0)[None, :], 0.0, 2.0)[0])  # the map's colours
+    assert [str(t) for t in labels.labels.as_arrow_array().to_pylist()] == ["0.200 m", "1.000 m", "1.800 m"]
+    assert value_range(np.array([np.nan, -np.inf])) == (0.0, 1.0)  # nothing finite: a unit range
+    assert value_range(np.array([0.3, 0.3])) == (0.3, 0.3 + 1e-3)  # never an empty interval
+    assert value_range(np.array([0.0, 0.4, 0.7]), np.array([False, True, True])) == (0.4, 0.7)

@@ -22,9 +22,13 @@ Entity tree::
     metrics/successes, clearance, objects_left, q_chosen   per decision
     metrics/hand_width            per control tick
 
+Depth, height and Q-maps each carry a colour scale (``<image>/scale`` and ``<image>/scale/labels``) with the
+range of that capture (one range over both Q-maps); the Q plot's y range is widened to every chosen Q.
+
 Timelines: ``sim_time`` (simulated seconds) carries everything; ``decision`` (the action index) carries
-the per-decision data and a snapshot of the cell at the capture, so scrubbing ``decision`` shows what the
-policy saw. Motion between captures (every 10 ms control tick) is on ``sim_time`` only.
+the per-decision data and a snapshot of the cell at the capture, so stepping ``decision`` shows what the
+policy saw, then its outcome; the session's end (and the cell as it ended) is one step past the last action.
+Motion between captures (every 10 ms control tick) is on ``sim_time`` only.
 
 Modules: :mod:`.session` (the recorder), :mod:`.decisions` (rejected candidates, stand-in maps, outcome
 lines), :mod:`.geometry` (shapes, poses, colour maps), :mod:`.blueprint` (the viewer's layout) and

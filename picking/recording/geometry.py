@@ -15,6 +15,7 @@ POINTS_MAX = 20_000
 GREY = (150, 150, 150, 255)
 AXES_LENGTH = 0.08
 MASK_CLASSES = [(0, "background", (30, 30, 30)), (1, "object", (255, 200, 0))]
+SCALE_MARGIN = 0.32  # of an image's height: the room under it that its colour scale takes (colour_scale)
 REJECTED_BATCH_MAX = 500  # batch checks larger than this (whole maps) are summarized, not drawn
 
 
@@ -74,6 +75,38 @@ def colorize(values: np.ndarray, lo: float | None = None, hi: float | None = Non
         bgr = cv2.applyColorMap((255 * scaled).astype(np.uint8), colormap)
         out[finite] = bgr[..., ::-1][finite]
     return out
+
+
+def colour_scale(lo: float, hi: float, width: float, height: float, colormap: int = cv2.COLORMAP_VIRIDIS,
+                 unit: str = "", steps: int = 32, inside: bool = False) -> tuple[rr.Points2D, rr.Points2D]:
+    """A colour scale for a ``width`` x ``height`` image in its own 2D space: the bar (``lo`` at the left,
+    ``hi`` at the right, colours as :func:`colorize` gives them) and the values at a tenth, the middle and
+    nine tenths of it, written at their places on the bar. Under the image; ``inside`` along its bottom
+    edge instead, for a view fitted to the image (a camera's pinhole), where anything under it is cut off."""
+    # The viewer writes a label under its point: under the bar, or (inside) above it, over the image.
+    radius = 0.5 * width / steps
+    bar_y = height - 0.01 * height - radius if inside else height + 0.04 * height + radius
+    label_y = bar_y - radius - 0.07 * height if inside else bar_y + radius
+    xs = (np.arange(steps) + 0.5) * width / steps
+    colours = colorize((lo + xs / width * (hi - lo))[None, :], lo, hi, colormap)[0]
+    bar = rr.Points2D(np.c_[xs, np.full(steps, bar_y)], radii=radius, colors=colours)
+    fractions = (0.1, 0.5, 0.9)
+    decimals = 3 if unit.strip() == "m" else None
+    text = [f"{lo + f * (hi - lo):.{decimals}f}{unit}" if decimals else f"{lo + f * (hi - lo):.3g}{unit}"
+            for f in fractions]
+    labels = rr.Points2D([[f * width, label_y] for f in fractions], radii=0.01, colors=[(60, 60, 60)],
+                         labels=text, show_labels=True)
+    return bar, labels
+
+
+def value_range(values: np.ndarray, valid=None) -> tuple[float, float]:
+    """(min, max) of the finite (and ``valid``) values, (0, 1) when there are none; never an empty interval."""
+    values = np.asarray(values, dtype=np.float64)
+    keep = np.isfinite(values) if valid is None else np.isfinite(values) & valid
+    if not keep.any():
+        return 0.0, 1.0
+    lo, hi = float(values[keep].min()), float(values[keep].max())
+    return (lo, hi) if hi > lo else (lo, lo + 1e-3)
 
 
 def _pixel_centre(row: float, col: float) -> list[float]:

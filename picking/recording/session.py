@@ -8,6 +8,7 @@ import time
 from collections.abc import Iterable
 from pathlib import Path
 
+import cv2
 import numpy as np
 import rerun as rr
 
@@ -27,7 +28,9 @@ from .geometry import (
     _sanitize,
     _transform,
     colorize,
+    colour_scale,
     shape_archetype,
+    value_range,
     world_to_pixel,
 )
 from .tools import _grpc_url, rerun_executable
@@ -85,6 +88,8 @@ class SessionRecorder:
         self._successes = 0
         self._closed = False
         self._last_time = float("-inf")  # the sim_time of the last logged row (_time)
+        self._last_decision = -1
+        self._q_range: tuple[float, float] | None = None  # the Q plot's y range, widened to fit every value
 
     # ------------------------------------------------------------------ time
     def _time(self, decision: int | None = None) -> None:
@@ -243,6 +248,7 @@ class SessionRecorder:
         ``q_kind`` "Q" or "feasibility" (stand-in maps, see :func:`feasibility_maps`)."""
         self.snapshot(index)
         self._time(index)
+        self._last_decision = max(self._last_decision, int(index))
         self._log_camera(observation)
         self._log_heightmap(observation)
         label = self._log_choice(observation, action)
@@ -254,6 +260,7 @@ class SessionRecorder:
             f"#{index} decision: {action.describe()} Q={q_text} source={action.source} ({maps})"
             + (f"; {note}" if note else ""), level=rr.TextLogLevel.INFO))
         self.log("metrics/q_chosen", rr.Scalars(float(action.q_value) if action.q_value is not None else np.nan))
+        self._fit_q_plot(action.q_value)
 
     def _log_camera(self, obs) -> None:
         """The wrist camera (pose, pinhole, colour and depth images) and its point cloud."""
@@ -264,8 +271,10 @@ class SessionRecorder:
             image_from_camera=[[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]],
             resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.08))
         self.log("world/camera/rgb", rr.Image(obs.rgb).compress(jpeg_quality=90))
-        self.log("world/camera/depth", rr.DepthImage(obs.depth.astype(np.float32), meter=1.0,
-                                                     colormap="turbo"))
+        depth = obs.depth.astype(np.float32)
+        lo, hi = value_range(depth, depth > 0)
+        self.log("world/camera/depth", rr.DepthImage(depth, meter=1.0, colormap="turbo", depth_range=(lo, hi)))
+        self._log_scale("world/camera/depth/scale", lo, hi, w, h, cv2.COLORMAP_TURBO, " m", inside=True)
         points, colors = obs.points, obs.colors
         if len(points) > self.points_max:
             keep = np.sort(self._rng.choice(len(points), self.points_max, replace=False))
@@ -276,7 +285,11 @@ class SessionRecorder:
         hm = obs.heightmap
         rgb = (np.clip(hm[:3].transpose(1, 2, 0), 0, 1) * 255).astype(np.uint8)
         self.log("heightmap/rgb", rr.Image(rgb))
-        self.log("heightmap/height", rr.DepthImage(hm[3].astype(np.float32), meter=1.0, colormap="viridis"))
+        height = hm[3].astype(np.float32)
+        lo, hi = value_range(height)
+        self.log("heightmap/height", rr.DepthImage(height, meter=1.0, colormap="viridis", depth_range=(lo, hi)))
+        self._log_scale("heightmap/height/scale", lo, hi, A.HEIGHTMAP_SHAPE[1], A.HEIGHTMAP_SHAPE[0],
+                        cv2.COLORMAP_VIRIDIS, " m")
         self.log("heightmap/mask", rr.AnnotationContext(MASK_CLASSES), static=False)
         self.log("heightmap/mask", rr.SegmentationImage(obs.mask.astype(np.uint8)))
 
@@ -326,6 +339,7 @@ class SessionRecorder:
                     continue
                 a = arrays[p]
                 self.log(entity, rr.Image(colorize(a, lo, hi)))
+                self._log_scale(f"{entity}/scale", lo, hi, a.shape[1], a.shape[0], cv2.COLORMAP_VIRIDIS)
                 if p == prim:
                     self.log(f"{entity}/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)],
                                                              labels=[label], show_labels=False))
@@ -341,6 +355,25 @@ class SessionRecorder:
         else:
             for p in ("grasp", "shift"):
                 self.log(f"q/{p}", rr.Clear(recursive=True))
+
+    def _log_scale(self, entity: str, lo: float, hi: float, width: float, height: float, colormap: int,
+                   unit: str = "", inside: bool = False) -> None:
+        """The colour scale of the image at ``entity``'s parent, drawn under it (see colour_scale)."""
+        bar, labels = colour_scale(lo, hi, width, height, colormap, unit, inside=inside)
+        self.log(entity, bar)
+        self.log(f"{entity}/labels", labels)
+
+    def _fit_q_plot(self, q: float | None) -> None:
+        """Widens the Q plot's y range to take ``q`` in (the blueprint is sent again only when it grows)."""
+        if q is None or not np.isfinite(q):
+            return
+        lo, hi = self._q_range or (q, q)
+        lo, hi = min(lo, q), max(hi, q)
+        if self._q_range is not None and self._q_range[0] <= lo and hi <= self._q_range[1]:
+            return
+        pad = max(0.05 * (hi - lo), 0.02)
+        self._q_range = (lo - pad, hi + pad)
+        self.stream.send_blueprint(default_blueprint(self.station.X_W_source_bin.translation(), self._q_range))
 
     def _log_rejected(self, index: int, obs, rejected: Iterable[dict]) -> None:
         """The candidates the policy's checks rejected on the way to its choice, and why."""
@@ -398,7 +431,11 @@ class SessionRecorder:
         return outcome
 
     def end_session(self, summary: dict) -> None:
-        self._time()
+        """The last row, one step past the last decision on the ``decision`` timeline with the cell as it
+        ended, so stepping through decisions ends on the final bin."""
+        if self.station is not None:
+            self.snapshot(self._last_decision + 1)
+        self._time(self._last_decision + 1)
         text = ", ".join(f"{k}={v}" for k, v in summary.items() if k != "recording")
         self.log("log/actions", rr.TextLog(f"session ended: {text}", level=rr.TextLogLevel.INFO))
 
