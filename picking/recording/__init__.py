@@ -31,7 +31,7 @@ policy saw, then its outcome; the session's end (and the cell as it ended) is on
 Motion between captures (every 10 ms control tick) is on ``sim_time`` only.
 
 Modules: :mod:`.session` (the recorder), :mod:`.decisions` (rejected candidates, stand-in maps, outcome
-lines), :mod:`.geometry` (shapes, poses, colour maps), :mod:`.blueprint` (the viewer's layout) and
+lines, a decision's views), :mod:`.geometry` (shapes, poses, colour maps), :mod:`.blueprint` (the viewer's layout) and
 :mod:`.tools` (the rerun binary and its rrd tools).
 """
 

@@ -1,14 +1,29 @@
 """What a decision saw: the candidates the validator rejected, stand-in maps for policies without
-Q-maps, and the outcome line of the action log."""
+Q-maps, the outcome line of the action log, and the decision's views in the recording (the chosen action
+and its plan, the Q-maps with their colour scale, the rejected candidates), each logged through the
+recorder's ``log`` (entity, *archetypes)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
+import cv2
 import numpy as np
+import rerun as rr
 
 from picking import action_space as A
 from picking.action_space import Primitive
 
-from .geometry import REJECTED_BATCH_MAX
+from .geometry import (
+    AXES_LENGTH,
+    REJECTED_BATCH_MAX,
+    _as_numpy,
+    _pixel_centre,
+    _transform,
+    colorize,
+    colour_scale,
+    world_to_pixel,
+)
 
 
 # --------------------------------------------------------------------------- rejected candidates
@@ -79,3 +94,108 @@ def describe_outcome(action, info: dict) -> str:
         return f"grasp failed (nothing held, width {100 * width:.1f} cm); {left} left" if width is not None \
             else f"grasp failed; {left} left"
     return f"shift {'moved objects' if info.get('effective') else 'moved nothing'}; {left} left"
+
+
+# --------------------------------------------------------------------------- views in the recording
+def log_choice(log, X_W_bin, obs, action) -> str:
+    """The chosen pixel and the plan it implies, on the heightmap and in the cell; returns its label."""
+    from picking.primitives import plan as make_plan
+
+    hm = obs.heightmap
+    prim = Primitive(action.primitive)
+    chosen_px = [_pixel_centre(action.row, action.col)]
+    plan = make_plan(action, hm, X_W_bin)
+    q_text = f"{action.q_value:.3f}" if action.q_value is not None else "n/a"
+    label = f"{prim.name.lower()} Q={q_text}"
+    log("heightmap/rgb/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)], labels=[label],
+                                            show_labels=False))
+    waypoints = [X.translation() for X in plan.waypoints()]
+    log("heightmap/rgb/plan", rr.LineStrips2D([[world_to_pixel(p, X_W_bin) for p in waypoints]],
+                                              colors=[(255, 0, 255)], radii=0.3))
+    log("world/decision/target", _transform(plan.target), rr.Arrows3D(
+        origins=np.zeros((3, 3)), vectors=AXES_LENGTH * np.eye(3),
+        colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=["x", "y (fingers close)", "z (approach)"],
+        show_labels=False))
+    finger = plan.width / 2 + 0.006
+    log("world/decision/target/fingers", rr.Boxes3D(
+        centers=[[0, finger, -0.02], [0, -finger, -0.02]], half_sizes=[[0.01, 0.006, 0.025]] * 2,
+        colors=[(255, 0, 255, 120)] * 2, fill_mode="solid"))
+    log("world/decision/plan", rr.LineStrips3D([waypoints], colors=[(255, 0, 255)], radii=0.002),
+        rr.Points3D(waypoints, radii=0.005, colors=[(255, 0, 255)],
+                    labels=["pre", "target", "end", "retreat"], show_labels=False))
+    return label
+
+
+def log_q_maps(log, action, q_maps: dict | None, q_kind: str, label: str) -> None:
+    """Q-maps (one colour scale over both primitives), the chosen pixel and each map's best."""
+    prim = Primitive(action.primitive)
+    chosen_px = [_pixel_centre(action.row, action.col)]
+    if q_maps:
+        arrays = {Primitive(p): _as_numpy(v).reshape(A.HEIGHTMAP_SHAPE) for p, v in q_maps.items()}
+        finite = [a[np.isfinite(a)] for a in arrays.values()]
+        finite = np.concatenate(finite) if finite else np.zeros(0)
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        if q_kind != "Q":
+            lo, hi = 0.0, 1.0
+        for p in (Primitive.GRASP, Primitive.SHIFT):
+            entity = f"q/{p.name.lower()}"
+            if p not in arrays:
+                log(entity, rr.Clear(recursive=True))
+                continue
+            a = arrays[p]
+            log(entity, rr.Image(colorize(a, lo, hi)))
+            log_scale(log, f"{entity}/scale", lo, hi, a.shape[1], a.shape[0], cv2.COLORMAP_VIRIDIS)
+            if p == prim:
+                log(f"{entity}/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)],
+                                                    labels=[label], show_labels=False))
+            else:
+                log(f"{entity}/chosen", rr.Clear(recursive=False))
+            if q_kind == "Q" and np.isfinite(a).any():
+                r, c = np.unravel_index(int(np.nanargmax(np.where(np.isfinite(a), a, -np.inf))), a.shape)
+                log(f"{entity}/best", rr.Points2D([_pixel_centre(r, c)], radii=0.8,
+                                                  colors=[(255, 255, 255)],
+                                                  labels=[f"max {a[r, c]:.3f}"], show_labels=False))
+            else:
+                log(f"{entity}/best", rr.Clear(recursive=False))
+    else:
+        for p in ("grasp", "shift"):
+            log(f"q/{p}", rr.Clear(recursive=True))
+
+
+def log_scale(log, entity: str, lo: float, hi: float, width: float, height: float, colormap: int,
+              unit: str = "", inside: bool = False) -> None:
+    """The colour scale of the image at ``entity``'s parent, drawn under it (see colour_scale)."""
+    bar, labels = colour_scale(lo, hi, width, height, colormap, unit, inside=inside)
+    log(entity, bar)
+    log(f"{entity}/labels", labels)
+
+
+def log_rejected(log, X_W_bin, index: int, obs, rejected: Iterable[dict]) -> None:
+    """The candidates the policy's checks rejected on the way to its choice, and why."""
+    from picking.primitives import Action
+
+    hm = obs.heightmap
+    rejected = list(rejected)
+    pts3, pts2, labels = [], [], []
+    for r in rejected:
+        x, y = A.pixel_to_xy(r["row"], r["col"])
+        p_W = X_W_bin @ np.array([x, y, 0.0])
+        p_W[2] = float(hm[3, r["row"], r["col"]])
+        pts3.append(p_W)
+        pts2.append(_pixel_centre(r["row"], r["col"]))
+        labels.append(r["reason"])
+    log("world/decision/rejected", rr.Points3D(np.reshape(pts3, (-1, 3)), radii=0.004,
+                                               colors=[(230, 40, 40)], labels=labels, show_labels=False))
+    log("heightmap/rgb/rejected", rr.Points2D(np.reshape(pts2, (-1, 2)), radii=0.6,
+                                              colors=[(230, 40, 40)], labels=labels, show_labels=False))
+    reasons: dict[str, int] = {}
+    for r in rejected:
+        reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
+    for r in [r for r in rejected if r["stage"] == "exact"][:20]:
+        desc = Action(r["primitive"], r["row"], r["col"], r["params"]).describe()
+        log("log/actions", rr.TextLog(f"#{index} rejected candidate {desc}: {r['reason']}",
+                                      level=rr.TextLogLevel.DEBUG))
+    if reasons:
+        summary = "; ".join(f"{n}x {reason}" for reason, n in reasons.items())
+        log("log/actions", rr.TextLog(f"#{index} {len(rejected)} candidates rejected before the choice: "
+                                      f"{summary}", level=rr.TextLogLevel.DEBUG))

@@ -13,25 +13,18 @@ import numpy as np
 import rerun as rr
 
 from picking import action_space as A
-from picking.action_space import Primitive
 
 from .blueprint import default_blueprint
-from .decisions import describe_outcome
+from .decisions import describe_outcome, log_choice, log_q_maps, log_rejected, log_scale
 from .geometry import (
-    AXES_LENGTH,
     MASK_CLASSES,
     POINTS_MAX,
-    _as_numpy,
-    _pixel_centre,
     _quat_xyzw,
     _rgba,
     _sanitize,
     _transform,
-    colorize,
-    colour_scale,
     shape_archetype,
     value_range,
-    world_to_pixel,
 )
 from .tools import _grpc_url, rerun_executable
 
@@ -251,9 +244,10 @@ class SessionRecorder:
         self._last_decision = max(self._last_decision, int(index))
         self._log_camera(observation)
         self._log_heightmap(observation)
-        label = self._log_choice(observation, action)
-        self._log_q_maps(action, q_maps, q_kind, label)
-        self._log_rejected(index, observation, rejected)
+        X_W_bin = self.station.X_W_source_bin
+        label = log_choice(self.log, X_W_bin, observation, action)
+        log_q_maps(self.log, action, q_maps, q_kind, label)
+        log_rejected(self.log, X_W_bin, index, observation, rejected)
         q_text = f"{action.q_value:.3f}" if action.q_value is not None else "n/a"
         maps = {"Q": "Q-maps", "feasibility": "q/* show batch feasibility (no Q-maps)"}.get(q_kind, q_kind)
         self.log("log/actions", rr.TextLog(
@@ -274,7 +268,7 @@ class SessionRecorder:
         depth = obs.depth.astype(np.float32)
         lo, hi = value_range(depth, depth > 0)
         self.log("world/camera/depth", rr.DepthImage(depth, meter=1.0, colormap="turbo", depth_range=(lo, hi)))
-        self._log_scale("world/camera/depth/scale", lo, hi, w, h, cv2.COLORMAP_TURBO, " m", inside=True)
+        log_scale(self.log, "world/camera/depth/scale", lo, hi, w, h, cv2.COLORMAP_TURBO, " m", inside=True)
         points, colors = obs.points, obs.colors
         if len(points) > self.points_max:
             keep = np.sort(self._rng.choice(len(points), self.points_max, replace=False))
@@ -288,80 +282,10 @@ class SessionRecorder:
         height = hm[3].astype(np.float32)
         lo, hi = value_range(height)
         self.log("heightmap/height", rr.DepthImage(height, meter=1.0, colormap="viridis", depth_range=(lo, hi)))
-        self._log_scale("heightmap/height/scale", lo, hi, A.HEIGHTMAP_SHAPE[1], A.HEIGHTMAP_SHAPE[0],
-                        cv2.COLORMAP_VIRIDIS, " m")
+        log_scale(self.log, "heightmap/height/scale", lo, hi, A.HEIGHTMAP_SHAPE[1], A.HEIGHTMAP_SHAPE[0],
+                  cv2.COLORMAP_VIRIDIS, " m")
         self.log("heightmap/mask", rr.AnnotationContext(MASK_CLASSES), static=False)
         self.log("heightmap/mask", rr.SegmentationImage(obs.mask.astype(np.uint8)))
-
-    def _log_choice(self, obs, action) -> str:
-        """The chosen pixel and the plan it implies, on the heightmap and in the cell; returns its label."""
-        from picking.primitives import plan as make_plan
-
-        hm, X_W_bin = obs.heightmap, self.station.X_W_source_bin
-        prim = Primitive(action.primitive)
-        chosen_px = [_pixel_centre(action.row, action.col)]
-        plan = make_plan(action, hm, X_W_bin)
-        q_text = f"{action.q_value:.3f}" if action.q_value is not None else "n/a"
-        label = f"{prim.name.lower()} Q={q_text}"
-        self.log("heightmap/rgb/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)], labels=[label],
-                                                     show_labels=False))
-        waypoints = [X.translation() for X in plan.waypoints()]
-        self.log("heightmap/rgb/plan", rr.LineStrips2D([[world_to_pixel(p, X_W_bin) for p in waypoints]],
-                                                       colors=[(255, 0, 255)], radii=0.3))
-        self.log("world/decision/target", _transform(plan.target), rr.Arrows3D(
-            origins=np.zeros((3, 3)), vectors=AXES_LENGTH * np.eye(3),
-            colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=["x", "y (fingers close)", "z (approach)"],
-            show_labels=False))
-        finger = plan.width / 2 + 0.006
-        self.log("world/decision/target/fingers", rr.Boxes3D(
-            centers=[[0, finger, -0.02], [0, -finger, -0.02]], half_sizes=[[0.01, 0.006, 0.025]] * 2,
-            colors=[(255, 0, 255, 120)] * 2, fill_mode="solid"))
-        self.log("world/decision/plan", rr.LineStrips3D([waypoints], colors=[(255, 0, 255)], radii=0.002),
-                 rr.Points3D(waypoints, radii=0.005, colors=[(255, 0, 255)],
-                             labels=["pre", "target", "end", "retreat"], show_labels=False))
-        return label
-
-    def _log_q_maps(self, action, q_maps: dict | None, q_kind: str, label: str) -> None:
-        """Q-maps (one colour scale over both primitives), the chosen pixel and each map's best."""
-        prim = Primitive(action.primitive)
-        chosen_px = [_pixel_centre(action.row, action.col)]
-        if q_maps:
-            arrays = {Primitive(p): _as_numpy(v).reshape(A.HEIGHTMAP_SHAPE) for p, v in q_maps.items()}
-            finite = [a[np.isfinite(a)] for a in arrays.values()]
-            finite = np.concatenate(finite) if finite else np.zeros(0)
-            lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-            if q_kind != "Q":
-                lo, hi = 0.0, 1.0
-            for p in (Primitive.GRASP, Primitive.SHIFT):
-                entity = f"q/{p.name.lower()}"
-                if p not in arrays:
-                    self.log(entity, rr.Clear(recursive=True))
-                    continue
-                a = arrays[p]
-                self.log(entity, rr.Image(colorize(a, lo, hi)))
-                self._log_scale(f"{entity}/scale", lo, hi, a.shape[1], a.shape[0], cv2.COLORMAP_VIRIDIS)
-                if p == prim:
-                    self.log(f"{entity}/chosen", rr.Points2D(chosen_px, radii=1.2, colors=[(255, 0, 255)],
-                                                             labels=[label], show_labels=False))
-                else:
-                    self.log(f"{entity}/chosen", rr.Clear(recursive=False))
-                if q_kind == "Q" and np.isfinite(a).any():
-                    r, c = np.unravel_index(int(np.nanargmax(np.where(np.isfinite(a), a, -np.inf))), a.shape)
-                    self.log(f"{entity}/best", rr.Points2D([_pixel_centre(r, c)], radii=0.8,
-                                                           colors=[(255, 255, 255)],
-                                                           labels=[f"max {a[r, c]:.3f}"], show_labels=False))
-                else:
-                    self.log(f"{entity}/best", rr.Clear(recursive=False))
-        else:
-            for p in ("grasp", "shift"):
-                self.log(f"q/{p}", rr.Clear(recursive=True))
-
-    def _log_scale(self, entity: str, lo: float, hi: float, width: float, height: float, colormap: int,
-                   unit: str = "", inside: bool = False) -> None:
-        """The colour scale of the image at ``entity``'s parent, drawn under it (see colour_scale)."""
-        bar, labels = colour_scale(lo, hi, width, height, colormap, unit, inside=inside)
-        self.log(entity, bar)
-        self.log(f"{entity}/labels", labels)
 
     def _fit_q_plot(self, q: float | None) -> None:
         """Widens the Q plot's y range to take ``q`` in (the blueprint is sent again only when it grows)."""
@@ -374,36 +298,6 @@ class SessionRecorder:
         pad = max(0.05 * (hi - lo), 0.02)
         self._q_range = (lo - pad, hi + pad)
         self.stream.send_blueprint(default_blueprint(self.station.X_W_source_bin.translation(), self._q_range))
-
-    def _log_rejected(self, index: int, obs, rejected: Iterable[dict]) -> None:
-        """The candidates the policy's checks rejected on the way to its choice, and why."""
-        from picking.primitives import Action
-
-        hm, X_W_bin = obs.heightmap, self.station.X_W_source_bin
-        rejected = list(rejected)
-        pts3, pts2, labels = [], [], []
-        for r in rejected:
-            x, y = A.pixel_to_xy(r["row"], r["col"])
-            p_W = X_W_bin @ np.array([x, y, 0.0])
-            p_W[2] = float(hm[3, r["row"], r["col"]])
-            pts3.append(p_W)
-            pts2.append(_pixel_centre(r["row"], r["col"]))
-            labels.append(r["reason"])
-        self.log("world/decision/rejected", rr.Points3D(np.reshape(pts3, (-1, 3)), radii=0.004,
-                                                        colors=[(230, 40, 40)], labels=labels, show_labels=False))
-        self.log("heightmap/rgb/rejected", rr.Points2D(np.reshape(pts2, (-1, 2)), radii=0.6,
-                                                       colors=[(230, 40, 40)], labels=labels, show_labels=False))
-        reasons: dict[str, int] = {}
-        for r in rejected:
-            reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
-        for r in [r for r in rejected if r["stage"] == "exact"][:20]:
-            desc = Action(r["primitive"], r["row"], r["col"], r["params"]).describe()
-            self.log("log/actions", rr.TextLog(f"#{index} rejected candidate {desc}: {r['reason']}",
-                                               level=rr.TextLogLevel.DEBUG))
-        if reasons:
-            summary = "; ".join(f"{n}x {reason}" for reason, n in reasons.items())
-            self.log("log/actions", rr.TextLog(f"#{index} {len(rejected)} candidates rejected before the choice: "
-                                               f"{summary}", level=rr.TextLogLevel.DEBUG))
 
     def log_outcome(self, index: int, action, info: dict) -> str:
         """After ``env.step``: the validation result and what happened; returns the outcome text."""
