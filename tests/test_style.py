@@ -88,3 +88,13 @@ def test_picking_has_no_import_cycle():
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
     # the check itself finds one
     assert _a_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+
+
+FILE_LINES_MAX = 450  # a file a maintainer can read in one sitting; split by responsibility beyond it
+
+
+def test_no_file_in_picking_or_cli_is_over_450_lines():
+    long = {str(p.relative_to(REPO)): n for p in [*REPO.joinpath("picking").rglob("*.py"),
+                                                  *REPO.joinpath("cli").rglob("*.py")]
+            if (n := len(p.read_text().splitlines())) > FILE_LINES_MAX}
+    assert not long, f"over {FILE_LINES_MAX} lines: {long}"
