@@ -91,34 +91,20 @@ def main(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+class _UsageError(Exception):
+    """A problem with the command line, said in one line before anything runs (exit status 2)."""
+
+
 def _main(args: argparse.Namespace) -> int:
-    from picking.env import PickingEnv
-    from picking.policies import make_policy
-    from picking.recording import CandidateLog, SessionRecorder, check_record_path, feasibility_maps
-    from picking.scenario import load_scenario
+    from picking.recording import SessionRecorder
 
     t_start = time.perf_counter()
     out = sys.stderr if args.json else sys.stdout  # keep stdout pure JSON with --json
-    scenario = load_scenario(args.scene)
-    problem = _hardware_arguments_problem(args, scenario)
-    if problem:
-        print(f"picking-cli run: {problem}", file=sys.stderr)
-        return 2
-    policy_spec = _resolve_policy(args.policy, sys.stderr)
     try:
-        overrides = decision_overrides(args.policy_set)
-    except ValueError as e:
+        scenario, policy_spec, overrides, record = _check_arguments(args)
+    except _UsageError as e:
         print(f"picking-cli run: {e}", file=sys.stderr)
         return 2
-    record = None if args.no_record else Path(args.record or DEFAULT_RECORD_DIR / f"session-{args.seed}.rrd")
-    if record is None and not (args.spawn or args.connect):
-        print("picking-cli run: --no-record without --spawn or --connect: nothing will be recorded", file=sys.stderr)
-    if record is not None:
-        try:
-            check_record_path(record)
-        except ValueError as e:
-            print(f"picking-cli run: {e}", file=sys.stderr)
-            return 2
 
     # The recording is opened only once the session can start (the policy loaded): a failed run must not
     # replace the recording of an earlier one at the same path.
@@ -128,112 +114,176 @@ def _main(args: argparse.Namespace) -> int:
         if recorder is not None:
             recorder.on_tick(station)
 
-    if scenario.hardware is None:
-        env = PickingEnv(scenario, mode="session", teleport=args.teleport, observer=observer)
-    else:
-        from picking.hardware.safety import SafetyStop
-
-        try:
-            env = _hardware_session(args, scenario, observer, out)
-        except (SafetyStop, RuntimeError, OSError, ValueError) as e:
-            print(f"picking-cli run: cannot start the real cell: {e}", file=sys.stderr)
-            return 3
+    env = _open_env(args, scenario, observer, out)
+    if isinstance(env, int):
+        return env
+    recorded = record is not None or args.spawn or args.connect is not None
     try:
-        policy = make_policy(policy_spec, env, seed=args.seed, warm_up=True, decisions=args.decisions,
-                             overrides=overrides)
-    except (FileNotFoundError, ValueError) as e:
+        policy = _load_policy(args, env, policy_spec, overrides, recorded)
+    except _UsageError as e:
         print(f"picking-cli run: {e}", file=sys.stderr)
         return 2
     policy_name = getattr(policy, "name", str(policy_spec))
-    if record is not None or args.spawn or args.connect:
-        if hasattr(policy, "full_maps"):  # a policy that runs its heads only where it ranks: whole Q-maps
-            policy.full_maps = True
+    if recorded:
         recorder = SessionRecorder(record, spawn=args.spawn, connect=args.connect,
                                    recording_name=f"{scenario.name or Path(scenario.source).stem} seed {args.seed}")
-    began = False
-    interrupted: KeyboardInterrupt | None = None
-    stopped: Exception | None = None
-    ended = "interrupted"
-    objects = 0
-    step_info: dict = {}
-    index = 0
+    session = _Session()
     try:
         try:
-            obs, info = env.reset(args.seed)
-            policy.reset(args.seed)
-            if recorder:
-                recorder.attach(env.station)
-                recorder.begin_session(env, info, policy=policy_name, scene=scenario.source)
-                began = True
-            objects = int(info["objects"])
-            print(f"session: scene {scenario.source}, seed {args.seed}, policy {policy_name}, {objects} objects"
-                  + (f", recording {record}" if record else ""), file=out, flush=True)
-            step_info = {**info}
-            terminated = objects == 0
-            while not terminated and (args.max_actions is None or index < args.max_actions):
-                t0 = time.perf_counter()
-                with CandidateLog(env.validator) as candidates:
-                    action = policy.act(obs, step=index)
-                q_maps = getattr(policy, "last_q_maps", None) or None
-                if recorder:
-                    q_kind = "Q"
-                    if not q_maps:
-                        q_maps, q_kind = feasibility_maps(env, obs, action), "feasibility"
-                    recorder.log_decision(index, obs, action, q_maps=q_maps, rejected=candidates.rejected,
-                                          q_kind=q_kind, note=f"{action.source}: {action.why}" if action.why else "")
-                obs, _, terminated, truncated, step_info = env.step(action)
-                outcome = recorder.log_outcome(index, action, step_info) if recorder else _outcome(action, step_info)
-                q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
-                valid = "ok" if step_info["feasible"] else f"rejected ({step_info['reason']})"
-                why = f": {action.why}" if action.why else ""
-                print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
-                      f"({time.perf_counter() - t0:.1f} s)  [{action.source}{why}]", file=out, flush=True)
-                index += 1
-                if truncated:
-                    break
-            if getattr(env, "dry_run", False):
-                ended = "dry run: one decision validated and recorded; no motion was commanded"
-            else:
-                ended = env.tally.why_it_ended(args.max_actions)
-            print(ended, file=out)
+            _run_actions(args, env, policy, policy_name, recorder, session, scenario, record, out)
         except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: stop here and finish the recording
-            if not began:
+            if not session.began:
                 raise
-            interrupted = e
+            session.interrupted = e
         except _hardware_stops(scenario) as e:  # the arm held, a refused pose or motion, the operator's stop
-            stopped = e
+            session.stopped = e
             print(f"picking-cli run: session stopped: {type(e).__name__}: {e}", file=sys.stderr)
-        summary = _summary(args, scenario, policy_name, objects, step_info, record, t_start)
-        summary["ended"] = ended
-        summary["decisions"], summary["policy_overrides"] = args.decisions, overrides
-        summary["actions_by_source"] = dict(sorted(env.tally.by_source.items())) if env.tally else {}
-        if stopped is not None:
-            summary["stopped"] = f"{type(stopped).__name__}: {stopped}"
-        if interrupted is not None:
-            summary["interrupted"] = "SIGTERM" if isinstance(interrupted, _Terminated) else "SIGINT"
+        summary = _summary(args, scenario, policy_name, session, env, overrides, record, t_start)
         if recorder:
             recorder.end_session(summary)
     finally:
         if scenario.hardware is not None:
             env.station.close()  # the arm ends held, whatever happened
         if recorder:
-            if began:
+            if session.began:
                 recorder.close()
             else:
                 recorder.discard()
+    return _report(args, summary, session, record, t_start, out)
+
+
+def _check_arguments(args):
+    """(scenario, policy spec, decision overrides, recording path or None); _UsageError for what is wrong."""
+    from picking.recording import check_record_path
+    from picking.scenario import load_scenario
+
+    scenario = load_scenario(args.scene)
+    problem = _hardware_arguments_problem(args, scenario)
+    if problem:
+        raise _UsageError(problem)
+    policy_spec = _resolve_policy(args.policy, sys.stderr)
+    try:
+        overrides = decision_overrides(args.policy_set)
+    except ValueError as e:
+        raise _UsageError(str(e)) from None
+    record = None if args.no_record else Path(args.record or DEFAULT_RECORD_DIR / f"session-{args.seed}.rrd")
+    if record is None and not (args.spawn or args.connect):
+        print("picking-cli run: --no-record without --spawn or --connect: nothing will be recorded", file=sys.stderr)
+    if record is not None:
+        try:
+            check_record_path(record)
+        except ValueError as e:
+            raise _UsageError(str(e)) from None
+    return scenario, policy_spec, overrides, record
+
+
+def _open_env(args, scenario, observer, out):
+    """The simulated cell, or the real one behind the same interface; an exit status if it cannot start."""
+    from picking.env import PickingEnv
+
+    if scenario.hardware is None:
+        return PickingEnv(scenario, mode="session", teleport=args.teleport, observer=observer)
+    from picking.hardware.safety import SafetyStop
+
+    try:
+        return _hardware_session(args, scenario, observer, out)
+    except (SafetyStop, RuntimeError, OSError, ValueError) as e:
+        print(f"picking-cli run: cannot start the real cell: {e}", file=sys.stderr)
+        return 3
+
+
+def _load_policy(args, env, policy_spec: str, overrides: dict, recorded: bool):
+    from picking.policies import make_policy
+
+    try:
+        policy = make_policy(policy_spec, env, seed=args.seed, warm_up=True, decisions=args.decisions,
+                             overrides=overrides)
+    except (FileNotFoundError, ValueError) as e:
+        raise _UsageError(str(e)) from None
+    if recorded and hasattr(policy, "full_maps"):
+        policy.full_maps = True  # a policy that runs its heads only where it ranks: whole Q-maps to record
+    return policy
+
+
+class _Session:
+    """What a session got to: whether it began, its actions, the last step's info and why it ended."""
+
+    def __init__(self):
+        self.began = False
+        self.index = 0
+        self.objects = 0
+        self.step_info: dict = {}
+        self.ended = "interrupted"
+        self.interrupted: KeyboardInterrupt | None = None
+        self.stopped: Exception | None = None
+
+
+def _run_actions(args, env, policy, policy_name, recorder, session: _Session, scenario, record, out) -> None:
+    """Reset, then decide, record and act until the bin is empty or the session is truncated."""
+    obs, info = env.reset(args.seed)
+    policy.reset(args.seed)
+    if recorder:
+        recorder.attach(env.station)
+        recorder.begin_session(env, info, policy=policy_name, scene=scenario.source)
+        session.began = True
+    session.objects = int(info["objects"])
+    print(f"session: scene {scenario.source}, seed {args.seed}, policy {policy_name}, {session.objects} objects"
+          + (f", recording {record}" if record else ""), file=out, flush=True)
+    session.step_info = {**info}
+    terminated = session.objects == 0
+    while not terminated and (args.max_actions is None or session.index < args.max_actions):
+        obs, terminated, truncated = _one_action(env, policy, recorder, obs, session, out)
+        if truncated:
+            break
+    if getattr(env, "dry_run", False):
+        session.ended = "dry run: one decision validated and recorded; no motion was commanded"
+    else:
+        session.ended = env.tally.why_it_ended(args.max_actions)
+    print(session.ended, file=out)
+
+
+def _one_action(env, policy, recorder, obs, session: _Session, out):
+    """One decision (recorded with what it saw and rejected), its execution and its line on the terminal."""
+    from picking.recording import CandidateLog, feasibility_maps
+
+    t0, index = time.perf_counter(), session.index
+    with CandidateLog(env.validator) as candidates:
+        action = policy.act(obs, step=index)
+    q_maps = getattr(policy, "last_q_maps", None) or None
+    if recorder:
+        q_kind = "Q"
+        if not q_maps:
+            q_maps, q_kind = feasibility_maps(env, obs, action), "feasibility"
+        recorder.log_decision(index, obs, action, q_maps=q_maps, rejected=candidates.rejected,
+                              q_kind=q_kind, note=f"{action.source}: {action.why}" if action.why else "")
+    obs, _, terminated, truncated, session.step_info = env.step(action)
+    info = session.step_info
+    outcome = recorder.log_outcome(index, action, info) if recorder else _outcome(action, info)
+    q = f"{action.q_value:.3f}" if action.q_value is not None else "  n/a"
+    valid = "ok" if info["feasible"] else f"rejected ({info['reason']})"
+    why = f": {action.why}" if action.why else ""
+    print(f"[{index:3d}] {action.describe():<58s} Q={q}  validation: {valid}  -> {outcome}  "
+          f"({time.perf_counter() - t0:.1f} s)  [{action.source}{why}]", file=out, flush=True)
+    session.index += 1
+    return obs, terminated, truncated
+
+
+def _report(args, summary: dict, session: _Session, record, t_start: float, out) -> int:
+    """The session's last lines (and --json summary); its exit status."""
     summary["wall_s"] = round(time.perf_counter() - t_start, 2)
-    if interrupted is not None:
-        print(f"picking-cli run: interrupted ({summary['interrupted']}) after {index} actions", file=sys.stderr)
-    print(f"cleared {summary['cleared']}/{objects} objects in {summary['actions']} actions "
+    if session.interrupted is not None:
+        print(f"picking-cli run: interrupted ({summary['interrupted']}) after {session.index} actions",
+              file=sys.stderr)
+    print(f"cleared {summary['cleared']}/{session.objects} objects in {summary['actions']} actions "
           f"({summary['successful_grasps']}/{summary['grasps']} grasps, {summary['shifts']} shifts), "
           f"{summary['wall_s']} s", file=out)
     if record:
         print(f"recording: {record}  (open with: picking-cli view {record})", file=out)
     if args.json:
         print(json.dumps(summary, indent=2))
-    if interrupted is not None:
-        return 143 if isinstance(interrupted, _Terminated) else 130
-    return 3 if stopped is not None else 0
+    if session.interrupted is not None:
+        return 143 if isinstance(session.interrupted, _Terminated) else 130
+    return 3 if session.stopped is not None else 0
 
 
 def _hardware_arguments_problem(args, scenario) -> str | None:
@@ -293,15 +343,24 @@ def _hardware_session(args, scenario, observer, out):
     return session
 
 
-def _summary(args, scenario, policy_name: str, objects: int, step_info: dict, record, t_start: float) -> dict:
+def _summary(args, scenario, policy_name: str, session: _Session, env, overrides: dict, record,
+             t_start: float) -> dict:
+    objects, step_info = session.objects, session.step_info
     left = int(step_info.get("objects_left", objects))
-    return {
+    summary = {
         "scene": scenario.source, "seed": args.seed, "policy": policy_name, "objects": objects,
         "cleared": objects - left, "actions": int(step_info.get("actions", 0)),
         "grasps": int(step_info.get("grasps", 0)), "successful_grasps": int(step_info.get("successful_grasps", 0)),
         "shifts": int(step_info.get("shifts", 0)), "completed": bool(left == 0),
         "wall_s": round(time.perf_counter() - t_start, 2), "recording": str(record) if record else None,
+        "ended": session.ended, "decisions": args.decisions, "policy_overrides": overrides,
+        "actions_by_source": dict(sorted(env.tally.by_source.items())) if env.tally else {},
     }
+    if session.stopped is not None:
+        summary["stopped"] = f"{type(session.stopped).__name__}: {session.stopped}"
+    if session.interrupted is not None:
+        summary["interrupted"] = "SIGTERM" if isinstance(session.interrupted, _Terminated) else "SIGINT"
+    return summary
 
 
 def _outcome(action, info: dict) -> str:

@@ -32,22 +32,17 @@ from picking.typed_yaml import check_fields, spec
 
 
 @dataclasses.dataclass
-class BerscheidConfig:
-    # --- discrete action space (Berscheid et al.: 16 rotations x 3 gripper widths; shifts in directions) ---
-    yaw_bins: int = 16  # grasp yaw classes over [-90, 90) deg
-    grasp_widths: tuple[float, ...] = (0.04, 0.06, 0.08)  # m, finger opening classes
-    shift_directions: int = 8  # push directions over [-180, 180) deg
-    shift_distance: float = 0.03  # m, fixed push length
+class BerscheidDecisionConfig:
+    """The fields a greedy decision of the baseline reads (``--decisions`` and ``--set policy.FIELD`` set
+    them at evaluation); :class:`BerscheidConfig` adds its action space, exploration, networks and training."""
+
     # --- decision rule ---
     grasp_threshold: float = spec(0.5, low=0.0, high=1.0)  # shift when the best feasible grasp probability is below this
-    shift_window: int = 6  # cells: shift reward = change of max grasp prob. within +-window of the shift pixel
-    shift_reward_feasible_only: bool = True  # ours: that max only over batch-feasible grasps (walls matter here)
     act_on_objects: bool = spec(True)  # ours: rank pixels of the change-detection mask (+margin) before the rest
     object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
     exact_checks: int = spec(8, low=1)  # grasps per decision given to the exact (IK + collision) check (those the map passes)
     shift_exact_checks: int = spec(40, low=1)  # the same for shifts: at walls they pass the batch check far more often than the
-    #                               exact one (the heuristic's budget too); 11 checks found one where 8 did not
-    candidate_chunk: int = 512  # candidates per batch feasibility call while searching in score order
+    #                               exact one (the heuristic's budget too)
     max_candidates: int = spec(8192, low=1)  # stop searching for a feasible candidate after this many
     # --- the generic rules of a greedy decision (ours, the same as hybrid SAC's; none consults the heuristic) ---
     tabu: bool = spec(True)  # an action that changed nothing near it is not repeated until the scene there changes
@@ -55,6 +50,22 @@ class BerscheidConfig:
     stuck_exact_checks: int = spec(64, low=0)  # when nothing passes within exact_checks: this many more exact checks down
     #                               the whole map's score order, both primitives, before issuing a grasp the env
     #                               rejects (0: issue it at once, Berscheid et al.'s rule)
+
+    def __post_init__(self) -> None:
+        check_fields(self)  # the rules declared with the fields (spec)
+
+
+@dataclasses.dataclass
+class BerscheidConfig(BerscheidDecisionConfig):
+    # --- discrete action space (Berscheid et al.: 16 rotations x 3 gripper widths; shifts in directions) ---
+    yaw_bins: int = 16  # grasp yaw classes over [-90, 90) deg
+    grasp_widths: tuple[float, ...] = (0.04, 0.06, 0.08)  # m, finger opening classes
+    shift_directions: int = 8  # push directions over [-180, 180) deg
+    shift_distance: float = 0.03  # m, fixed push length
+    # --- shift reward and candidate search ---
+    shift_window: int = 6  # cells: shift reward = change of max grasp prob. within +-window of the shift pixel
+    shift_reward_feasible_only: bool = True  # ours: that max only over batch-feasible grasps (walls matter here)
+    candidate_chunk: int = 512  # candidates per batch feasibility call while searching in score order
     # --- exploration (training only) ---
     epsilon_start: float = 1.0  # probability of a uniformly random feasible action at env step 0
     epsilon_end: float = 0.1  # reached after epsilon_decay_steps and kept
@@ -191,8 +202,7 @@ class DiscreteActions:
 
 # ``--decisions`` (see ``hybrid_sac.configuration.DECISION_MODES``): the baseline takes nothing from the
 # heuristic, so "networks" is its shipped decision; "paper" is Berscheid et al.'s greedy rule alone.
-DECISION_FIELDS = ("grasp_threshold", "act_on_objects", "object_margin_cells", "exact_checks", "shift_exact_checks",
-                   "max_candidates", "tabu", "failed_pose_memory", "stuck_exact_checks")
+DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(BerscheidDecisionConfig))
 DECISION_MODES: dict[str, dict[str, Any]] = {
     "shipped": {},
     "networks": {},
