@@ -64,8 +64,9 @@ class ListedObject:
 @dataclasses.dataclass
 class Objects:
     placement: str = spec("random", "random: dropped from random poses above the bin; close_to_wall: "
-                          "spawned in a band along the walls; listed: exactly the objects in `listed`",
-                          choices=("random", "close_to_wall", "listed"))
+                          "spawned in a band along the walls; mixed (ours, for training): each episode one of "
+                          "the two, close_to_wall with probability close_to_wall_share; listed: exactly the "
+                          "objects in `listed`", choices=("random", "close_to_wall", "mixed", "listed"))
     count: list[int] = spec(default_factory=lambda: [4, 4], doc="min and max objects per episode",
                             low=1, high=10, length=2)
     families: list[str] = spec(default_factory=lambda: list(TRAINING_FAMILIES),
@@ -77,6 +78,8 @@ class Objects:
                                     low=0.0, high=0.4, length=2)
     wall_band: float = spec(0.05, "close_to_wall: max distance of an object's centre from its wall, m",
                             low=0.01, high=0.15)
+    close_to_wall_share: float = spec(0.5, "mixed: probability that an episode's objects are placed close to "
+                                      "the walls (else dropped at random)", low=0.0, high=1.0)
     listed: list[ListedObject] = spec(default_factory=list, doc="objects for placement: listed")
 
     def validate(self) -> None:

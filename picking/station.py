@@ -401,6 +401,8 @@ class PickingStation:
                      placement: str | None = None) -> list[RigidTransform]:
         spec = self.scenario.objects
         placement = placement or spec.placement
+        if placement == "mixed":  # one draw per episode: all its objects go the same way
+            placement = "close_to_wall" if rng.uniform() < spec.close_to_wall_share else "random"
         if placement == "listed":
             # Listed objects are built in list order, so a pool index is the list index.
             return [RigidTransform(RollPitchYaw(np.radians(spec.listed[o.index].rpy_deg)),

@@ -32,7 +32,7 @@ def test_station_ports(stations):
     assert names_in >= PORTS_IN and names_out >= PORTS_OUT
 
 
-@pytest.mark.parametrize("scene", ["random", "close_to_wall", "unseen"])
+@pytest.mark.parametrize("scene", ["random", "close_to_wall", "unseen", "train_mix"])
 def test_reset_puts_every_object_in_the_source_bin(stations, scene):
     station = stations(scene)
     lo, hi = station.scenario.objects.count
@@ -42,6 +42,33 @@ def test_reset_puts_every_object_in_the_source_bin(stations, scene):
         assert lo <= len(objects) <= hi, stats
         assert all(station.in_source_bin(o) for o in objects), (seed, stats)
         assert station.max_object_speed() < 0.05
+
+
+def test_the_mixed_placement_draws_one_setting_per_episode(stations):
+    """train_mix: an episode's objects all go along the walls (close_to_wall_share of the episodes) or all
+    are dropped at random."""
+    import dataclasses
+
+    from picking.station import SOURCE_BIN_INNER
+
+    station = stations("train_mix")
+    spec = station.scenario.objects
+    hx, hy = SOURCE_BIN_INNER[0] / 2, SOURCE_BIN_INNER[1] / 2
+    objs = station.objects[:4]
+
+    def at_walls(share, seed):
+        station.scenario.objects = dataclasses.replace(spec, close_to_wall_share=share)
+        try:
+            poses = station._spawn_poses(objs, np.random.default_rng(seed))
+        finally:
+            station.scenario.objects = spec
+        gaps = [min(hx - abs(X.translation()[0]), hy - abs(X.translation()[1])) for X in poses]
+        return all(g <= max(spec.wall_band, 0.08) for g in gaps), max(gaps)
+
+    assert all(at_walls(1.0, seed)[0] for seed in range(10))
+    assert max(at_walls(0.0, seed)[1] for seed in range(10)) > 0.09  # dropped anywhere, centres too
+    kinds = [at_walls(0.5, seed)[0] for seed in range(40)]
+    assert 8 <= sum(kinds) <= 32
 
 
 def test_reset_is_deterministic_and_reuses_the_diagram(stations):
