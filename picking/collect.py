@@ -8,7 +8,8 @@ robot, so it says nothing about the scene), each with its episode number, the ne
 pixels as its bootstrap mask, and for shifts whether they moved the objects. ``benchmarks/critic_fit.py``
 fits critics on it, its episodes split into train and held out.
 
-Every worker plays its own episode seeds (``seed * 1_000_003 + worker * 100_003 + k``) and writes its part
+Every worker plays its own episode seeds (:func:`picking.episode.training_episode_seed`, never an evaluation
+seed) and writes its part
 atomically; the parts are merged in worker order, so a dataset depends only on its arguments. An interrupted
 collection (Ctrl-C, SIGTERM: :class:`Interrupted`) stops its workers and leaves the folder as it was before,
 without parts; a rerun writes the whole dataset again.
@@ -58,6 +59,7 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
 
     torch.set_num_threads(1)
     from picking.env import PickingEnv
+    from picking.episode import training_episode_seed
     from picking.perception import bootstrap_masks
     from picking.policies.heuristic import HeuristicPolicy
     from picking.policies.hybrid_sac.replay import ReplayMemory
@@ -68,7 +70,7 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
     played = rejected = episodes = 0
     start = time.perf_counter()
     while played < steps:
-        seed = config.seed * 1_000_003 + worker * 100_003 + episodes
+        seed = training_episode_seed(config.seed, worker, episodes)
         obs, _ = env.reset(seed)
         heuristic.reset(seed)
         step, done = 0, False

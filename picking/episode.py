@@ -18,6 +18,19 @@ from __future__ import annotations
 
 import dataclasses
 
+# Episode seeds. Evaluation plays small seeds (the tables: 1000-1099; tests and benchmarks below 10,000);
+# training's and the demonstrations' episodes all lie at or above TRAINING_SEEDS_FROM, so neither ever plays
+# an episode that an evaluation scores.
+TRAINING_SEEDS_FROM = 10_000_000
+DEMONSTRATION_STREAM = 500  # the demonstrations' seed stream beside the online workers' (seed + this)
+
+
+def training_episode_seed(seed: int, worker: int, episode: int) -> int:
+    """The seed of a training (or demonstration) worker's ``episode``-th episode: disjoint per run seed and
+    worker (100,003 episodes each), never an evaluation seed."""
+    return TRAINING_SEEDS_FROM + seed * 1_000_003 + worker * 100_003 + episode
+
+
 CONSECUTIVE_FAILURES = "consecutive_failures"
 ACTION_CAP = "action_cap"
 SOURCE_COUNTS = ("executed", "rejected", "grasps", "grasps_held")

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from picking import atomic
+from picking import atomic, demonstrations
 from picking.typed_yaml import check_fields, spec
 from picking.workers import EnvWorker, make_learner
 
@@ -84,6 +84,16 @@ class TrainConfig:
     batch_size: int | None = spec(None, low=1, doc="learner mini-batch (none: the algorithm's own, 16 as the paper)")
     max_minutes: float | None = spec(None, low=0.001, doc="wall-time budget of the whole run, resumes counted: past "
                                                           "it the workers finish their episodes and training stops")
+    demo_steps: int = spec(0, low=0, doc="ours: env steps of the heuristic alone, collected first into "
+                                         "OUT/demonstrations and kept beside the online replay (0: none, the "
+                                         "paper; picking/demonstrations.py)")
+    demo_workers: int = spec(2, low=1, doc="processes that collect the demonstrations (one env each)")
+    demonstrations: str | None = spec(None, doc="ours: a dataset folder of picking-cli collect to use as the "
+                                                "demonstrations instead of collecting demo_steps")
+    demo_share: float = spec(0.5, low=0.0, high=1.0, doc="share of each mini-batch drawn from the demonstrations "
+                                                         "once the online replay holds a batch")
+    pretrain_updates: int = spec(0, low=0, doc="learner updates on the demonstrations alone before the first "
+                                               "env step")
 
     def __post_init__(self) -> None:
         check_fields(self)  # the rules declared with the fields (spec)
@@ -138,6 +148,8 @@ class Trainer:
         self.policy_grasp_attempt_window: deque = deque(maxlen=100)
         self.rejected = 0  # actions validation rejected (never stored unless store_rejected)
         self.wall_s = 0.0
+        self.pretrain_done = 0  # updates on the demonstrations alone (pretrain_updates)
+        self.demo_transitions = 0  # transitions in the demonstration memory (picking/demonstrations.py)
         self._resume()
 
     # ---------------------------------------------------------------- checkpoints
@@ -177,6 +189,7 @@ class Trainer:
         self.policy_rejected_window.extend(data.get("policy_rejected_window", []))
         self.policy_grasp_attempt_window.extend(data.get("policy_grasp_attempt_window", []))
         self.rejected = int(data.get("rejected", 0))
+        self.pretrain_done = int(data.get("pretrain_updates", 0))
         saved = list(data["worker_states"])
         n = max(self.config.workers, 1)
         self.worker_states = (saved + [None] * n)[:n]
@@ -196,6 +209,7 @@ class Trainer:
             "policy_grasp_window": list(self.policy_grasp_window), "worker_states": self.worker_states,
             "policy_rejected_window": list(self.policy_rejected_window), "rejected": self.rejected,
             "policy_grasp_attempt_window": list(self.policy_grasp_attempt_window),
+            "pretrain_updates": self.pretrain_done,
         }, self.checkpoint_path)
         self.write_metrics_recording()
         self.learner.export_policy(self.out / "policy.pt", {
@@ -224,6 +238,11 @@ class Trainer:
 
     def train(self) -> dict:
         cfg = self.config
+        t_start = time.monotonic() - self.wall_s  # collecting demonstrations and pretraining count too
+        try:
+            demonstrations.prepare(self, t_start)
+        except demonstrations.DemonstrationError as e:
+            raise TrainingError(str(e)) from None
         workers, is_ray = self._workers()
         call = (lambda w, m, *a: getattr(w, m).remote(*a)) if is_ray else (lambda w, m, *a: getattr(w, m)(*a))
         get = lambda x: x
@@ -241,7 +260,6 @@ class Trainer:
             bar = tqdm(total=cfg.steps, initial=min(self.env_steps, cfg.steps), unit="step", dynamic_ncols=True)
         metrics_file = open(self.out / "metrics.jsonl", "a")  # noqa: SIM115  (closed in the loop's finally)
         last_checkpoint = time.monotonic()
-        t_start = time.monotonic() - self.wall_s
         try:
             # A resume past the wall-time budget plays nothing: fresh workers start at an episode's beginning.
             resumed_past_budget = self.out_of_time()
@@ -279,7 +297,7 @@ class Trainer:
                     bar.set_postfix(grasp=f"{line['grasp_success_100']:.0f}%",
                                     policy=f"{own:.0f}%" if own is not None else "-",
                                     rejected=f"{rejected:.0f}%" if rejected is not None else "-",
-                                    eps=f"{line['epsilon']:.2f}",
+                                    eps=f"{line['epsilon']:.2f}", demos=self.demo_transitions,
                                     episodes=len(self.episodes), updates=self.updates)
                 if last_round:
                     break
@@ -359,7 +377,7 @@ class Trainer:
             # Share of the learner's last 100 actions that validation rejected (they never moved the robot).
             "policy_rejected_100": (100.0 * float(np.mean(self.policy_rejected_window))
                                     if self.policy_rejected_window else None),
-            "rejected": self.rejected,
+            "rejected": self.rejected, "demonstrations": self.demo_transitions, "pretrain_updates": self.pretrain_done,
             "clearance_20": 100.0 * sum(e["objects"] - e["objects_left"] for e in recent)
             / max(sum(e["objects"] for e in recent), 1),
             **{k: v for k, v in losses.items() if "/" not in k or k.startswith(("critic_loss", "actor_loss", "alpha/"))},
@@ -403,6 +421,7 @@ class Trainer:
         return {
             "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
             "updates": self.updates, "episodes": len(done), "wall_s": round(self.wall_s, 1),
+            "demonstrations": self.demo_transitions, "pretrain_updates": self.pretrain_done,
             "grasp_success_last_100": round(100.0 * float(np.mean(self.grasp_window)), 1) if self.grasp_window else None,
             "policy": str(self.out / "policy.pt"),
         }

@@ -12,6 +12,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from picking.episode import training_episode_seed
 from picking.perception import bootstrap_masks
 from picking.primitives import Action
 
@@ -78,7 +79,7 @@ class EnvWorker:
         return {"episode": self.episode, "rng": self.rng.bit_generator.state}
 
     def _episode_seed(self) -> int:
-        return self.seed * 1_000_003 + self.worker_id * 100_003 + self.episode
+        return training_episode_seed(self.seed, self.worker_id, self.episode)
 
     def run(self, weights: dict | None, n_steps: int, env_step: int, finish_episode: bool = False) -> dict:
         """Plays ``n_steps`` env steps (and on to the end of the episode with ``finish_episode``)."""

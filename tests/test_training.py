@@ -351,3 +351,55 @@ def test_a_spent_budget_says_so_and_a_new_one_is_recorded(tmp_path, capsys):
     assert "spent its wall-time budget" in err and "larger --max-minutes" in err
     saved = json.loads((out / "config.json").read_text())
     assert (saved["steps"], saved["max_minutes"]) == (5, 0.001)
+
+
+def test_demonstrations_are_collected_once_pretrained_on_and_mixed_into_each_batch(tmp_path, monkeypatch):
+    """demo_steps: the heuristic's episodes first (their own seeds), then pretrain_updates on them alone, then
+    online training with both memories; a resume neither collects nor pretrains again."""
+    import dataclasses
+
+    config = dataclasses.replace(_config(4), demo_steps=6, demo_workers=1, pretrain_updates=3, demo_share=0.5)
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    from picking.policies.hybrid_sac.replay import ReplayMemory
+
+    sampled, merge = [], ReplayMemory.merge_batches  # rows per memory in each update's batch
+
+    def spy(parts):
+        sampled.append([len(p["reward"]) for p in parts])
+        return merge(parts)
+
+    monkeypatch.setattr(ReplayMemory, "merge_batches", staticmethod(spy))
+    summary = trainer.train()
+    dataset = tmp_path / "run" / "demonstrations"
+    collected = json.loads((dataset / "collect.json").read_text())
+    assert collected["config"]["seed"] != config.seed  # their own seed stream
+    assert summary["demonstrations"] == collected["stored"] > 0
+    assert summary["pretrain_updates"] == 3 and summary["updates"] >= 1
+    assert sampled[:3] == [[2]] * 3  # pretraining: every row from the demonstrations
+    assert [1, 1] in sampled[3:]  # online, once its replay holds a batch: half and half
+    assert trainer.learner.demonstrations.demo[: summary["demonstrations"]].all()
+    mtime = (dataset / "replay.npz").stat().st_mtime_ns
+    resumed = Trainer(dataclasses.replace(config, steps=6), tmp_path / "run", progress=False).train()
+    assert (dataset / "replay.npz").stat().st_mtime_ns == mtime and resumed["pretrain_updates"] == 3
+
+
+def test_demonstration_errors_are_one_line(tmp_path):
+    import dataclasses
+
+    from picking.training import TrainingError
+
+    missing = dataclasses.replace(_config(2), demonstrations=str(tmp_path / "nowhere"))
+    with pytest.raises(TrainingError, match=r"demonstrations .*nowhere: no replay.npz there"):
+        Trainer(missing, tmp_path / "a", progress=False).train()
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "replay.npz").write_bytes(b"not a memory")
+    broken = dataclasses.replace(_config(2), demonstrations=str(tmp_path / "data"))
+    with pytest.raises(TrainingError, match="not a replay memory of picking-cli collect"):
+        Trainer(broken, tmp_path / "b", progress=False).train()
+
+
+def test_training_seeds_never_reach_the_evaluation_seeds():
+    from picking.episode import training_episode_seed
+
+    seeds = {training_episode_seed(s, w, k) for s in (0, 1, 7) for w in range(4) for k in range(0, 100_000, 997)}
+    assert min(seeds) >= 10_000_000 and len(seeds) == 3 * 4 * len(range(0, 100_000, 997))

@@ -31,6 +31,8 @@ class HybridSACLearner:
         self.policy = HybridSACPolicy(self.agent, validator, seed=seed)  # the greedy decision, shared
         self.last_q_maps: dict = {}
         self.last_exploration: dict = {}
+        self.demonstrations: ReplayMemory | None = None  # ours: the heuristic's collected episodes, kept apart
+        self.demo_share = 0.0
 
     # -- acting (also in env workers, with weights from the learner) -------------------------------
     def reset_episode(self, seed: int) -> None:
@@ -96,16 +98,31 @@ class HybridSACLearner:
                         episode=transition.get("episode", -1), effective=transition.get("effective", False),
                         demo=transition.get("source") == "heuristic")
 
+    def add_demonstrations(self, memory: ReplayMemory, share: float) -> None:
+        """Ours (RLPD-style): ``memory`` (picking.collect's heuristic episodes) stays beside the online replay
+        for the whole run; each mini-batch draws ``share`` of its rows from it (all of them while the online
+        memory is smaller than a batch, as in pretraining). Its transitions count as demonstrations
+        (``demo``: the behaviour-cloning term's rows)."""
+        memory.demo[: len(memory)] = True
+        self.demonstrations, self.demo_share = memory, float(share)
+
     def ready(self) -> bool:
-        return len(self.replay) >= self.config.batch_size
+        b = self.config.batch_size
+        return len(self.replay) >= b or (self.demonstrations is not None and len(self.demonstrations) >= b)
 
     def update(self) -> dict[str, float]:
         if not self.ready():
             return {}
         cfg = self.config
-        batch = self.replay.sample(cfg.batch_size, balanced=cfg.balanced_sampling, rng=self.rng,
-                                   shift_share=cfg.shift_share if cfg.balance_per_primitive else None)
-        return self.agent.update(batch)
+        sample = {"balanced": cfg.balanced_sampling, "rng": self.rng,
+                  "shift_share": cfg.shift_share if cfg.balance_per_primitive else None}
+        if self.demonstrations is None:
+            return self.agent.update(self.replay.sample(cfg.batch_size, **sample))
+        online_ready = len(self.replay) >= cfg.batch_size
+        n_demo = int(round(self.demo_share * cfg.batch_size)) if online_ready else cfg.batch_size
+        parts = [memory.sample(n, **sample) for memory, n in
+                 ((self.demonstrations, n_demo), (self.replay, cfg.batch_size - n_demo)) if n > 0]
+        return self.agent.update(ReplayMemory.merge_batches(parts))
 
     # -- state ---------------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

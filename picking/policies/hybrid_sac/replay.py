@@ -204,6 +204,18 @@ class ReplayMemory:
         batch["grasp_prior"] = np.float32(np.nan if prior is None else prior)
         return batch
 
+    @staticmethod
+    def merge_batches(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        """One mini-batch from several (:meth:`sample` of different memories), row blocks in order; the
+        grasp prior is their prior weighted by their rows (the memories' own rates where they have one)."""
+        if len(parts) == 1:
+            return parts[0]
+        out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "grasp_prior"}
+        weights = [(len(p["reward"]), float(p["grasp_prior"])) for p in parts if np.isfinite(p["grasp_prior"])]
+        total = sum(n for n, _ in weights)
+        out["grasp_prior"] = np.float32(sum(n * v for n, v in weights) / total if total else np.nan)
+        return out
+
     @classmethod
     def concatenate(cls, memories: list[ReplayMemory]) -> ReplayMemory:
         """One memory holding the transitions of ``memories``, one after the other (each one's slots in their
