@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from cli.arguments import non_negative_int
+from .arguments import non_negative_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -18,7 +18,7 @@ import os
 import sys
 from pathlib import Path
 
-from cli.arguments import non_negative_float, non_negative_int, positive_int
+from .arguments import non_negative_float, non_negative_int, positive_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

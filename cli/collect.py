@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from cli.arguments import positive_int, share
+from .arguments import positive_int, share
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -11,12 +11,13 @@ import argparse
 import json
 import sys
 
-from cli.arguments import add_decision_arguments, decision_overrides, non_negative_int, positive_int
+from .arguments import add_decision_arguments, decision_overrides, non_negative_int, positive_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", required=True,
-                   help="policy file written by `picking-cli train`, or `heuristic` / `random`")
+                   help="policy file written by `picking-cli train`, a shipped policy by name (`default`, "
+                        "`berscheid`), or `heuristic` / `random`")
     p.add_argument("--scene", default="random", help="scene file or name in scenes/ (default: random)")
     p.add_argument("--episodes", type=positive_int, default=10, help="number of episodes (default: 10)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode (default: 0)")

@@ -1,4 +1,5 @@
-"""`picking-cli`: the command-line entry point. Each subcommand lives in its own module under cli/."""
+"""`picking-cli`: the command-line entry point. Each subcommand lives in its own module under cli/ (installed
+as the package ``picking_cli``; run from a checkout as ``python -m cli.main``)."""
 
 from __future__ import annotations
 
@@ -6,17 +7,17 @@ import argparse
 import importlib
 import sys
 
-# subcommand -> (module with `add_arguments(parser)` and `main(args) -> int`, one-line help)
+# subcommand -> (module beside this one with `add_arguments(parser)` and `main(args) -> int`, one-line help)
 COMMANDS = {
-    "scene": ("cli.scene", "render an overview of the cell and the wrist camera's images"),
-    "bench": ("cli.bench", "time primitives, perception and validation on this machine"),
-    "run": ("cli.run", "run one bin session, streamed and recorded with rerun"),
-    "train": ("cli.train", "train a policy (hybrid SAC or the Berscheid baseline)"),
-    "collect": ("cli.collect", "collect a fixed dataset of heuristic transitions for offline benchmarks"),
-    "eval": ("cli.eval", "evaluate a policy over seeded episodes"),
-    "view": ("cli.view", "open a rerun recording (native or web viewer)"),
-    "calibrate": ("cli.calibrate", "hand-eye calibration of the wrist camera with a ChArUco board"),
-    "reachability": ("cli.reachability", "build the map of where the arm reaches in a scene's cell"),
+    "scene": (".scene", "render an overview of the cell and the wrist camera's images"),
+    "bench": (".bench", "time primitives, perception and validation on this machine"),
+    "run": (".run", "run one bin session, streamed and recorded with rerun"),
+    "train": (".train", "train a policy (hybrid SAC or the Berscheid baseline)"),
+    "collect": (".collect", "collect a fixed dataset of heuristic transitions for offline benchmarks"),
+    "eval": (".eval", "evaluate a policy over seeded episodes"),
+    "view": (".view", "open a rerun recording (native or web viewer)"),
+    "calibrate": (".calibrate", "hand-eye calibration of the wrist camera with a ChArUco board"),
+    "reachability": (".reachability", "build the map of where the arm reaches in a scene's cell"),
 }
 
 
@@ -31,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="picking-cli", description="Learned bin picking on a Franka Panda.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, (module_name, help_text) in COMMANDS.items():
-        module = importlib.import_module(module_name)
+        module = importlib.import_module(module_name, __package__)
         p = sub.add_parser(name, help=help_text, description=help_text)
         module.add_arguments(p)
         p.set_defaults(_module=module)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from cli.arguments import positive_int
+from .arguments import positive_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from cli.arguments import add_decision_arguments, decision_overrides, non_negative_int
+from .arguments import add_decision_arguments, decision_overrides, non_negative_int
 
 DEFAULT_RECORD_DIR = Path("runs/sessions")
 
@@ -29,8 +29,8 @@ DEFAULT_RECORD_DIR = Path("runs/sessions")
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", default="random", help="scene file or name in scenes/ (default: random)")
     p.add_argument("--policy", default=None,
-                   help="heuristic, random, or a policy file (default: models/policies/default.pt if it "
-                        "exists, else heuristic)")
+                   help="heuristic, random, a policy file, or a shipped policy by name (default: the shipped "
+                        "models/policies/default.pt if it exists, else heuristic)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="episode seed (default: 0)")
     add_decision_arguments(p)
     p.add_argument("--record", metavar="FILE.rrd", default=None,

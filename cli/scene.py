@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from cli.arguments import non_negative_int
+from .arguments import non_negative_int
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -349,7 +349,9 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
 
 def policy_digest(policy_spec: str) -> str | None:
     """SHA-256 of a policy file (None for a built-in policy), so a result names the exact weights."""
-    path = Path(policy_spec)
+    from picking.policies import resolve_policy_file
+
+    path = resolve_policy_file(policy_spec)
     if not path.is_file():
         return None
     return hashlib.sha256(path.read_bytes()).hexdigest()

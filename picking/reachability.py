@@ -43,10 +43,11 @@ from picking import action_space as A
 from picking import atomic
 from picking.action_space import Primitive
 from picking.primitives import LIFT_HEIGHT, Plan, plan_at
+from picking.scenario import MODELS_DIR
 
 FORMAT = 5  # bump when the meaning of a cell changes
 SAME_BRANCH = 0.6  # rad: joint-7 angles of neighbouring cells closer than this are on one IK branch
-SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models" / "reachability"
+SHIPPED_DIR = MODELS_DIR / "reachability"
 
 
 def cache_dir() -> Path:

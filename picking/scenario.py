@@ -16,9 +16,17 @@ from picking.hardware.config import D415_MODES, HardwareConfig
 from picking.objects import FAMILIES, TRAINING_FAMILIES
 from picking.typed_yaml import ConfigError, spec
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-SCENES_DIR = REPO_ROOT / "scenes"
-MODELS_DIR = REPO_ROOT / "models"
+
+def _data_dir(name: str) -> Path:
+    """The project's ``name`` folder (scenes, models): inside the installed package where a wheel put it
+    (package data), else beside the package in a checkout (an editable install or a plain source tree)."""
+    here = Path(__file__).resolve().parent
+    installed = here / name
+    return installed if installed.is_dir() else here.parent / name
+
+
+SCENES_DIR = _data_dir("scenes")
+MODELS_DIR = _data_dir("models")
 
 
 @dataclasses.dataclass

@@ -98,3 +98,14 @@ def test_no_file_in_picking_or_cli_is_over_450_lines():
                                                   *REPO.joinpath("cli").rglob("*.py")]
             if (n := len(p.read_text().splitlines())) > FILE_LINES_MAX}
     assert not long, f"over {FILE_LINES_MAX} lines: {long}"
+
+
+def test_every_package_is_in_the_wheel():
+    """pyproject.toml lists its packages by hand (cli/, scenes/ and models/ install under the project's
+    name): a new package under picking/ must be listed, or the wheel would lack it."""
+    import tomllib
+
+    listed = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(REPO).parts) for p in REPO.joinpath("picking").rglob("__init__.py")}
+    assert found <= listed, f"not in pyproject.toml's packages: {sorted(found - listed)}"
+    assert {"picking_cli", "picking.scenes", "picking.models"} <= listed

@@ -14,9 +14,10 @@ from typing import Protocol
 
 from picking.perception import Observation
 from picking.primitives import Action
+from picking.scenario import MODELS_DIR
 
 BUILTIN = ("heuristic", "random")
-DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "models" / "policies" / "default.pt"
+DEFAULT_POLICY = MODELS_DIR / "policies" / "default.pt"
 
 
 class Policy(Protocol):
@@ -56,10 +57,26 @@ def _make_policy(spec: str | Path, env, seed: int, decisions: str = "shipped", o
     from picking.policies.loading import PolicyFileMissing
     from picking.policies.registry import load_any_policy
 
-    path = Path(spec)
+    path = resolve_policy_file(spec)
     if not path.is_file():
-        raise PolicyFileMissing(f"{path}: no such policy file (or use one of: {', '.join(BUILTIN)})")
+        shipped = ", ".join(shipped_policies())
+        raise PolicyFileMissing(f"{path}: no such policy file (or use one of: {', '.join(BUILTIN)}; or a "
+                                f"shipped policy by name: {shipped})")
     return load_any_policy(path, env, seed=seed, decisions=decisions, overrides=overrides)
+
+
+def shipped_policies() -> list[str]:
+    """Names of the policy files that ship with the package (models/policies/NAME.pt)."""
+    return sorted(p.stem for p in (MODELS_DIR / "policies").glob("*.pt"))
+
+
+def resolve_policy_file(spec: str | Path) -> Path:
+    """A policy file's path: ``spec`` itself where that is a file, else the shipped policy of that name
+    (``default``, ``berscheid``: models/policies/NAME.pt, found in the installed package too)."""
+    path = Path(spec)
+    if not path.is_file() and path.suffix == "" and path.name == str(spec) and path.name in shipped_policies():
+        return MODELS_DIR / "policies" / f"{path.name}.pt"
+    return path
 
 
 def check_policy(spec: str | Path, decisions: str = "shipped", overrides: dict | None = None) -> None:
