@@ -86,6 +86,22 @@ def test_policy_digest_names_the_exact_file(tmp_path):
     assert policy_digest("heuristic") is None
 
 
+def test_a_shipped_policy_is_found_by_name(tmp_path, monkeypatch):
+    import hashlib
+
+    from picking.policies import resolve_policy_file, shipped_policies
+    from picking.scenario import MODELS_DIR
+
+    assert {"default", "berscheid"} <= set(shipped_policies())
+    shipped = MODELS_DIR / "policies" / "default.pt"
+    assert resolve_policy_file("default") == shipped
+    assert policy_digest("default") == hashlib.sha256(shipped.read_bytes()).hexdigest()  # the file's own digest
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "default").write_bytes(b"mine")  # a file of that name here comes first
+    assert resolve_policy_file("default").read_bytes() == b"mine"
+    assert str(resolve_policy_file("nothing_shipped")) == "nothing_shipped"  # not shipped: the path as given
+
+
 def test_metrics_edge_cases():
     assert action_efficiency([record_from_steps(0, 1, [G_FAIL] * 10)]) == 0.0  # nothing completed
     assert grasp_success([record_from_steps(0, 1, [S_NOTHING] * 10)]) == 0.0
