@@ -23,7 +23,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode (default: 0)")
     add_decision_arguments(p)
     p.add_argument("--grasp-only", action="store_true", help="the policy may only grasp (paper, Grasp Only)")
-    p.add_argument("--workers", type=positive_int, default=1, help="worker processes (default: 1)")
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="worker processes, or with --ray-address actors on the cluster (default: 1)")
+    p.add_argument("--ray-address", metavar="ADDR", default=None,
+                   help="run the episodes on this Ray cluster (host:port of its head, or auto); the code, the "
+                        "scene and the policy file travel with them")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--report", metavar="DIR", help="also write report.md and PNG plots into DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -45,7 +49,7 @@ def main(args: argparse.Namespace) -> int:
         overrides = decision_overrides(args.policy_set)
         result = evaluate(args.scene, args.policy, episodes=args.episodes, seed=args.seed,
                           grasp_only=args.grasp_only, workers=args.workers, progress=not args.no_progress,
-                          decisions=args.decisions, overrides=overrides)
+                          decisions=args.decisions, overrides=overrides, ray_address=args.ray_address)
     except (FileNotFoundError, ValueError, EvaluationError) as e:
         print(f"picking-cli eval: {e}", file=sys.stderr)
         return 2

@@ -268,6 +268,53 @@ def _run_in_workers(tasks, workers: int, initargs: tuple, collect) -> None:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+class _ClusterWorker:
+    """One evaluation worker on a Ray cluster (an actor, its own process): the env and the policy built once,
+    from the scenario itself and the policy file's bytes, so neither needs to exist on the worker's node."""
+
+    def __init__(self, scenario, policy_spec: str, policy_bytes: bytes | None, seed: int, decisions: str,
+                 overrides: dict | None):
+        if policy_bytes is not None:
+            import tempfile
+
+            folder = Path(tempfile.mkdtemp(prefix="picking-eval-"))
+            (folder / Path(policy_spec).name).write_bytes(policy_bytes)
+            policy_spec = str(folder / Path(policy_spec).name)
+        _worker_init(scenario, policy_spec, seed, 1, decisions, overrides)
+
+    def run(self, task: tuple[int, bool]) -> dict[str, Any]:
+        return _worker_run(task)
+
+
+def _run_on_cluster(tasks, workers: int, address: str, scene: str, policy_spec: str, seed: int, decisions: str,
+                    overrides: dict, collect) -> None:
+    """Runs ``tasks`` on ``workers`` actors of the Ray cluster at ``address`` (one CPU each), calling
+    ``collect`` with each record as it arrives; the first failure stops them all."""
+    import ray
+    from ray.util import ActorPool
+
+    from picking import cluster
+    from picking.policies import BUILTIN, resolve_policy_file
+    from picking.scenario import load_scenario
+
+    cluster.join(address)
+    policy_bytes = None if policy_spec in BUILTIN else resolve_policy_file(policy_spec).read_bytes()
+    remote = ray.remote(num_cpus=1)(_ClusterWorker)
+    actors = [remote.remote(load_scenario(scene), policy_spec, policy_bytes, seed, decisions, overrides)
+              for _ in range(workers)]
+    try:
+        for data in ActorPool(actors).map_unordered(lambda actor, task: actor.run.remote(task), tasks):
+            collect(EpisodeRecord.from_dict(data))
+    except ray.exceptions.RayTaskError as e:
+        cause = e.cause if isinstance(getattr(e, "cause", None), EvaluationError) else None
+        raise EvaluationError(str(cause) if cause else f"a cluster worker failed: {_one_line(e)}") from None
+    except ray.exceptions.RayActorError as e:
+        raise EvaluationError(f"a cluster worker died; the evaluation is incomplete ({_one_line(e)})") from None
+    finally:
+        for actor in actors:
+            ray.kill(actor)
+
+
 def _scene_name(scene: str) -> str:
     from picking.scenario import load_scenario
 
@@ -276,7 +323,7 @@ def _scene_name(scene: str) -> str:
 
 def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, grasp_only: bool = False,
              workers: int = 1, progress: bool = True, decisions: str = "shipped",
-             overrides: dict | None = None) -> dict[str, Any]:
+             overrides: dict | None = None, ray_address: str | None = None) -> dict[str, Any]:
     """Runs ``episodes`` episodes (seeds ``seed .. seed+episodes-1``) and returns the metrics.
 
     Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
@@ -285,7 +332,8 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     ``workers``, ``wall_s``, ``code`` (:func:`code_version`), ``summary`` (counts,
     see :func:`metrics`) and ``records`` (per-episode dicts,
     ordered by seed). ``workers > 1`` runs that many "spawn" processes, each building its own env and
-    policy once; ``workers=1`` runs in this process.
+    policy once; ``workers=1`` runs in this process. With ``ray_address`` the workers are actors of that Ray
+    cluster instead (:mod:`picking.cluster`; the same records for the same seeds).
     """
     from tqdm import tqdm
 
@@ -313,7 +361,9 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
                         completion=f"{completion(records):.0f}%")
 
     try:
-        if workers == 1:
+        if ray_address:
+            _run_on_cluster(tasks, workers, ray_address, scene, policy_spec, seed, decisions, overrides, collect)
+        elif workers == 1:
             from picking.env import PickingEnv
             from picking.policies import make_policy
 
@@ -339,7 +389,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "policy_overrides": overrides,
         "seed": int(seed),
         "grasp_only": bool(grasp_only),
-        "workers": workers,
+        "workers": workers, "ray_address": ray_address,
         "wall_s": time.perf_counter() - start,
         "code": code,
         "summary": summary,

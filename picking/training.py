@@ -228,11 +228,19 @@ class Trainer:
 
         if not ray.is_initialized():
             if cfg.ray_address:
-                ray.init(address=cfg.ray_address, log_to_driver=False)
+                from picking import cluster
+
+                try:
+                    cluster.join(cfg.ray_address)  # the code travels to the cluster's workers
+                except ValueError as e:
+                    raise TrainingError(str(e)) from None
             else:
                 init_local_ray(max(cfg.workers, 1) + 1)
+        from picking.scenario import load_scenario
+
+        scenario = load_scenario(cfg.scene)  # the scenario itself: a cluster's node may not have the file
         remote = ray.remote(num_cpus=1)(EnvWorker)
-        return [remote.remote(cfg.scene, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw,
+        return [remote.remote(scenario, cfg.algo, w, cfg.seed, cfg.heuristic_noise, None, cfg.heuristic_random_yaw,
                               cfg.heuristic_fallback, cfg.policy)
                 for w in range(cfg.workers)], True
 

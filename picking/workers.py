@@ -46,10 +46,11 @@ def make_learner(algo: str, validator, seed: int, batch_size: int | None = None,
 class EnvWorker:
     """Plays episodes in its own environment; run as a Ray actor (or in-process for tests)."""
 
-    def __init__(self, scene: str, algo: str, worker_id: int, seed: int, heuristic_noise: float,
+    def __init__(self, scene, algo: str, worker_id: int, seed: int, heuristic_noise: float,
                  learner: Learner | None = None, heuristic_random_yaw: float = 0.0,
                  heuristic_fallback: bool = False, policy: dict | None = None):
-        """``learner``: act with this learner itself (in-process training) instead of a copy.
+        """``scene``: a scene name or file, or the Scenario itself (a cluster's worker may not have the file).
+        ``learner``: act with this learner itself (in-process training) instead of a copy.
         ``heuristic_fallback``: see :class:`TrainConfig`."""
         torch.set_num_threads(1)
         # Ray starts its workers niced; the simulation is this run's main work, so undo that.
