@@ -308,8 +308,8 @@ class HybridSACPolicy:
         """(N,) bool: grasp candidates whose success probability by the last step network (Phi_1) is below
         ``grasp_success_floor`` (ours); they go after likelier grasps, and with ``unlikely_grasps_after``
         "shifts" after the shifts too. Phi_0, which ranks the search, values a grasp and what may follow it;
-        Phi_1 is trained (BCE) on whether a grasp held alone, and close to the walls it told the policy's
-        executed grasps apart far better (AUC 0.95 against 0.81 on 183 grasps of held-out seeds, README).
+        Phi_1 is trained (BCE) on whether a grasp held alone, and close to the walls it tells the policy's
+        executed grasps apart far better (docs/decisions.md, grasp_success_floor).
         Its encoder runs only here, for the grasps.
 
         ``rested``: the last decision shifted while grasps were deferred, so none are now (a grasp is deferred
