@@ -187,7 +187,7 @@ def _open_env(args, scenario, observer, out):
 
     try:
         return _hardware_session(args, scenario, observer, out)
-    except (SafetyStop, RuntimeError, OSError, ValueError) as e:
+    except (SafetyStop, RuntimeError, OSError, ValueError, ImportError) as e:  # ImportError: a missing library
         print(f"picking-cli run: cannot start the real cell: {e}", file=sys.stderr)
         return 3
 

@@ -125,3 +125,22 @@ def test_the_operator_can_end_a_step_session(cell, monkeypatch, capsys):
 def test_hardware_options_need_a_hardware_scene(capsys):
     assert _run("--scene", "scenes/cube_center.yaml", "--dry-run", "--no-record") == 2
     assert "need a scene with a hardware: section" in capsys.readouterr().err
+
+
+def test_a_missing_system_library_is_one_line_naming_the_package(tmp_path, monkeypatch, capsys):
+    """pyrealsense2's wheel without the system's libusb: run says so in one line, with the package to install."""
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_libusb(name, *args, **kwargs):
+        if name == "pyrealsense2":
+            raise ImportError("libusb-1.0.so.0: cannot open shared object file: No such file or directory")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_libusb)
+    scene = tmp_path / "hardware_scene.yaml"
+    scene.write_text(SCENE)
+    assert _run("--scene", str(scene), "--dry-run", "--no-record") == 3
+    last = capsys.readouterr().err.strip().splitlines()[-1]  # after the run's notes: one line, no traceback
+    assert last.startswith("picking-cli run: cannot start the real cell") and "apt-get install libusb-1.0-0" in last
