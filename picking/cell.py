@@ -39,6 +39,25 @@ def make_parser(plant: MultibodyPlant) -> Parser:
     return parser
 
 
+# Joint position limits, rad, joints 1-7 (Franka's datasheets). The Panda's are those of
+# models/panda/panda_arm.sdf; the FR3 has the same kinematics with joint 6's lower limit 32 degrees higher, joint
+# 4's upper 5 degrees lower and the others a little different.
+ARM_JOINT_LIMITS = {
+    "panda": ((-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973),
+              (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)),
+    "fr3": ((-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159),
+            (2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159)),
+}
+
+
+def set_arm_limits(plant: MultibodyPlant, arm: ModelInstanceIndex, model: str) -> None:
+    """Gives the arm's seven joints the position limits of ``model`` (a key of ARM_JOINT_LIMITS); before
+    Finalize."""
+    lower, upper = ARM_JOINT_LIMITS[model]
+    for i, (lo, hi) in enumerate(zip(lower, upper), start=1):
+        plant.GetJointByName(f"panda_joint{i}", arm).set_position_limits([lo], [hi])
+
+
 @dataclasses.dataclass
 class CellModels:
     arm: ModelInstanceIndex
@@ -63,6 +82,8 @@ def add_cell(plant: MultibodyPlant, scenario: Scenario, *, robot_only: bool = Fa
             if (d.add_model and d.add_model.name in keep) or (d.add_weld and d.add_weld.child.split("::")[0] in keep)
         ]
     added = {m.model_name: m.model_instance for m in ProcessModelDirectives(directives, plant, parser)}
+    if scenario.robot.model != "panda":  # the Panda's limits are the model file's own
+        set_arm_limits(plant, added["panda"], scenario.robot.model)
     if scenario.board.enabled and not robot_only and "source_bin" in added:
         from picking.board import add_board
 

@@ -155,6 +155,13 @@ class Episode:
 
 
 @dataclasses.dataclass
+class Robot:
+    model: str = spec("panda", "the arm: panda (Franka Emika Panda) or fr3 (Franka Research 3: the same "
+                      "kinematics, its own joint limits, which IK, validation and the reachability map then keep)",
+                      choices=("panda", "fr3"))
+
+
+@dataclasses.dataclass
 class Board:
     enabled: bool = spec(False, "lay a ChArUco calibration board on the source bin's floor (picking-cli calibrate)")
     squares: list[int] = spec(default_factory=lambda: [7, 5], doc="chessboard squares along the board's x and y",
@@ -178,6 +185,7 @@ class Scenario:
     objects: Objects = spec(default_factory=Objects, doc="what is spawned and how")
     camera: Camera = spec(default_factory=Camera, doc="the wrist D415")
     settle: Settle = spec(default_factory=Settle, doc="settling after spawn")
+    robot: Robot = spec(default_factory=Robot, doc="the arm")
     hand: Hand = spec(default_factory=Hand, doc="the Franka Hand")
     episode: Episode = spec(default_factory=Episode, doc="episode limits")
     board: Board = spec(default_factory=Board, doc="a calibration board in the source bin (off by default)")
