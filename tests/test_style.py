@@ -108,4 +108,5 @@ def test_every_package_is_in_the_wheel():
     listed = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(REPO).parts) for p in REPO.joinpath("picking").rglob("__init__.py")}
     assert found <= listed, f"not in pyproject.toml's packages: {sorted(found - listed)}"
-    assert {"picking_cli", "picking.scenes", "picking.models"} <= listed
+    data = {"picking.models." + p.name for p in REPO.joinpath("models").iterdir() if p.is_dir()}
+    assert {"picking_cli", "picking.scenes", "picking.models"} | data <= listed, sorted(data - listed)
