@@ -138,6 +138,8 @@ def _main(args: argparse.Namespace) -> int:
         except _hardware_stops(scenario) as e:  # the arm held, a refused pose or motion, the operator's stop
             session.stopped = e
             print(f"picking-cli run: session stopped: {type(e).__name__}: {e}", file=sys.stderr)
+            if recorder and session.began:
+                recorder.log_event(f"session stopped: {type(e).__name__}: {e}")
         summary = _summary(args, scenario, policy_name, session, env, overrides, record, t_start)
         if recorder:
             recorder.end_session(summary)

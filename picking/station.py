@@ -277,6 +277,10 @@ class PickingStation:
         hx, hy = SOURCE_BIN_INNER[0] / 2 - margin, SOURCE_BIN_INNER[1] / 2 - margin
         return bool(abs(p[0]) <= hx and abs(p[1]) <= hy and -0.01 <= p[2] <= BIN_WALL_HEIGHT)
 
+    def tcp_commanded(self) -> RigidTransform | None:
+        """The TCP pose last commanded (the driver's input), None without driver inputs."""
+        return None if self._pose_input is None else self._pose_input.Eval(self.context)
+
     def tcp_pose(self) -> RigidTransform:
         """The measured TCP pose: forward kinematics of the measured joints through the robot model, as a
         hardware station computes it (the interface, :class:`picking.station_interface.Station`)."""

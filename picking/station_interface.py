@@ -39,6 +39,9 @@ class Station(Protocol):
     def tcp_pose(self) -> RigidTransform:
         """The measured TCP pose: forward kinematics of ``arm.position_measured``."""
 
+    def tcp_commanded(self) -> RigidTransform | None:
+        """The TCP pose last commanded (None before the first command)."""
+
     def arm_positions(self) -> np.ndarray:
         """The measured joint positions, rad."""
 

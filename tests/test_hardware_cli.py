@@ -98,9 +98,12 @@ def _answering(monkeypatch, answers):
     return questions
 
 
-def test_step_asks_before_each_action(cell, monkeypatch, capsys):
+def test_step_asks_before_each_action(cell, monkeypatch, capsys, tmp_path):
+    from picking.recording import entity_paths
+
     questions = _answering(monkeypatch, ["n", "y"])
-    rc = _run("--scene", cell["scene"], "--step", "--no-record")
+    record = tmp_path / "step.rrd"
+    rc = _run("--scene", cell["scene"], "--step", "--record", str(record))
     out = capsys.readouterr()
     assert rc == 0, out.err
     summary = json.loads(out.out)
@@ -110,14 +113,21 @@ def test_step_asks_before_each_action(cell, monkeypatch, capsys):
     robot, station = cell["robot"], cell["station"]
     assert not robot.in_source_bin(robot.active_objects()[0])  # the cube went to the place bin, on the robot side
     assert station.held == "session closed"  # and the session ended with a hold
+    # The real cell's recording: joints measured and commanded, torques commanded and measured, the commanded TCP.
+    assert {"/robot/joints/position_measured", "/robot/joints/position_commanded", "/robot/joints/torque_commanded",
+            "/robot/joints/torque_measured", "/world/robot/tcp_commanded", "/world/robot/tcp"} <= set(entity_paths(record))
 
 
-def test_the_operator_can_end_a_step_session(cell, monkeypatch, capsys):
+def test_the_operator_can_end_a_step_session(cell, monkeypatch, capsys, tmp_path):
+    from picking.recording import entity_paths
+
     _answering(monkeypatch, ["q"])
-    rc = _run("--scene", cell["scene"], "--step", "--no-record")
+    record = tmp_path / "ended.rrd"
+    rc = _run("--scene", cell["scene"], "--step", "--record", str(record))
     out = capsys.readouterr()
     assert rc == 3, out.err
     assert "StopSession" in json.loads(out.out)["stopped"]
+    assert "/log/safety" in set(entity_paths(record))  # the stop, in the recording's log
     robot = cell["robot"]
     assert robot.in_source_bin(robot.active_objects()[0])
 

@@ -33,6 +33,8 @@ EXPECTED_ENTITIES = [
     "/q/grasp", "/q/shift", "/q/grasp/chosen",
     "/log/actions",
     "/metrics/successes", "/metrics/clearance", "/metrics/q_chosen", "/metrics/hand_width",
+    "/robot/joints/position_measured", "/robot/joints/position_commanded", "/robot/joints/torque_commanded",
+    "/world/robot/tcp_commanded",
 ]
 
 

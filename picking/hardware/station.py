@@ -215,6 +215,9 @@ class HardwareStation:
     def tcp_pose(self) -> RigidTransform:
         return self._forward(self.arm_positions(), TCP_FRAME)
 
+    def tcp_commanded(self) -> RigidTransform | None:
+        return self._X_cmd
+
     def capture(self) -> dict:
         if self.camera is None:
             raise RuntimeError("no camera on this hardware station")

@@ -21,6 +21,10 @@ Entity tree::
     log/actions                   TextLog: one line per decision, rejection and outcome
     metrics/successes, clearance, objects_left, q_chosen   per decision
     metrics/hand_width            per control tick
+    robot/joints/position_measured, position_commanded, torque_commanded, torque_measured
+                                  7 series each, per control tick, where the station has the port (torque
+                                  measured: the real arm only); world/robot/tcp_commanded: the commanded TCP
+    log/safety                    TextLog: safety events and stops (the arm held, a refused motion)
 
 Depth, height and Q-maps each carry a colour scale (``<image>/scale`` and ``<image>/scale/labels``) with the
 range of that capture (one range over both Q-maps); the Q plot's y range is widened to every chosen Q.

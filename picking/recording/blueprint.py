@@ -40,6 +40,10 @@ def default_blueprint(source_bin=None, q_range: tuple[float, float] | None = Non
         rrb.TimeSeriesView(origin="metrics", contents=["$origin/q_chosen"], name="Q of the chosen action",
                            axis_y=rrb.ScalarAxis(range=q_range, zoom_lock=False) if q_range else None),
         rrb.TimeSeriesView(origin="metrics", contents=["$origin/hand_width"], name="Hand width (m)"),
+        rrb.TimeSeriesView(origin="robot/joints", contents=["$origin/position_measured", "$origin/position_commanded"],
+                           name="Joints (rad): measured, commanded"),
+        rrb.TimeSeriesView(origin="robot/joints", contents=["$origin/torque_commanded", "$origin/torque_measured"],
+                           name="Joint torques (N m): commanded, measured"),
         grid_columns=2,
     )
     # The depth image under the camera's pinhole would also be drawn as a second cloud in 3D.

@@ -17,6 +17,7 @@ from picking import action_space as A
 from .blueprint import default_blueprint
 from .decisions import describe_outcome, log_choice, log_q_maps, log_rejected, log_scale
 from .geometry import (
+    AXES_LENGTH,
     MASK_CLASSES,
     POINTS_MAX,
     _quat_xyzw,
@@ -27,6 +28,22 @@ from .geometry import (
     value_range,
 )
 from .tools import _grpc_url, rerun_executable
+
+# The arm's signals recorded at every control tick, where the station has them: port -> entity (7 series each).
+ARM_SIGNALS = {
+    "arm.position_measured": "robot/joints/position_measured",
+    "arm.position_commanded": "robot/joints/position_commanded",
+    "arm.torque_commanded": "robot/joints/torque_commanded",
+    "arm.torque_measured": "robot/joints/torque_measured",  # the real arm's sensors; not simulated
+}
+
+
+def _has_output(station, name: str) -> bool:
+    try:
+        station.output(name)
+    except Exception:  # a port the station does not have (KeyError on hardware, RuntimeError in the diagram)
+        return False
+    return True
 
 
 def _simulated(station) -> bool:
@@ -76,6 +93,8 @@ class SessionRecorder:
         self._shown_objects: set[int] = set()
         self._motion: dict[str, list] = {}
         self._width: list[tuple[float, float]] = []
+        self._signals: dict[str, list] | None = None  # ARM_SIGNALS port -> ticks, once the station is known
+        self._commanded: list[tuple] = []  # ticks of the commanded TCP pose
         self._rng = np.random.default_rng(0)
         self._objects_at_start = 0
         self._successes = 0
@@ -108,6 +127,10 @@ class SessionRecorder:
         self.station = station
         # Now that the cell is known, the 3D view opens looking into the source bin.
         self.stream.send_blueprint(default_blueprint(station.X_W_source_bin.translation()))
+        # The commanded TCP (its pose at every tick): axes beside the measured arm, to see how it tracks.
+        self.log("world/robot/tcp_commanded", rr.Arrows3D(
+            origins=np.zeros((3, 3)), vectors=0.5 * AXES_LENGTH * np.eye(3),
+            colors=[(255, 120, 120), (120, 255, 120), (120, 120, 255)]), static=True)
         if not _simulated(station):  # a real cell: only what its ports measure (the TCP, the hand) is logged
             self.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             return
@@ -208,6 +231,13 @@ class SessionRecorder:
         for path, X in self._poses(station).items():
             self._motion.setdefault(path, []).append((t, *X.translation(), *_quat_xyzw(X.rotation())))
         self._width.append((t, float(station.output("hand.width_measured")[0])))
+        if self._signals is None:
+            self._signals = {name: [] for name in ARM_SIGNALS if _has_output(station, name)}
+        for name, rows in self._signals.items():
+            rows.append((t, *np.asarray(station.output(name), dtype=float)))
+        X_cmd = station.tcp_commanded() if hasattr(station, "tcp_commanded") else None
+        if X_cmd is not None:
+            self._commanded.append((t, *X_cmd.translation(), *_quat_xyzw(X_cmd.rotation())))
 
     __call__ = on_tick
 
@@ -233,6 +263,17 @@ class SessionRecorder:
             self.stream.send_columns("metrics/hand_width", indexes=[rr.TimeColumn("sim_time", duration=a[:, 0])],
                                      columns=rr.Scalars.columns(scalars=a[:, 1]))
             self._width = []
+        for name, rows in (self._signals or {}).items():
+            if rows:
+                a = np.asarray(rows, dtype=np.float64)
+                self.stream.send_columns(ARM_SIGNALS[name], indexes=[rr.TimeColumn("sim_time", duration=a[:, 0])],
+                                         columns=rr.Scalars.columns(scalars=a[:, 1:]))
+                rows.clear()
+        if self._commanded:
+            a = np.asarray(self._commanded, dtype=np.float64)
+            self.stream.send_columns("world/robot/tcp_commanded", indexes=[rr.TimeColumn("sim_time", duration=a[:, 0])],
+                                     columns=rr.Transform3D.columns(translation=a[:, 1:4], quaternion=a[:, 4:8]))
+            self._commanded = []
 
     # ------------------------------------------------------------------ decisions
     def log_decision(self, index: int, observation, action, q_maps: dict | None = None,
@@ -323,6 +364,11 @@ class SessionRecorder:
         self.log("metrics/objects_left", rr.Scalars(float(left)))
         self.log("metrics/clearance", rr.Scalars(100.0 * (self._objects_at_start - left) / n))
         return outcome
+
+    def log_event(self, text: str, level: str = "ERROR") -> None:
+        """A safety event or a stop (the arm held, a refused motion, the operator's stop), on ``log/safety``."""
+        self._time(self._last_decision + 1)
+        self.log("log/safety", rr.TextLog(text, level=getattr(rr.TextLogLevel, level)))
 
     def end_session(self, summary: dict) -> None:
         """The last row, one step past the last decision on the ``decision`` timeline with the cell as it
