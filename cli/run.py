@@ -51,6 +51,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", metavar="FILE.npy", default=None,
                    help="hardware scenes: the empty source bin's heightmap (4, 60, 80) for the object mask "
                         "(default: the simulated empty bin; a dry run with --save-reference records one)")
+    p.add_argument("--record-camera", metavar="FILE.npz", default=None,
+                   help="hardware scenes: keep every frame the D415 sends, for hardware.camera.replay")
     p.add_argument("--save-reference", metavar="FILE.npy", default=None,
                    help="hardware scenes, with --dry-run: save the captured heightmap (capture the empty bin)")
 
@@ -290,8 +292,9 @@ def _report(args, summary: dict, session: _Session, record, t_start: float, out)
 
 def _hardware_arguments_problem(args, scenario) -> str | None:
     hardware = scenario.hardware is not None
-    if not hardware and (args.dry_run or args.step or args.reference or args.save_reference):
-        return f"--dry-run, --step and --reference need a scene with a hardware: section ({scenario.source} is simulated)"
+    if not hardware and (args.dry_run or args.step or args.reference or args.save_reference or args.record_camera):
+        return (f"--dry-run, --step, --reference and --record-camera need a scene with a hardware: section "
+                f"({scenario.source} is simulated)")
     if hardware and args.teleport:
         return "--teleport is simulation only (a real arm moves through free space)"
     if args.save_reference and not args.dry_run:
@@ -336,7 +339,7 @@ def _hardware_session(args, scenario, observer, out):
             raise StopSession("the operator ended the session")
         return answer in ("y", "yes")
 
-    station = make_hardware_station(scenario)
+    station = make_hardware_station(scenario, record_camera=args.record_camera)
     session = HardwareSession(scenario, station, reference, dry_run=args.dry_run, ask=ask if args.step else None,
                               observer=observer, log=lambda text: print(text, file=out))
     if args.save_reference:

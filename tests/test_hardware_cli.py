@@ -51,12 +51,12 @@ def cell(monkeypatch, tmp_path):
 
     built = {}
 
-    def make(scenario, **_):
+    def make(scenario, record_camera=None, **_):
         lcm = DrakeLcm("memq://")
         robot = LcmRobotStation(scenario, lcm)
         robot.reset(0)
-        station = hw_station.HardwareStation(scenario, lcm=lcm, clock=RobotClock(robot),
-                                             camera=RealSenseCamera(scenario, source=RenderedD415(robot)))
+        camera = RealSenseCamera(scenario, source=RenderedD415(robot), record_to=record_camera)
+        station = hw_station.HardwareStation(scenario, lcm=lcm, clock=RobotClock(robot), camera=camera)
         built.update(robot=robot, station=station)
         return station
 
@@ -102,8 +102,8 @@ def test_step_asks_before_each_action(cell, monkeypatch, capsys, tmp_path):
     from picking.recording import entity_paths
 
     questions = _answering(monkeypatch, ["n", "y"])
-    record = tmp_path / "step.rrd"
-    rc = _run("--scene", cell["scene"], "--step", "--record", str(record))
+    record, frames = tmp_path / "step.rrd", tmp_path / "frames.npz"
+    rc = _run("--scene", cell["scene"], "--step", "--record", str(record), "--record-camera", str(frames))
     out = capsys.readouterr()
     assert rc == 0, out.err
     summary = json.loads(out.out)
@@ -116,6 +116,8 @@ def test_step_asks_before_each_action(cell, monkeypatch, capsys, tmp_path):
     # The real cell's recording: joints measured and commanded, torques commanded and measured, the commanded TCP.
     assert {"/robot/joints/position_measured", "/robot/joints/position_commanded", "/robot/joints/torque_commanded",
             "/robot/joints/torque_measured", "/world/robot/tcp_commanded", "/world/robot/tcp"} <= set(entity_paths(record))
+    with np.load(frames, allow_pickle=False) as data:  # every capture of the session, for a replay
+        assert len(data["rgb"]) == 2 and data["z16"].shape[1:] == data["rgb"].shape[1:3]  # one per decision
 
 
 def test_the_operator_can_end_a_step_session(cell, monkeypatch, capsys, tmp_path):

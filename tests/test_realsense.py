@@ -9,68 +9,8 @@ import pytest
 
 rs = pytest.importorskip("pyrealsense2", exc_type=ImportError)  # the hardware extra (also in the test extra)
 
-DEPTH_UNITS = 0.001  # m per z16 step: the D415's default
 
-
-class SoftwareD415:
-    """A software device with a depth (z16) and a colour (rgb8) stream of the simulated camera's pinhole,
-    sharing one optical frame (as the simulation's RgbdSensor does); ``show`` sets the frame to deliver."""
-
-    def __init__(self, k):
-        self.device = rs.software_device()
-        depth_sensor, color_sensor = self.device.add_sensor("Depth"), self.device.add_sensor("Color")
-        self.depth_profile = depth_sensor.add_video_stream(self._stream(k, rs.stream.depth, rs.format.z16, 2, 0))
-        self.color_profile = color_sensor.add_video_stream(self._stream(k, rs.stream.color, rs.format.rgb8, 3, 1))
-        depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS)
-        identity = rs.extrinsics()
-        identity.rotation, identity.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
-        self.depth_profile.register_extrinsics_to(self.color_profile, identity)
-        self.device.create_matcher(rs.matchers.dlr_c)
-        self.syncer = rs.syncer()
-        self.sensors = (depth_sensor, color_sensor)
-        depth_sensor.open(self.depth_profile)
-        color_sensor.open(self.color_profile)
-        depth_sensor.start(self.syncer)
-        color_sensor.start(self.syncer)
-        self.depth_scale = self.device.first_depth_sensor().get_depth_scale()
-        self.color_intrinsics = self.color_profile.as_video_stream_profile().get_intrinsics()
-        self._n, self._frame, self._keep = 0, None, []
-
-    @staticmethod
-    def _stream(k, kind, fmt, bpp, uid):
-        stream = rs.video_stream()
-        stream.type, stream.index, stream.uid, stream.fmt, stream.bpp = kind, 0, uid, fmt, bpp
-        stream.width, stream.height, stream.fps = k.width, k.height, 30
-        i = rs.intrinsics()
-        i.width, i.height, i.ppx, i.ppy, i.fx, i.fy = k.width, k.height, k.cx, k.cy, k.fx, k.fy
-        i.model, i.coeffs = rs.distortion.none, [0.0] * 5
-        stream.intrinsics = i
-        return stream
-
-    def show(self, rgb: np.ndarray, depth_m: np.ndarray) -> None:
-        z = np.where(np.isfinite(depth_m), np.round(depth_m / DEPTH_UNITS), 0).astype(np.uint16)
-        self._frame = (np.ascontiguousarray(rgb[:, :, :3]), z)
-
-    def wait_for_frames(self, timeout_ms: int):
-        # The syncer may hand out a lone frame before it has matched a pair: deliver until it has a pair.
-        for _ in range(10):
-            frames = self._deliver(timeout_ms)
-            if frames.size() == 2:
-                return frames
-        return frames
-
-    def _deliver(self, timeout_ms: int):
-        rgb, z = self._frame
-        self._n += 1
-        self._keep = [rgb, z]  # the device reads the pixels when the frame is dispatched
-        for sensor, profile, pixels, bpp in ((self.sensors[0], self.depth_profile, z, 2),
-                                             (self.sensors[1], self.color_profile, rgb, 3)):
-            frame = rs.software_video_frame()
-            frame.pixels, frame.stride, frame.bpp = pixels, pixels.shape[1] * bpp, bpp
-            frame.timestamp, frame.frame_number = self._n * 33.3, self._n
-            frame.domain, frame.profile = rs.timestamp_domain.hardware_clock, profile.as_video_stream_profile()
-            sensor.on_video_frame(frame)
-        return self.syncer.wait_for_frames(timeout_ms)
+from picking.hardware.realsense import SoftwareDevice as SoftwareD415  # noqa: E402  (after the importorskip)
 
 
 def test_the_d415_adapter_gives_the_simulated_heightmap(make_env):
@@ -135,3 +75,61 @@ def test_the_hardware_station_captures_through_the_adapter():
     both = a.valid & b.valid
     assert both.mean() > 0.9
     assert np.abs(a.heightmap[3] - b.heightmap[3])[both].max() <= 0.001
+
+
+def _hardware_scenario(scenario, **camera):
+    import dataclasses
+
+    from picking.hardware.config import HardwareConfig, RealSense
+
+    return dataclasses.replace(scenario, hardware=HardwareConfig(lcm_url="memq://", camera=RealSense(**camera)))
+
+
+def test_recorded_frames_replay_into_the_same_heightmap(make_env, tmp_path):
+    """run --record-camera keeps the frames the adapter captured; hardware.camera.replay plays them back
+    through the same adapter (alignment, post-filters), and the heightmap is the same."""
+    from picking.hardware.realsense import RealSenseCamera
+    from picking.perception import make_observation
+
+    env = make_env("scenes/cube_center.yaml")
+    env.reset(0)
+    raw = env.station.capture()
+    device = SoftwareD415(env.intrinsics)
+    path = tmp_path / "frames.npz"
+    live = RealSenseCamera(_hardware_scenario(env.scenario, filters=["hole_filling"]), source=device, record_to=path)
+    device.show(raw["rgb"], raw["depth"])
+    first = live.capture()
+    device.show(raw["rgb"][::-1].copy(), raw["depth"][::-1].copy())  # a second, different frame
+    second = live.capture()
+    replay = RealSenseCamera(_hardware_scenario(env.scenario, filters=["hole_filling"], replay=str(path)))
+    replayed = [replay.capture() for _ in range(2)]
+    for captured, again in zip((first, second), replayed):
+        np.testing.assert_array_equal(again["rgb"], captured["rgb"])
+        np.testing.assert_array_equal(again["depth"], captured["depth"])
+
+    def heightmap(frame, camera):
+        return make_observation({**frame, "X_WC": raw["X_WC"]}, camera.intrinsics, env.station.X_W_source_bin,
+                                env.reference).heightmap
+
+    np.testing.assert_array_equal(heightmap(replayed[0], replay), heightmap(first, live))
+    with pytest.raises(RuntimeError, match="all 2 recorded frames played"):
+        replay.capture()
+    (tmp_path / "junk.npz").write_bytes(b"not frames")
+    with pytest.raises(RuntimeError, match="not a camera recording"):
+        RealSenseCamera(_hardware_scenario(env.scenario, replay=str(tmp_path / "junk.npz")))
+
+
+def test_post_filters_run_on_the_aligned_depth(make_env):
+    from picking.hardware.realsense import RealSenseCamera
+
+    env = make_env("scenes/cube_center.yaml")
+    env.reset(0)
+    raw = env.station.capture()
+    depth = raw["depth"].copy()
+    depth[100:104, 200:204] = np.nan  # a hole the hole-filling filter closes
+    device = SoftwareD415(env.intrinsics)
+    camera = RealSenseCamera(_hardware_scenario(env.scenario, filters=["spatial", "temporal", "hole_filling"]),
+                             source=device)
+    device.show(raw["rgb"], depth)
+    frame = camera.capture()
+    assert frame["depth"].shape == depth.shape and np.all(frame["depth"][100:104, 200:204] > 0)

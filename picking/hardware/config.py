@@ -50,6 +50,14 @@ class RealSense:
                     choices=D415_FPS)
     warmup_frames: int = spec(15, "frames dropped after starting, while auto-exposure settles", low=0, high=300)
     timeout: float = spec(2.0, "longest wait for a frame, s", low=0.1, high=30.0)
+    preset: str = spec("", "visual preset of the depth sensor (empty: leave the device's own)",
+                       choices=("", "default", "hand", "high_accuracy", "high_density", "medium_density"))
+    advanced_json: str = spec("", "an advanced-mode JSON file (exported from the RealSense Viewer) loaded into "
+                              "the D415 at start, after the preset (empty: none)")
+    filters: list[str] = spec(default_factory=list, doc="post-filters on the depth frame, in this order, after "
+                              "aligning it to colour", choices=("spatial", "temporal", "hole_filling"))
+    replay: str = spec("", "frames recorded with picking-cli run --record-camera (.npz) to play back instead "
+                       "of the device, through the same adapter (empty: the device)")
 
 
 @dataclasses.dataclass

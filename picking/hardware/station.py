@@ -353,10 +353,11 @@ class HardwareStation:
         return float(np.linalg.norm(J @ v))
 
 
-def make_hardware_station(scenario: Scenario, **kwargs) -> HardwareStation:
-    """The hardware counterpart of :func:`picking.station.make_station` (the camera from the scene)."""
+def make_hardware_station(scenario: Scenario, record_camera: str | None = None, **kwargs) -> HardwareStation:
+    """The hardware counterpart of :func:`picking.station.make_station` (the camera from the scene; with
+    ``record_camera`` every frame it captures is kept in that file, for ``hardware.camera.replay``)."""
     if "camera" not in kwargs:
         from picking.hardware.realsense import RealSenseCamera
 
-        kwargs["camera"] = RealSenseCamera(scenario)
+        kwargs["camera"] = RealSenseCamera(scenario, record_to=record_camera)
     return HardwareStation(scenario, **kwargs)
