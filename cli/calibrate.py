@@ -31,6 +31,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", help="write the camera.extrinsic block here (YAML, to paste into a scene)")
     p.add_argument("--check", action="store_true",
                    help="compare a fresh estimate with the scene's camera.extrinsic and report the difference")
+    p.add_argument("--save-samples", metavar="DIR",
+                   help="also keep every view (image, measured joints) and the camera's intrinsics in DIR/samples.npz")
+    p.add_argument("--from-samples", metavar="DIR",
+                   help="solve offline from the samples in DIR (with the camera's distortion stored there); no arm moves")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -55,6 +59,12 @@ def _problem(args: argparse.Namespace) -> str | None:
         if not os.access(out.parent, os.W_OK):
             return f"--out: folder {out.parent} is not writable"
     scenario = load_scenario(args.scene)
+    if args.from_samples and args.save_samples:
+        return "--from-samples solves saved views; --save-samples saves new ones: give one of them"
+    if args.from_samples and not Path(args.from_samples).exists():
+        return f"--from-samples {args.from_samples}: no such folder or file"
+    if args.from_samples:
+        return None  # offline: the scene gives the board and the robot model, no cell is driven
     if scenario.hardware is not None:
         return (f"{scenario.source} has a hardware: section; picking-cli calibrate runs in the simulated cell only "
                 "and would write the simulator's answer as the real cell's extrinsic")
@@ -74,7 +84,7 @@ def _finite(value):
 
 def main(args: argparse.Namespace) -> int:
     from picking import atomic
-    from picking.calibration import calibrate, extrinsic_yaml
+    from picking.calibration import calibrate, extrinsic_yaml, solve_from_samples
 
     problem = _problem(args)
     if problem:
@@ -82,7 +92,11 @@ def main(args: argparse.Namespace) -> int:
         return 2
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     try:
-        report = calibrate(args.scene, poses=args.poses, seed=args.seed, methods=methods, image_noise=args.image_noise)
+        if args.from_samples:
+            report = solve_from_samples(args.scene, args.from_samples, methods)
+        else:
+            report = calibrate(args.scene, poses=args.poses, seed=args.seed, methods=methods,
+                               image_noise=args.image_noise, samples_dir=args.save_samples)
     except (ValueError, RuntimeError) as exc:
         print(f"picking-cli calibrate: {exc}", file=sys.stderr)
         return 2

@@ -168,14 +168,20 @@ def viewpoints(X_W_target: np.ndarray, n: int, rng: np.random.Generator, X_WC_re
     return poses
 
 
+SAMPLES = "samples.npz"  # a calibration's views: colour images, measured joints, the camera's K and distortion
+SAMPLES_FORMAT = "picking.calibration/1"
+
+
 def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = ("tsai", "park"),
-              max_tries: int = 60, image_noise: float = 0.0) -> dict:
+              max_tries: int = 60, image_noise: float = 0.0, samples_dir=None) -> dict:
     """Hand-eye calibration in the simulated cell: the arm visits up to ``poses`` collision-checked viewpoints
     over the scene's board, the board is detected in each colour image, and the camera's pose in the hand
-    is solved. Returns the result, the per-view figures and, as the simulator knows it, the error against
-    the scene's own ``camera.extrinsic``. ``image_noise``: Gaussian noise (grey levels, 0-255) added to every
-    colour image, the renderer's images being noise-free."""
-    from picking.cell import CAMERA_FRAME, pose_to_transform
+    is solved (:func:`solve_views`). Returns the result, the per-view figures and, as the simulator knows it,
+    the error against the scene's own ``camera.extrinsic``. ``image_noise``: Gaussian noise (grey levels,
+    0-255) added to every colour image, the renderer's images being noise-free. ``samples_dir``: every used
+    view (image, measured joints) and the camera's intrinsics are also written to ``samples_dir/samples.npz``
+    for :func:`solve_from_samples`."""
+    from picking.cell import CAMERA_FRAME
     from picking.robot import HAND_OPEN, solve_arm_ik
     from picking.scenario import load_scenario
     from picking.station import camera_cores, make_station
@@ -188,17 +194,15 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
     validator = Validator(scenario)
     spec = board_spec(scenario.board)
     K = camera_cores(scenario)[0].core().intrinsics().intrinsic_matrix()
-    plant = station.control_plant
-    fk = plant.CreateDefaultContext()
-    hand = plant.GetFrameByName(HAND_FRAME)
+    dist = np.zeros(5)  # the renderer's lens has none
     board_centre = (station.X_W_source_bin @ X_bin_board(scenario.board) @ RigidTransform(
         [spec.size[0] / 2, spec.size[1] / 2, 0.0])).translation()
     rng = np.random.default_rng(seed)
-    X_BH, X_CB, seen, views, skipped = [], [], [], [], {"no IK": 0, "collision": 0, "board not found": 0}
+    images, joints, skipped = [], [], {"no IK": 0, "collision": 0, "board not found": 0}
     for X_WC in viewpoints(board_centre, max_tries, rng, station.X_WC_observation):
-        if len(X_CB) == poses:
+        if len(images) == poses:
             break
-        q = solve_arm_ik(plant, CAMERA_FRAME, X_WC, station.q_observation, station.q_observation, 0.1)
+        q = solve_arm_ik(station.control_plant, CAMERA_FRAME, X_WC, station.q_observation, station.q_observation, 0.1)
         if q is None:
             skipped["no IK"] += 1
             continue
@@ -209,25 +213,85 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
         rgb = station.capture()["rgb"]
         if image_noise > 0:
             rgb = np.clip(rgb + rng.normal(0.0, image_noise, rgb.shape), 0, 255).astype(np.uint8)
-        found = board_pose(rgb, spec, K)
-        if found is None:
+        if board_pose(rgb, spec, K, dist) is None:
             skipped["board not found"] += 1
             continue
-        plant.SetPositions(fk, station.arm_positions())  # the measured joints, as on the real arm
+        images.append(rgb)
+        joints.append(station.arm_positions())  # the measured joints, as on the real arm
+    if samples_dir is not None and images:
+        save_samples(samples_dir, images, joints, K, dist)
+    report = solve_views(scenario, images, joints, K, dist, methods, skipped)
+    return {"poses": len(images), "seed": seed, "image_noise": image_noise, **report}
+
+
+def save_samples(folder, images, joints, K, dist) -> None:
+    """The views of a calibration into ``folder/samples.npz`` (atomically): images (N, H, W, 3) uint8, the
+    measured joints (N, 7) rad, the camera matrix K and its distortion coefficients."""
+    from pathlib import Path
+
+    from picking import atomic
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic.savez(folder / SAMPLES, format=np.array(SAMPLES_FORMAT), images=np.stack(images).astype(np.uint8),
+                 joints=np.stack(joints).astype(np.float64), K=np.asarray(K, np.float64),
+                 dist=np.asarray(dist, np.float64))
+
+
+def solve_from_samples(scene, folder, methods: tuple[str, ...] = ("tsai", "park")) -> dict:
+    """The calibration solved offline from ``folder/samples.npz`` (:func:`save_samples`), with the camera
+    matrix and lens distortion stored there: the same report as :func:`calibrate`'s."""
+    from pathlib import Path
+
+    from picking.scenario import load_scenario
+
+    scenario = load_scenario(scene) if not hasattr(scene, "board") else scene
+    path = Path(folder) / SAMPLES if Path(folder).is_dir() else Path(folder)
+    try:
+        with np.load(path, allow_pickle=False) as data:  # never unpickle a user's file
+            if str(data["format"]) != SAMPLES_FORMAT:
+                raise ValueError(f"format {data['format']}, not {SAMPLES_FORMAT}")
+            images, joints, K, dist = data["images"], data["joints"], data["K"], data["dist"]
+    except (OSError, ValueError, KeyError) as e:
+        raise ValueError(f"--from-samples {path}: not the samples of picking-cli calibrate --save-samples "
+                         f"({e})") from None
+    report = solve_views(scenario, list(images), list(joints), K, dist, methods, {})
+    return {"poses": len(images), "samples": str(path), **report}
+
+
+def solve_views(scenario, images, joints, K, dist, methods, skipped) -> dict:
+    """The hand-eye solution from views (colour image, measured joints) of the scene's board: the board
+    found in each image (:func:`board_pose`, with the lens distortion ``dist``), the hand by the arm's
+    kinematics, :func:`solve_hand_eye`; the report, with the error against the scene's ``camera.extrinsic``
+    and of the board's pose in the base against the scene's (what the simulator knows)."""
+    from picking.cell import CAMERA_FRAME, cell_frames, pose_to_transform
+    from picking.robot import make_control_plant
+
+    spec = board_spec(scenario.board)
+    plant = make_control_plant(scenario)
+    fk = plant.CreateDefaultContext()
+    hand, camera = plant.GetFrameByName(HAND_FRAME), plant.GetFrameByName(CAMERA_FRAME)
+    X_BH, X_CB, seen, views = [], [], [], []
+    for image, q in zip(images, joints):
+        found = board_pose(image, spec, K, dist)
+        if found is None:
+            skipped["board not found"] = skipped.get("board not found", 0) + 1
+            continue
+        plant.SetPositions(fk, np.asarray(q, float))
         X_BH.append(hand.CalcPoseInWorld(fk))
         X_CB.append(found.X_CB)
         seen.append(found)
         views.append({"corners": found.corners, "reprojection_px": round(found.reprojection_px, 3),
-                      "camera_height_m": round(float(X_WC.translation()[2]), 3)})
+                      "camera_height_m": round(float(camera.CalcPoseInWorld(fk).translation()[2]), 3)})
     if len(X_CB) < 3:
-        raise RuntimeError(f"only {len(X_CB)} usable viewpoints of {max_tries} tried ({skipped})")
+        raise RuntimeError(f"only {len(X_CB)} usable views ({skipped})")
     result = solve_hand_eye(X_BH, X_CB, methods, seen, K)
     truth = pose_to_transform(scenario.camera.extrinsic)
     board = board_in_base(X_BH, X_CB, result.X_HC)
+    X_W_board = cell_frames(scenario)[0] @ X_bin_board(scenario.board)
     angle = RotationMatrix(truth.rotation().inverse() @ result.X_HC.rotation()).ToAngleAxis().angle()
     return {
-        "scene": str(scenario.source), "poses": len(X_CB), "seed": seed, "image_noise": image_noise,
-        "method": result.method,
+        "scene": str(scenario.source), "method": result.method,
         "per_method": result.per_method, "spread_mm": round(result.spread_mm, 3),
         "reprojection_px": round(result.reprojection_px, 3),
         "spread_deg": round(result.spread_deg, 4),
@@ -235,8 +299,7 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
                       "rpy_deg": [round(float(v), 4) for v in np.degrees(RollPitchYaw(result.X_HC.rotation()).vector())]},
         "board_in_base": {"xyz": [round(float(v), 5) for v in board.translation()],
                           "rpy_deg": [round(float(v), 3) for v in np.degrees(RollPitchYaw(board.rotation()).vector())]},
-        "board_in_base_error_mm": round(1e3 * float(np.linalg.norm(
-            board.translation() - (station.X_W_source_bin @ X_bin_board(scenario.board)).translation())), 3),
+        "board_in_base_error_mm": round(1e3 * float(np.linalg.norm(board.translation() - X_W_board.translation())), 3),
         "error_vs_scene_mm": round(1e3 * float(np.linalg.norm(result.X_HC.translation() - truth.translation())), 3),
         "error_vs_scene_deg": round(float(np.degrees(angle)), 4),
         "views": views, "skipped": skipped, "X_HC": result.X_HC,

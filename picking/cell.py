@@ -107,3 +107,14 @@ def add_cell(plant: MultibodyPlant, scenario: Scenario, *, robot_only: bool = Fa
         source_bin=added.get("source_bin", invalid), place_bin=added.get("place_bin", invalid),
         table=added.get("table", invalid),
     )
+
+
+def cell_frames(scenario: Scenario) -> tuple[RigidTransform, RigidTransform]:
+    """The source and place bins' frames in the robot base frame, from the cell model."""
+    plant = MultibodyPlant(0.0)
+    models = add_cell(plant, scenario)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    return (plant.GetFrameByName("bin", models.source_bin).CalcPoseInWorld(ctx),
+            plant.GetFrameByName("bin", models.place_bin).CalcPoseInWorld(ctx))
+

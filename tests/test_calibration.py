@@ -145,6 +145,27 @@ def test_picking_cli_calibrate_in_the_simulated_cell(tmp_path, capsys):
     assert "board.enabled" in capsys.readouterr().err
 
 
+def test_saved_samples_solve_offline_to_the_live_answer(tmp_path, capsys):
+    """--save-samples keeps the views; --from-samples solves them again without a cell: within 0.5 mm of the
+    live solve (the same images, joints and intrinsics), and a file that is not samples is one line."""
+    import json
+
+    from cli.main import main
+
+    samples = tmp_path / "samples"
+    assert main(["calibrate", "--poses", "4", "--image-noise", "4", "--save-samples", str(samples), "--json"]) == 0
+    live = json.loads(capsys.readouterr().out)
+    assert main(["calibrate", "--from-samples", str(samples), "--json"]) == 0
+    offline = json.loads(capsys.readouterr().out)
+    assert offline["poses"] == live["poses"] == 4
+    assert 1e3 * np.linalg.norm(np.subtract(offline["extrinsic"]["xyz"], live["extrinsic"]["xyz"])) <= 0.5
+    assert offline["error_vs_scene_mm"] < 2.0
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    assert main(["calibrate", "--from-samples", str(tmp_path / "junk.npz")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not the samples of picking-cli calibrate --save-samples" in err and len(err.splitlines()) == 1
+
+
 def test_calibrate_refuses_bad_arguments_before_the_arm_moves(tmp_path, capsys):
     """Each bad argument is one line naming it, before any view is taken; a hardware scene is refused (its
     simulated twin's answer is not the real cell's extrinsic); a failed write leaves no temporary file."""

@@ -32,7 +32,6 @@ from pydrake.all import (
     DiagramBuilder,
     DiscreteDerivative,
     JacobianWrtVariable,
-    MultibodyPlant,
     RigidTransform,
     Simulator,
 )
@@ -45,7 +44,7 @@ from pydrake.manipulation import (
     SchunkWsgStatusReceiver,
 )
 
-from picking.cell import CAMERA_FRAME, TCP_FRAME, add_cell
+from picking.cell import CAMERA_FRAME, TCP_FRAME, cell_frames
 from picking.control import CartesianImpedanceController, ImpedanceGains, make_diff_ik
 from picking.hardware.lcm_systems import add_publisher, add_subscriber
 from picking.hardware.safety import (
@@ -58,16 +57,6 @@ from picking.hardware.safety import (
 )
 from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
 from picking.scenario import Scenario
-
-
-def cell_frames(scenario: Scenario) -> tuple[RigidTransform, RigidTransform]:
-    """The source and place bins' frames in the robot base frame, from the cell model."""
-    plant = MultibodyPlant(0.0)
-    models = add_cell(plant, scenario)
-    plant.Finalize()
-    ctx = plant.CreateDefaultContext()
-    return (plant.GetFrameByName("bin", models.source_bin).CalcPoseInWorld(ctx),
-            plant.GetFrameByName("bin", models.place_bin).CalcPoseInWorld(ctx))
 
 
 class HardwareStation:
