@@ -26,7 +26,7 @@ def _median(values) -> float | None:
 def _render_ms(station) -> float:
     """One fresh RGB + depth render from the wrist camera's pose (the sensor's outputs are cached, so
     this renders through SceneGraph directly, as the sensor does)."""
-    from picking.station import camera_cores
+    from picking.cell import camera_cores
 
     color, depth = camera_cores(station.scenario)
     query = station.output("query_object")

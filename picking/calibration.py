@@ -181,10 +181,10 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
     0-255) added to every colour image, the renderer's images being noise-free. ``samples_dir``: every used
     view (image, measured joints) and the camera's intrinsics are also written to ``samples_dir/samples.npz``
     for :func:`solve_from_samples`."""
-    from picking.cell import CAMERA_FRAME
+    from picking.cell import CAMERA_FRAME, camera_cores
     from picking.robot import HAND_OPEN, solve_arm_ik
     from picking.scenario import load_scenario
-    from picking.station import camera_cores, make_station
+    from picking.station import make_station
     from picking.validation import Validator
 
     scenario = load_scenario(scene) if not hasattr(scene, "board") else scene

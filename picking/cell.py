@@ -118,3 +118,18 @@ def cell_frames(scenario: Scenario) -> tuple[RigidTransform, RigidTransform]:
     return (plant.GetFrameByName("bin", models.source_bin).CalcPoseInWorld(ctx),
             plant.GetFrameByName("bin", models.place_bin).CalcPoseInWorld(ctx))
 
+
+RENDERER = "vtk"  # the render engine's name in SceneGraph (RenderEngineVtk)
+
+
+def camera_cores(scenario: Scenario):
+    """D415-like intrinsics from the scene (CameraConfig does the pinhole maths): (ColorRenderCamera,
+    DepthRenderCamera)."""
+    from pydrake.systems.sensors import CameraConfig
+
+    cam = scenario.camera
+    config = CameraConfig(width=cam.width, height=cam.height, focal=CameraConfig.FovDegrees(y=cam.fov_y_deg),
+                          clipping_near=0.01, clipping_far=5.0, z_near=cam.depth_range[0],
+                          z_far=cam.depth_range[1], renderer_name=RENDERER, rgb=True, depth=True)
+    return config.MakeCameras()
+

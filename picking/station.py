@@ -35,9 +35,6 @@ import numpy as np
 from pydrake.all import (
     AbstractValue,
     AddMultibodyPlant,
-    CameraConfig,
-    ColorRenderCamera,
-    DepthRenderCamera,
     DiagramBuilder,
     DiscreteDerivative,
     LeafSystem,
@@ -55,6 +52,7 @@ from pydrake.all import (
     Simulator,
 )
 
+from picking import cell
 from picking.cell import BIN_WALL_HEIGHT, CAMERA_FRAME, SOURCE_BIN_INNER, TCP_FRAME, add_cell, make_parser, pose_to_transform
 from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, StateSplitter, make_diff_ik
 from picking.objects import FAMILIES, ObjectFamily, object_sdf
@@ -62,7 +60,6 @@ from picking.perception import Intrinsics
 from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
 from picking.scenario import Scenario
 
-RENDERER = "vtk"
 PARK_ORIGIN = np.array([20.0, 0.0, -5.0])  # where unused objects wait, locked, out of every query
 
 
@@ -91,15 +88,6 @@ class FramePose(LeafSystem):
         output.set_value(self.poses_port.Eval(context)[self._body_index] @ self._X_BF)
 
 
-def camera_cores(scenario: Scenario) -> tuple[ColorRenderCamera, DepthRenderCamera]:
-    """D415-like intrinsics from the scene (CameraConfig does the pinhole maths)."""
-    cam = scenario.camera
-    config = CameraConfig(width=cam.width, height=cam.height, focal=CameraConfig.FovDegrees(y=cam.fov_y_deg),
-                          clipping_near=0.01, clipping_far=5.0, z_near=cam.depth_range[0],
-                          z_far=cam.depth_range[1], renderer_name=RENDERER, rgb=True, depth=True)
-    return config.MakeCameras()
-
-
 class PickingStation:
     """The simulated cell built once from a scenario; :meth:`reset` spawns a new episode in place.
 
@@ -116,7 +104,7 @@ class PickingStation:
             penetration_allowance=0.001)
         plant, scene_graph = AddMultibodyPlant(plant_config, builder)
         self.plant, self.scene_graph = plant, scene_graph
-        scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+        scene_graph.AddRenderer(cell.RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
         self.models = add_cell(plant, scenario)
         self.objects = self._add_object_pool(plant)
         for joint_name in ("panda_finger_joint1", "panda_finger_joint2"):
@@ -150,7 +138,7 @@ class PickingStation:
         driver_inputs, driver_outputs = self._add_drivers(builder, physics.time_step)
 
         # Wrist camera on the D415's depth_optical frame.
-        color_camera, depth_camera = camera_cores(scenario)
+        color_camera, depth_camera = cell.camera_cores(scenario)
         camera_frame = plant.GetFrameByName(CAMERA_FRAME, self.models.camera)
         camera_body = camera_frame.body()
         sensor = builder.AddSystem(RgbdSensor(

@@ -13,7 +13,8 @@ from pydrake.all import (
     RotationMatrix,
 )
 
-from picking.station import RENDERER, PickingStation
+from picking.cell import RENDERER
+from picking.station import PickingStation
 
 
 def look_at(eye: np.ndarray, target: np.ndarray) -> RigidTransform:

@@ -111,7 +111,7 @@ def test_arm_holds_the_observation_pose(stations):
     np.testing.assert_allclose(station.arm_positions(), q0, atol=2e-3)
 
 
-STATION_PORTS = ("X_W_source_bin", "X_W_place_bin", "command", "output", "advance", "time", "tcp_pose",
+STATION_PORTS = ("X_W_source_bin", "X_W_place_bin", "command", "output", "advance", "time", "tcp_pose", "tcp_commanded",
                  "arm_positions", "capture", "intrinsics")
 
 
