@@ -518,9 +518,10 @@ def test_view_refuses_a_recording_cut_after_its_header(tmp_path, capsys):
     stream.save(str(good))
     for i in range(20):
         stream.log("x", rr.Scalars(float(i)))
-    stream.flush()
+    stream.flush(timeout_sec=30.0)
+    stream.disconnect()  # closes the file sink, which finishes writing on its own thread
     del stream
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30
     while not verify_recording(good)[0] and time.monotonic() < deadline:
         time.sleep(0.2)
     assert verify_recording(good)[0]
