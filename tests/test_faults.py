@@ -481,9 +481,12 @@ def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
     import psutil
 
     out = tmp_path / "dataset"
+    # As from a shell: Ctrl-C's default disposition, whatever an earlier test left in this process (an
+    # ignored SIGINT is inherited across exec, and Python then never raises KeyboardInterrupt).
     process = subprocess.Popen([sys.executable, "-m", "cli.main", "collect", "--out", str(out), "--scene", CUBE,
                                 "--steps", "400", "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         parent = psutil.Process(process.pid)
         deadline = time.monotonic() + 120
