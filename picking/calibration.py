@@ -198,7 +198,7 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
     board_centre = (station.X_W_source_bin @ X_bin_board(scenario.board) @ RigidTransform(
         [spec.size[0] / 2, spec.size[1] / 2, 0.0])).translation()
     rng = np.random.default_rng(seed)
-    images, joints, skipped = [], [], {"no IK": 0, "collision": 0, "board not found": 0}
+    images, joints, found, skipped = [], [], [], {"no IK": 0, "collision": 0, "board not found": 0}
     for X_WC in viewpoints(board_centre, max_tries, rng, station.X_WC_observation):
         if len(images) == poses:
             break
@@ -213,14 +213,16 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
         rgb = station.capture()["rgb"]
         if image_noise > 0:
             rgb = np.clip(rgb + rng.normal(0.0, image_noise, rgb.shape), 0, 255).astype(np.uint8)
-        if board_pose(rgb, spec, K, dist) is None:
+        seen = board_pose(rgb, spec, K, dist)
+        if seen is None:
             skipped["board not found"] += 1
             continue
+        found.append(seen)
         images.append(rgb)
         joints.append(station.arm_positions())  # the measured joints, as on the real arm
     if samples_dir is not None and images:
         save_samples(samples_dir, images, joints, K, dist)
-    report = solve_views(scenario, images, joints, K, dist, methods, skipped)
+    report = solve_views(scenario, images, joints, K, dist, methods, skipped, found)
     return {"poses": len(images), "seed": seed, "image_noise": image_noise, **report}
 
 
@@ -259,11 +261,12 @@ def solve_from_samples(scene, folder, methods: tuple[str, ...] = ("tsai", "park"
     return {"poses": len(images), "samples": str(path), **report}
 
 
-def solve_views(scenario, images, joints, K, dist, methods, skipped) -> dict:
+def solve_views(scenario, images, joints, K, dist, methods, skipped, observations=None) -> dict:
     """The hand-eye solution from views (colour image, measured joints) of the scene's board: the board
-    found in each image (:func:`board_pose`, with the lens distortion ``dist``), the hand by the arm's
-    kinematics, :func:`solve_hand_eye`; the report, with the error against the scene's ``camera.extrinsic``
-    and of the board's pose in the base against the scene's (what the simulator knows)."""
+    found in each image (:func:`board_pose`, with the lens distortion ``dist``; ``observations`` where the
+    caller has found it already), the hand by the arm's kinematics, :func:`solve_hand_eye`; the report, with
+    the error against the scene's ``camera.extrinsic`` and of the board's pose in the base against the
+    scene's (what the simulator knows)."""
     from picking.cell import CAMERA_FRAME, cell_frames, pose_to_transform
     from picking.robot import make_control_plant
 
@@ -272,8 +275,9 @@ def solve_views(scenario, images, joints, K, dist, methods, skipped) -> dict:
     fk = plant.CreateDefaultContext()
     hand, camera = plant.GetFrameByName(HAND_FRAME), plant.GetFrameByName(CAMERA_FRAME)
     X_BH, X_CB, seen, views = [], [], [], []
-    for image, q in zip(images, joints):
-        found = board_pose(image, spec, K, dist)
+    if observations is None:
+        observations = [board_pose(image, spec, K, dist) for image in images]
+    for found, q in zip(observations, joints):
         if found is None:
             skipped["board not found"] = skipped.get("board not found", 0) + 1
             continue

@@ -22,6 +22,7 @@ from .geometry import (
     _transform,
     colorize,
     colour_scale,
+    value_range,
     world_to_pixel,
 )
 
@@ -132,11 +133,7 @@ def log_q_maps(log, action, q_maps: dict | None, q_kind: str, label: str) -> Non
     chosen_px = [_pixel_centre(action.row, action.col)]
     if q_maps:
         arrays = {Primitive(p): _as_numpy(v).reshape(A.HEIGHTMAP_SHAPE) for p, v in q_maps.items()}
-        finite = [a[np.isfinite(a)] for a in arrays.values()]
-        finite = np.concatenate(finite) if finite else np.zeros(0)
-        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        if q_kind != "Q":
-            lo, hi = 0.0, 1.0
+        lo, hi = value_range(np.concatenate([a.ravel() for a in arrays.values()])) if q_kind == "Q" else (0.0, 1.0)
         for p in (Primitive.GRASP, Primitive.SHIFT):
             entity = f"q/{p.name.lower()}"
             if p not in arrays:

@@ -235,7 +235,7 @@ class SessionRecorder:
             self._signals = {name: [] for name in ARM_SIGNALS if _has_output(station, name)}
         for name, rows in self._signals.items():
             rows.append((t, *np.asarray(station.output(name), dtype=float)))
-        X_cmd = station.tcp_commanded() if hasattr(station, "tcp_commanded") else None
+        X_cmd = station.tcp_commanded()
         if X_cmd is not None:
             self._commanded.append((t, *X_cmd.translation(), *_quat_xyzw(X_cmd.rotation())))
 
