@@ -2,7 +2,7 @@
 
 Runs ``picking.evaluation.evaluate`` for every (setting, variant, policy) cell with the same seeds and
 writes ``DIR/cells/<cell>.json`` (one per cell, so an interrupted run keeps what it finished and a rerun
-skips it) and ``DIR/tables.md`` with the paper's numbers beside ours. A cell is reused only while its
+skips it; a cell's finished episodes wait in ``DIR/partial/`` and a stopped cell resumes from them) and ``DIR/tables.md`` with the paper's numbers beside ours. A cell is reused only while its
 policy file is the one it was run with (SHA-256) and its episodes and seed are the ones asked for; a
 retrained policy's cells run again, and with ``--no-run`` they are shown marked as from an earlier
 policy file. A policy is a file and how it decides (``--decisions``): "Ours, networks only" is the shipped
@@ -140,9 +140,12 @@ def main() -> int:
                   "commit it first", file=sys.stderr)
             return 2
         print(f"== {key}: {policy} ({decisions}) on {scene}{' (grasp only)' if grasp_only else ''}", flush=True)
+        partial = out / "partial" / f"{key}.json"  # finished episodes, so a stopped cell goes on where it was
+        partial.parent.mkdir(exist_ok=True)
         result = evaluate(scene, policy, episodes=args.episodes, seed=args.seed, grasp_only=grasp_only,
-                          workers=args.workers, decisions=decisions)
+                          workers=args.workers, decisions=decisions, resume=partial)
         atomic.write_text(path, json.dumps(result, indent=1))
+        partial.unlink()
         results[(setting, variant, name)] = result
     lines = [f"Seeds from {args.seed}, episodes per cell in the last column; "
              "paper's numbers (100 episodes, MuJoCo) in parentheses.", ""]

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import multiprocessing
 import os
 import sys
@@ -42,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from picking import atomic
 from picking.episode import SOURCE_COUNTS, EpisodeTally
 
 METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
@@ -323,7 +325,8 @@ def _scene_name(scene: str) -> str:
 
 def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, grasp_only: bool = False,
              workers: int = 1, progress: bool = True, decisions: str = "shipped",
-             overrides: dict | None = None, ray_address: str | None = None) -> dict[str, Any]:
+             overrides: dict | None = None, ray_address: str | None = None,
+             resume: str | os.PathLike | None = None) -> dict[str, Any]:
     """Runs ``episodes`` episodes (seeds ``seed .. seed+episodes-1``) and returns the metrics.
 
     Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
@@ -333,7 +336,9 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     see :func:`metrics`) and ``records`` (per-episode dicts,
     ordered by seed). ``workers > 1`` runs that many "spawn" processes, each building its own env and
     policy once; ``workers=1`` runs in this process. With ``ray_address`` the workers are actors of that Ray
-    cluster instead (:mod:`picking.cluster`; the same records for the same seeds).
+    cluster instead (:mod:`picking.cluster`; the same records for the same seeds). With ``resume`` (a path)
+    every finished episode is kept there (atomically) and a later call with the same path, scene, policy
+    file, decisions, overrides and code version runs only the seeds it lacks; ``wall_s`` then sums the calls.
     """
     from tqdm import tqdm
 
@@ -349,13 +354,20 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     overrides = dict(overrides or {})
     check_policy(policy_spec, decisions, overrides)  # as does a bad policy file or setting, before any work
     code = code_version()  # before the episodes: the workers import the code as it is now
-    tasks = [(seed + i, bool(grasp_only)) for i in range(episodes)]
-    records: list[EpisodeRecord] = []
+    run_key = {"scene": scene, "policy_sha256": policy_digest(policy_spec), "decisions": decisions,
+               "policy_overrides": overrides, "grasp_only": bool(grasp_only), "code": code}
+    records, wall_before = _resumed(resume, run_key, range(seed, seed + episodes))
+    done = {r.seed for r in records}
+    tasks = [(seed + i, bool(grasp_only)) for i in range(episodes) if seed + i not in done]
     start = time.perf_counter()
-    bar = tqdm(total=episodes, desc="eval", unit="ep", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=episodes, initial=len(records), desc="eval", unit="ep", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
 
     def collect(record: EpisodeRecord) -> None:
         records.append(record)
+        if resume is not None:
+            atomic.write_text(resume, json.dumps({**run_key, "wall_s": wall_before + time.perf_counter() - start,
+                                                  "records": [r.to_dict() for r in records]}))
         bar.update(1)
         bar.set_postfix(clearance=f"{clearance(records):.0f}%", grasp=f"{grasp_success(records):.0f}%",
                         completion=f"{completion(records):.0f}%")
@@ -390,11 +402,26 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "seed": int(seed),
         "grasp_only": bool(grasp_only),
         "workers": workers, "ray_address": ray_address,
-        "wall_s": time.perf_counter() - start,
+        "wall_s": wall_before + time.perf_counter() - start,
+        "resumed_episodes": len(done),
         "code": code,
         "summary": summary,
         "records": [r.to_dict() for r in records],
     }
+
+
+def _resumed(path, run_key: dict, seeds: range) -> tuple[list[EpisodeRecord], float]:
+    """The records (of ``seeds``) and wall time a resume file holds for this very run; none for another."""
+    if path is None or not Path(path).is_file():
+        return [], 0.0
+    saved = json.loads(Path(path).read_text())
+    changed = [k for k in run_key if saved.get(k) != run_key[k]]
+    if changed:
+        print(f"eval: {path} was written by another run ({changed[0]}: {saved.get(changed[0])!r}, now "
+              f"{run_key[changed[0]]!r}); starting over", file=sys.stderr)
+        return [], 0.0
+    records = [EpisodeRecord.from_dict(r) for r in saved["records"] if r["seed"] in seeds]
+    return records, float(saved["wall_s"])
 
 
 def policy_digest(policy_spec: str) -> str | None:

@@ -115,7 +115,8 @@ def test_metrics_edge_cases():
 
 def _strip_timing(result: dict) -> dict:
     # the code's commit too: what is compared is the episodes, not when they ran
-    out = {k: v for k, v in result.items() if k not in ("wall_s", "workers", "summary", "report", "code")}
+    out = {k: v for k, v in result.items() if k not in ("wall_s", "workers", "summary", "report", "code",
+                                                 "resumed_episodes")}
     out["records"] = [{k: v for k, v in r.items() if k != "wall_s"} for r in result["records"]]
     return out
 
@@ -242,3 +243,20 @@ def test_cli_eval_decision_settings_are_checked_before_any_episode(capsys):
         assert main(["eval", *argv, "--scene", "cube_center", "--no-progress"]) == 2
         err = capsys.readouterr().err.strip()
         assert says in err and len(err.splitlines()) == 1, err
+
+
+def test_eval_resumes_a_stopped_run_from_its_file(heuristic_cube, tmp_path, capsys):
+    """A run stopped after one episode goes on from its resume file: the second call plays only the seed
+    it lacks, and the result is the uninterrupted run's. A file from another run is not mixed in."""
+    from picking.evaluation import evaluate
+
+    first, _ = heuristic_cube
+    resume = tmp_path / "partial.json"
+    evaluate("cube_center", "heuristic", episodes=1, seed=3, workers=1, progress=False, resume=resume)
+    assert [r["seed"] for r in json.loads(resume.read_text())["records"]] == [3]
+    resumed = evaluate("cube_center", "heuristic", episodes=2, seed=3, workers=1, progress=False, resume=resume)
+    assert resumed["resumed_episodes"] == 1
+    assert _strip_timing(resumed) == _strip_timing(first)
+    other = evaluate("cube_center", "heuristic", episodes=1, seed=3, grasp_only=True, workers=1,
+                     progress=False, resume=resume)
+    assert other["resumed_episodes"] == 0 and "another run (grasp_only" in capsys.readouterr().err
