@@ -2,7 +2,8 @@
 
 Runs ``picking.evaluation.evaluate`` for every (setting, variant, policy) cell with the same seeds and
 writes ``DIR/cells/<cell>.json`` (one per cell, so an interrupted run keeps what it finished and a rerun
-skips it; a cell's finished episodes wait in ``DIR/partial/`` and a stopped cell resumes from them) and ``DIR/tables.md`` with the paper's numbers beside ours. A cell is reused only while its
+skips it; a cell's finished episodes wait in ``DIR/partial/`` and a stopped cell resumes from them) and
+``DIR/tables.md`` with the paper's numbers beside ours. A cell is reused only while its
 policy file is the one it was run with (SHA-256) and its episodes and seed are the ones asked for; a
 retrained policy's cells run again, and with ``--no-run`` they are shown marked as from an earlier
 policy file. A policy is a file and how it decides (``--decisions``): "Ours, networks only" is the shipped

@@ -1,8 +1,9 @@
 """The scene's ``hardware:`` section: which real cell a scene drives and the limits it must keep.
 
-A scene without it is simulated; with it, ``picking.hardware.make_hardware_station`` talks to the Panda and
-the Franka Hand through RobotLocomotion's drake-franka-driver over LCM and to the wrist D415 through
-pyrealsense2. Loaded strictly like the rest of the scene (``picking.typed_yaml``): unknown fields, wrong
+A scene without it is simulated; with it, ``picking.hardware.station.make_hardware_station`` talks to the
+arm and the Franka Hand through RobotLocomotion's drake-franka-driver over LCM (``backend: lcm``) or through
+franky (``backend: franky``, libfranka inside it), and to the wrist D415 through pyrealsense2. Loaded
+strictly like the rest of the scene (``picking.typed_yaml``): unknown fields, wrong
 types and out-of-range values name the file, the field and what is allowed. This module imports nothing
 but the loader, so the scene format does not depend on LCM or librealsense being installed.
 """
@@ -61,12 +62,49 @@ class RealSense:
 
 
 @dataclasses.dataclass
+class Franky:
+    hostname: str = spec("", "the arm's FCI address (franky.Robot and franky.Gripper connect to it)")
+    realtime: bool = spec(True, "refuse to run without a realtime kernel (franky's RealtimeConfig.Enforce); false "
+                          "only for a simulator such as franky-sim")
+    translational_stiffness: float = spec(1500.0, "Cartesian impedance tracking (control_mode impedance; 1500 as "
+                                          "our simulated controller), N/m",
+                                          low=10.0, high=3000.0)
+    rotational_stiffness: float = spec(80.0, "Cartesian impedance tracking, rotational, N m/rad", low=1.0, high=300.0)
+    joint_stiffness: list[float] = spec(default_factory=lambda: [600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0],
+                                        doc="joint impedance tracking of the diff-IK reference (control_mode "
+                                        "position), N m/rad", low=1.0, high=3000.0, length=7)
+    joint_damping: list[float] = spec(default_factory=lambda: [98.0, 98.0, 98.0, 98.0, 63.0, 49.0, 28.0],
+                                      doc="its damping, N m s/rad (4 sqrt(stiffness): on franky-sim's FR3 half of "
+                                      "this overshot the reference by half its speed)", low=0.0, high=500.0, length=7)
+    contact_force: float = spec(30.0, "an external force at the hand above this on any axis (franky's estimate) "
+                                "stops the motion (a franky reaction, in its 1 kHz loop) and holds the arm, N",
+                                low=5.0, high=150.0)
+    collision_torque: float = spec(25.0, "libfranka's collision reflex on every joint's external torque "
+                                   "(set_collision_behavior), N m", low=5.0, high=100.0)
+    collision_force: float = spec(50.0, "libfranka's collision reflex on the Cartesian external force, N",
+                                  low=5.0, high=150.0)
+    dynamics_factor: float = spec(0.2, "franky's relative dynamics factor: velocity, acceleration and jerk of its "
+                                  "own motions (the hold's stop) scaled by this", low=0.01, high=1.0)
+    gripper_speed: float = spec(0.05, "finger speed when opening and grasping, m/s", low=0.01, high=0.2)
+
+    def validate(self) -> None:
+        if self.contact_force >= self.collision_force:
+            raise ConfigError(f"field 'hardware.franky.contact_force': {self.contact_force} N must be below "
+                              f"collision_force {self.collision_force} N (our stop comes before libfranka's reflex)")
+
+
+@dataclasses.dataclass
 class HardwareConfig:
+    backend: str = spec("lcm", "how the arm and the hand are driven: lcm (drake-franka-driver over Drake LCM) or "
+                        "franky (libfranka through franky-control; docs/hardware.md has which fits which firmware)",
+                        choices=("lcm", "franky"))
     lcm_url: str = spec("udpm://239.241.129.92:20185?ttl=0", "LCM URL shared with the drivers (memq:// for tests)")
     channels: Channels = spec(default_factory=Channels, doc="LCM channel names")
     control_mode: str = spec("position", "position: diff-IK joint positions, the driver's 1 kHz joint loop tracks "
-                             "them (franka_driver --control_mode=position); impedance: our Cartesian impedance torques "
-                             "without gravity, FCI adds it (--control_mode=torque)", choices=("position", "impedance"))
+                             "them (franka_driver --control_mode=position; with franky its joint impedance tracking); "
+                             "impedance: our Cartesian impedance torques without gravity, FCI adds it "
+                             "(--control_mode=torque; with franky its Cartesian impedance tracking of the diff-IK pose)",
+                             choices=("position", "impedance"))
     control_period: float = spec(0.01, "period of one command cycle (diff-IK step, one LCM command), s",
                                  low=0.001, high=0.05)
     workspace: Workspace = spec(default_factory=Workspace, doc="box every commanded TCP pose must lie in")
@@ -80,3 +118,8 @@ class HardwareConfig:
     connect_timeout: float = spec(2.0, "longest wait for the first arm and hand status, s", low=0.01, high=60.0)
     confirm_first_motion: bool = spec(True, "ask the operator before the first motion of a session")
     camera: RealSense = spec(default_factory=RealSense, doc="the wrist D415 through pyrealsense2")
+    franky: Franky = spec(default_factory=Franky, doc="the franky backend's connection, controller and limits")
+
+    def validate(self) -> None:
+        if self.backend == "franky" and not self.franky.hostname:
+            raise ConfigError("field 'hardware.franky.hostname': backend franky needs the arm's FCI address")
