@@ -3,10 +3,12 @@
 The arm visits collision-checked viewpoints over the board, the board is detected in each colour image, and
 the camera's pose in the hand is solved (``picking/calibration.py``). The result is written as the
 ``camera.extrinsic`` block of a scene file; ``--check`` compares it with the scene's current extrinsic
-instead, so a user knows when a cell needs recalibrating. This drives the simulated station only: a scene
-with a ``hardware:`` section is refused (calibrating its simulated twin would write the simulator's answer as
-the real cell's extrinsic). Every argument is checked before the arm moves; the estimate is printed before
-``--out`` is written, so a file that cannot be written loses nothing.
+instead, so a user knows when a cell needs recalibrating. A scene with a ``hardware:`` section calibrates the
+real cell: the arm moves to each viewpoint through free space (after the operator's consent, within the
+scene's limits; it ends held), the images are the D415's and the board is found with its lens distortion;
+``--save-samples`` keeps every view for ``--from-samples`` to solve offline. Every argument is checked before
+the arm moves; the estimate is printed before ``--out`` is written, so a file that cannot be written loses
+nothing.
 """
 
 from __future__ import annotations
@@ -65,9 +67,8 @@ def _problem(args: argparse.Namespace) -> str | None:
         return f"--from-samples {args.from_samples}: no such folder or file"
     if args.from_samples:
         return None  # offline: the scene gives the board and the robot model, no cell is driven
-    if scenario.hardware is not None:
-        return (f"{scenario.source} has a hardware: section; picking-cli calibrate runs in the simulated cell only "
-                "and would write the simulator's answer as the real cell's extrinsic")
+    if scenario.hardware is not None and args.image_noise > 0:
+        return "--image-noise is for the simulated cell; the real camera has its own"
     return None
 
 
@@ -82,9 +83,35 @@ def _finite(value):
     return value
 
 
+class _HardwareStop(Exception):
+    """The real arm was held, a pose refused or the operator said no (the message says which)."""
+
+
+def _calibrate(args: argparse.Namespace, methods: tuple[str, ...]) -> dict:
+    """In the simulated cell, or on the real one through its station (the arm ends held)."""
+    from picking.calibration import calibrate
+    from picking.scenario import load_scenario
+
+    scenario = load_scenario(args.scene)
+    kwargs = dict(poses=args.poses, seed=args.seed, methods=methods, image_noise=args.image_noise,
+                  samples_dir=args.save_samples)
+    if scenario.hardware is None:
+        return calibrate(scenario, **kwargs)
+    from picking.hardware.safety import OperatorAbort, OutsideWorkspace, SafetyStop
+    from picking.hardware.station import make_hardware_station
+
+    station = make_hardware_station(scenario)
+    try:
+        return calibrate(scenario, station=station, **kwargs)
+    except (SafetyStop, OperatorAbort, OutsideWorkspace) as e:
+        raise _HardwareStop(f"{type(e).__name__}: {e}") from None
+    finally:
+        station.close()
+
+
 def main(args: argparse.Namespace) -> int:
     from picking import atomic
-    from picking.calibration import calibrate, extrinsic_yaml, solve_from_samples
+    from picking.calibration import extrinsic_yaml, solve_from_samples
 
     problem = _problem(args)
     if problem:
@@ -95,8 +122,10 @@ def main(args: argparse.Namespace) -> int:
         if args.from_samples:
             report = solve_from_samples(args.scene, args.from_samples, methods)
         else:
-            report = calibrate(args.scene, poses=args.poses, seed=args.seed, methods=methods,
-                               image_noise=args.image_noise, samples_dir=args.save_samples)
+            report = _calibrate(args, methods)
+    except _HardwareStop as exc:
+        print(f"picking-cli calibrate: stopped: {exc}", file=sys.stderr)
+        return 3
     except (ValueError, RuntimeError) as exc:
         print(f"picking-cli calibrate: {exc}", file=sys.stderr)
         return 2

@@ -172,29 +172,44 @@ SAMPLES = "samples.npz"  # a calibration's views: colour images, measured joints
 SAMPLES_FORMAT = "picking.calibration/1"
 
 
+VIEW_SETTLE = 0.5  # s the real arm rests at a viewpoint before its image is taken (no motion blur)
+
+
 def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = ("tsai", "park"),
-              max_tries: int = 60, image_noise: float = 0.0, samples_dir=None) -> dict:
-    """Hand-eye calibration in the simulated cell: the arm visits up to ``poses`` collision-checked viewpoints
-    over the scene's board, the board is detected in each colour image, and the camera's pose in the hand
-    is solved (:func:`solve_views`). Returns the result, the per-view figures and, as the simulator knows it,
-    the error against the scene's own ``camera.extrinsic``. ``image_noise``: Gaussian noise (grey levels,
-    0-255) added to every colour image, the renderer's images being noise-free. ``samples_dir``: every used
-    view (image, measured joints) and the camera's intrinsics are also written to ``samples_dir/samples.npz``
-    for :func:`solve_from_samples`."""
-    from picking.cell import CAMERA_FRAME, camera_cores
+              max_tries: int = 60, image_noise: float = 0.0, samples_dir=None, station=None) -> dict:
+    """Hand-eye calibration: the arm visits up to ``poses`` collision-checked viewpoints over the scene's
+    board, the board is detected in each colour image, and the camera's pose in the hand is solved
+    (:func:`solve_views`). Returns the result, the per-view figures and the error against the scene's own
+    ``camera.extrinsic`` (in simulation the truth; on the real cell the extrinsic in use).
+
+    ``station``: the simulated cell when None (the arm is set at each viewpoint); a real cell's station
+    (:func:`picking.hardware.station.make_hardware_station`) is driven there through free space as a session
+    drives it (straight TCP lines through the diff IK, the camera's own intrinsics and lens distortion).
+    ``image_noise``: Gaussian noise (grey levels, 0-255) added to every colour image, the renderer's images
+    being noise-free. ``samples_dir``: every used view (image, measured joints) and the camera's intrinsics
+    are also written to ``samples_dir/samples.npz`` for :func:`solve_from_samples`."""
+    from picking.cell import CAMERA_FRAME, TCP_FRAME, camera_cores
+    from picking.execution import Executor
     from picking.robot import HAND_OPEN, solve_arm_ik
     from picking.scenario import load_scenario
     from picking.station import make_station
+    from picking.station_interface import SimulatedStation
     from picking.validation import Validator
 
     scenario = load_scenario(scene) if not hasattr(scene, "board") else scene
     if not scenario.board.enabled:
         raise ValueError(f"{scenario.source}: field 'board.enabled' is false; calibration needs the board")
-    station = make_station(scenario)
+    station = make_station(scenario) if station is None else station
+    simulated = isinstance(station, SimulatedStation)
+    if simulated:
+        K, dist = camera_cores(scenario)[0].core().intrinsics().intrinsic_matrix(), np.zeros(5)  # no lens model
+    else:
+        k = station.intrinsics()
+        K = np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]])
+        dist = np.asarray(getattr(station.camera, "distortion", np.zeros(5)), float)
+        executor, fk = Executor(station, teleport=False), station.control_plant.CreateDefaultContext()
     validator = Validator(scenario)
     spec = board_spec(scenario.board)
-    K = camera_cores(scenario)[0].core().intrinsics().intrinsic_matrix()
-    dist = np.zeros(5)  # the renderer's lens has none
     board_centre = (station.X_W_source_bin @ X_bin_board(scenario.board) @ RigidTransform(
         [spec.size[0] / 2, spec.size[1] / 2, 0.0])).translation()
     rng = np.random.default_rng(seed)
@@ -209,7 +224,12 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
         if validator.arm_collides(q, HAND_OPEN):
             skipped["collision"] += 1
             continue
-        station.set_arm(q, width=HAND_OPEN)
+        if simulated:
+            station.set_arm(q, width=HAND_OPEN)
+        else:
+            station.control_plant.SetPositions(fk, q)
+            executor.go_to(q, station.control_plant.GetFrameByName(TCP_FRAME).CalcPoseInWorld(fk), HAND_OPEN)
+            executor.hold(VIEW_SETTLE)
         rgb = station.capture()["rgb"]
         if image_noise > 0:
             rgb = np.clip(rgb + rng.normal(0.0, image_noise, rgb.shape), 0, 255).astype(np.uint8)
@@ -219,11 +239,12 @@ def calibrate(scene, poses: int = 12, seed: int = 0, methods: tuple[str, ...] = 
             continue
         found.append(seen)
         images.append(rgb)
-        joints.append(station.arm_positions())  # the measured joints, as on the real arm
+        joints.append(station.arm_positions())  # the measured joints where the image was taken
     if samples_dir is not None and images:
         save_samples(samples_dir, images, joints, K, dist)
     report = solve_views(scenario, images, joints, K, dist, methods, skipped, found)
-    return {"poses": len(images), "seed": seed, "image_noise": image_noise, **report}
+    return {"poses": len(images), "seed": seed, "image_noise": image_noise, "cell": "simulated" if simulated
+            else "real", **report}
 
 
 def save_samples(folder, images, joints, K, dist) -> None:

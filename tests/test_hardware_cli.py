@@ -156,3 +156,38 @@ def test_a_missing_system_library_is_one_line_naming_the_package(tmp_path, monke
     assert _run("--scene", str(scene), "--dry-run", "--no-record") == 3
     last = capsys.readouterr().err.strip().splitlines()[-1]  # after the run's notes: one line, no traceback
     assert last.startswith("picking-cli run: cannot start the real cell") and "apt-get install libusb-1.0-0" in last
+
+
+CALIBRATION_SCENE = """# the calibration cell as a real one (tests): the board on the bin's floor, the D415 at 1280 x 720
+name: calibration_hardware
+objects:
+  count: [1, 1]
+camera:
+  width: 1280
+  height: 720
+board:
+  enabled: true
+hardware:
+  lcm_url: "memq://"
+  confirm_first_motion: false
+"""
+
+
+def test_calibrate_drives_the_real_cell_and_the_offline_solve_matches_it(cell, tmp_path, capsys):
+    """picking-cli calibrate on a hardware scene: the arm (the robot side over LCM) moves to each view, the
+    D415 (a software device showing the robot side's render) takes the images, the samples are kept; the
+    offline solve of those samples lands within 0.5 mm of the live one."""
+    from cli.main import main
+
+    scene, samples = tmp_path / "calibration_hardware.yaml", tmp_path / "samples"
+    scene.write_text(CALIBRATION_SCENE)
+    assert main(["calibrate", "--scene", str(scene), "--poses", "4", "--save-samples", str(samples), "--json"]) == 0
+    live = json.loads(capsys.readouterr().out)
+    assert live["cell"] == "real" and live["poses"] == 4
+    station = cell["station"]
+    assert station.sent["arm"] > 100 and station.held == "session closed"  # it moved, and ended held
+    assert live["error_vs_scene_mm"] < 5.0  # the robot side renders with the scene's extrinsic
+    assert main(["calibrate", "--scene", str(scene), "--from-samples", str(samples), "--json"]) == 0
+    offline = json.loads(capsys.readouterr().out)
+    gap = np.linalg.norm(np.subtract(live["extrinsic"]["xyz"], offline["extrinsic"]["xyz"]))
+    assert gap < 0.5e-3, (live["extrinsic"], offline["extrinsic"])

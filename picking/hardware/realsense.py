@@ -98,6 +98,9 @@ class RealSenseCamera:
         self._recorder = FrameRecorder(record_to, self.source) if record_to else None
         k = self.source.color_intrinsics
         self.intrinsics = Intrinsics(k.width, k.height, k.fx, k.fy, k.ppx, k.ppy)
+        # the colour lens's five Brown-Conrady coefficients as the device reports them (OpenCV's order), for
+        # what undistorts (calibration's board detection); the heightmap's projection does not model them
+        self.distortion = np.array(list(k.coeffs)[:5] + [0.0] * (5 - len(list(k.coeffs)[:5])), dtype=float)
         if (k.width, k.height) != (scenario.camera.width, scenario.camera.height):
             raise RuntimeError(f"{scenario.source}: the camera streams {k.width}x{k.height}, the scene asks for "
                                f"{scenario.camera.width}x{scenario.camera.height}")
