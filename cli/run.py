@@ -51,8 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", metavar="FILE.npy", default=None,
                    help="hardware scenes: the empty source bin's heightmap (4, 60, 80) for the object mask "
                         "(default: the simulated empty bin; a dry run with --save-reference records one)")
-    p.add_argument("--record-camera", metavar="FILE.npz", default=None,
-                   help="hardware scenes: keep every frame the D415 sends, for hardware.camera.replay")
+    p.add_argument("--record-camera", metavar="DIR", default=None,
+                   help="hardware scenes: keep every frame the D415 sends in the new folder DIR, for "
+                   "hardware.camera.replay")
     p.add_argument("--save-reference", metavar="FILE.npy", default=None,
                    help="hardware scenes, with --dry-run: save the captured heightmap (capture the empty bin)")
 

@@ -102,7 +102,7 @@ def test_step_asks_before_each_action(cell, monkeypatch, capsys, tmp_path):
     from picking.recording import entity_paths
 
     questions = _answering(monkeypatch, ["n", "y"])
-    record, frames = tmp_path / "step.rrd", tmp_path / "frames.npz"
+    record, frames = tmp_path / "step.rrd", tmp_path / "frames"
     rc = _run("--scene", cell["scene"], "--step", "--record", str(record), "--record-camera", str(frames))
     out = capsys.readouterr()
     assert rc == 0, out.err
@@ -116,8 +116,10 @@ def test_step_asks_before_each_action(cell, monkeypatch, capsys, tmp_path):
     # The real cell's recording: joints measured and commanded, torques commanded and measured, the commanded TCP.
     assert {"/robot/joints/position_measured", "/robot/joints/position_commanded", "/robot/joints/torque_commanded",
             "/robot/joints/torque_measured", "/world/robot/tcp_commanded", "/world/robot/tcp"} <= set(entity_paths(record))
-    with np.load(frames, allow_pickle=False) as data:  # every capture of the session, for a replay
-        assert len(data["rgb"]) == 2 and data["z16"].shape[1:] == data["rgb"].shape[1:3]  # one per decision
+    captured = sorted(frames.glob("frame_*.npz"))  # every capture of the session, for a replay
+    assert len(captured) == 2  # one per decision
+    with np.load(captured[0], allow_pickle=False) as data:
+        assert data["z16"].shape == data["rgb"].shape[:2]
 
 
 def test_the_operator_can_end_a_step_session(cell, monkeypatch, capsys, tmp_path):

@@ -95,7 +95,7 @@ def test_recorded_frames_replay_into_the_same_heightmap(make_env, tmp_path):
     env.reset(0)
     raw = env.station.capture()
     device = SoftwareD415(env.intrinsics)
-    path = tmp_path / "frames.npz"
+    path = tmp_path / "frames"
     live = RealSenseCamera(_hardware_scenario(env.scenario, filters=["hole_filling"]), source=device, record_to=path)
     device.show(raw["rgb"], raw["depth"])
     first = live.capture()
@@ -114,9 +114,13 @@ def test_recorded_frames_replay_into_the_same_heightmap(make_env, tmp_path):
     np.testing.assert_array_equal(heightmap(replayed[0], replay), heightmap(first, live))
     with pytest.raises(RuntimeError, match="all 2 recorded frames played"):
         replay.capture()
-    (tmp_path / "junk.npz").write_bytes(b"not frames")
+    assert sorted(f.name for f in path.iterdir()) == ["frame_00000.npz", "frame_00001.npz", "meta.npz"]
+    with pytest.raises(RuntimeError, match="not an empty folder"):  # a recording is never written over
+        RealSenseCamera(_hardware_scenario(env.scenario), source=device, record_to=path)
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "meta.npz").write_bytes(b"not frames")
     with pytest.raises(RuntimeError, match="not a camera recording"):
-        RealSenseCamera(_hardware_scenario(env.scenario, replay=str(tmp_path / "junk.npz")))
+        RealSenseCamera(_hardware_scenario(env.scenario, replay=str(tmp_path / "junk")))
 
 
 def test_post_filters_run_on_the_aligned_depth(make_env):

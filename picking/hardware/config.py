@@ -57,7 +57,7 @@ class RealSense:
                               "the D415 at start, after the preset (empty: none)")
     filters: list[str] = spec(default_factory=list, doc="post-filters on the depth frame, in this order, after "
                               "aligning it to colour", choices=("spatial", "temporal", "hole_filling"))
-    replay: str = spec("", "frames recorded with picking-cli run --record-camera (.npz) to play back instead "
+    replay: str = spec("", "the folder of frames recorded with picking-cli run --record-camera to play back instead "
                        "of the device, through the same adapter (empty: the device)")
 
 

@@ -200,7 +200,8 @@ class SoftwareDevice:
         return self.syncer.wait_for_frames(timeout_ms)
 
 
-RECORDING_FORMAT = "picking.camera/1"
+RECORDING_FORMAT = "picking.camera/2"  # a folder: meta.npz and one frame_NNNNN.npz per capture
+RECORDING_META = "meta.npz"
 
 
 def _pinhole(k) -> np.ndarray:
@@ -208,56 +209,65 @@ def _pinhole(k) -> np.ndarray:
 
 
 class FrameRecorder:
-    """Keeps every frame set as the device sent it (colour, and depth in the device's units) with both
-    streams' pinholes, the depth-to-colour extrinsics and the depth units, and writes them to ``path`` (.npz)
-    after each capture, atomically: a session cut short leaves the frames up to its last capture."""
+    """Keeps every frame set as the device sent it (colour, and depth in the device's units) in the folder
+    ``path``: ``meta.npz`` (both streams' pinholes, the depth-to-colour extrinsics, the depth units) once, then
+    one ``frame_NNNNN.npz`` per capture, each written atomically, so a capture costs the same however long
+    the session ran and a session cut short leaves every frame up to its last capture."""
 
     def __init__(self, path: str | Path, source):
+        from picking import atomic
+
         self.path = Path(path)
-        self.intrinsics = _pinhole(source.color_intrinsics)
-        self.depth_intrinsics = _pinhole(getattr(source, "depth_intrinsics", source.color_intrinsics))
+        if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
+            raise RuntimeError(f"--record-camera {self.path}: exists and is not an empty folder; give a new one")
+        self.path.mkdir(parents=True, exist_ok=True)
         rotation, translation = getattr(source, "depth_to_color", ([1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]))
-        self.depth_to_color = np.array([*rotation, *translation], dtype=np.float64)
-        self.depth_units = float(source.depth_scale)
-        self.rgb: list[np.ndarray] = []
-        self.z16: list[np.ndarray] = []
+        atomic.savez(self.path / RECORDING_META, format=np.array(RECORDING_FORMAT),
+                     intrinsics=_pinhole(source.color_intrinsics),
+                     depth_intrinsics=_pinhole(getattr(source, "depth_intrinsics", source.color_intrinsics)),
+                     depth_to_color=np.array([*rotation, *translation], dtype=np.float64),
+                     depth_units=np.float64(source.depth_scale))
+        self.frames = 0
 
     def add(self, rgb: np.ndarray, z16: np.ndarray) -> None:
         from picking import atomic
 
-        self.rgb.append(np.array(rgb, dtype=np.uint8))
-        self.z16.append(np.array(z16, dtype=np.uint16))
-        atomic.savez(self.path, format=np.array(RECORDING_FORMAT), intrinsics=self.intrinsics,
-                     depth_intrinsics=self.depth_intrinsics, depth_to_color=self.depth_to_color,
-                     depth_units=np.float64(self.depth_units), rgb=np.stack(self.rgb), z16=np.stack(self.z16))
+        atomic.savez(self.path / f"frame_{self.frames:05d}.npz", rgb=np.asarray(rgb, dtype=np.uint8),
+                     z16=np.asarray(z16, dtype=np.uint16))
+        self.frames += 1
 
 
 class Replay(SoftwareDevice):
-    """The frames of a :class:`FrameRecorder` file, one per ``wait_for_frames``, through a software device of
-    the recorded pinhole and depth units; RuntimeError past the last one."""
+    """The frames of a :class:`FrameRecorder` folder, one per ``wait_for_frames``, through a software device
+    of the recorded pinhole and depth units; RuntimeError past the last one."""
 
     def __init__(self, path: str | Path):
         from picking.perception import Intrinsics
 
         self.path = Path(path)
         try:
-            with np.load(self.path, allow_pickle=False) as data:  # never unpickle a user's file
+            with np.load(self.path / RECORDING_META, allow_pickle=False) as data:  # never unpickle a user's file
                 if str(data["format"]) != RECORDING_FORMAT:
                     raise ValueError(f"format {data['format']}, not {RECORDING_FORMAT}")
                 k_color, k_depth = (Intrinsics(int(w), int(h), fx, fy, cx, cy)
                                     for w, h, fx, fy, cx, cy in (data["intrinsics"], data["depth_intrinsics"]))
-                extrinsics = data["depth_to_color"]
-                self.rgb, self.z16, units = data["rgb"], data["z16"], float(data["depth_units"])
+                extrinsics, units = data["depth_to_color"], float(data["depth_units"])
         except (OSError, ValueError, KeyError) as e:
-            raise RuntimeError(f"hardware.camera.replay {self.path}: not a camera recording of picking-cli run "
-                               f"--record-camera ({e})") from None
+            raise RuntimeError(f"hardware.camera.replay {self.path}: not a camera recording folder of picking-cli "
+                               f"run --record-camera ({e})") from None
+        self.frames = sorted(self.path.glob("frame_*.npz"))
         super().__init__(k_color, depth_units=units, k_depth=k_depth,
                          depth_to_color=(list(extrinsics[:9]), list(extrinsics[9:])))
         self.next = 0
 
     def wait_for_frames(self, timeout_ms: int):
-        if self.next >= len(self.rgb):
-            raise RuntimeError(f"hardware.camera.replay {self.path}: all {len(self.rgb)} recorded frames played")
-        self.show_z16(self.rgb[self.next], self.z16[self.next])
+        if self.next >= len(self.frames):
+            raise RuntimeError(f"hardware.camera.replay {self.path}: all {len(self.frames)} recorded frames played")
+        try:
+            with np.load(self.frames[self.next], allow_pickle=False) as data:
+                rgb, z16 = data["rgb"], data["z16"]
+        except (OSError, ValueError, KeyError) as e:
+            raise RuntimeError(f"hardware.camera.replay {self.frames[self.next]}: not a recorded frame ({e})") from None
+        self.show_z16(rgb, z16)
         self.next += 1
         return super().wait_for_frames(timeout_ms)
