@@ -282,8 +282,16 @@ with MujocoSimulator() as sim:
     sim.add_robot(initial_q=q, initial_hand_width=0.08, position=(0.0, 0.0, 0.1))
     with SimulationServer(sim, hostname_candidates=[host]) as server:
         print("serving", flush=True)
-        server.run_forever()
+        server.run_forever(realtime=float(sys.argv[3]))
 """
+
+
+# franky-sim steps 1 ms of simulated time whether or not franky's command for that step has come. At full
+# speed on this machine franky answered a fraction of the steps, and its torque rate limit (libfranka's 1 N m
+# per command) stretched in simulated time into a delay that set the fast lift oscillating (observed: the
+# commanded torque ramping 0.39 N m per simulated ms). A real-time robot gets a command every step; here the
+# simulator runs this many times slower than real time so that franky can answer each.
+SIM_SLOWDOWN = 4.0
 
 
 def _free_loopback() -> str:
@@ -302,7 +310,7 @@ def _free_loopback() -> str:
 def _franky_sim(q0):
     pytest.importorskip("franky_sim", reason="franky-sim is not installed (pip install -e '.[test]')")
     host = _free_loopback()
-    proc = subprocess.Popen([sys.executable, "-c", SERVER, host, ",".join(f"{v:.6f}" for v in q0)],
+    proc = subprocess.Popen([sys.executable, "-c", SERVER, host, ",".join(f"{v:.6f}" for v in q0), str(SIM_SLOWDOWN)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = proc.stdout.readline()
@@ -313,15 +321,7 @@ def _franky_sim(q0):
         proc.wait(timeout=30)
 
 
-# Seen here, in some runs of either primitive in either mode: after the fast lift the arm sinks forward
-# (8-18 cm from the last pose, the hand lower) while franky's torques point back towards the reference (joint 2
-# error 0.18 rad, tau_d -34 N m). Not understood yet; not seen in the Drake cell or over LCM. Only the tracking
-# assertions may fail for it: a SafetyStop, a franky error or a lost connection still fail the test.
-SINKS_IN_FRANKY_SIM = "franky-sim: the arm sometimes sinks forward after the fast lift (tests/test_franky.py)"
-
-
 @pytest.mark.slow
-@pytest.mark.xfail(raises=AssertionError, strict=False, reason=SINKS_IN_FRANKY_SIM)
 @pytest.mark.parametrize("primitive", ["grasp", "shift"])
 @pytest.mark.parametrize("mode", ["position", "impedance"])
 def test_a_grasp_and_a_shift_through_franky_sim(mode, primitive):
@@ -341,9 +341,7 @@ def test_a_grasp_and_a_shift_through_franky_sim(mode, primitive):
     plan, q_pre = _plans(PickingEnv(dataclasses.replace(scenario, hardware=None)))[primitive]  # the simulated FR3
     with _franky_sim(q_pre) as host:
         scenario.hardware.franky.hostname, scenario.hardware.franky.realtime = host, False
-        # franky-sim's Python loop runs slower than 1 kHz and stalls now and then on a busy CPU; the arm would not
-        scenario.hardware.status_timeout = 0.5
-        scenario.hardware.max_speed = 1.7  # its stalls kick the arm too; the speed hold has its fake-franky test
+        scenario.hardware.status_timeout = 0.5  # franky-sim's Python loop stalls now and then on a busy CPU
         station = FrankyStation(scenario, confirm=lambda q: True, franky=franky)
         try:
             seen = []

@@ -76,6 +76,10 @@ class Franky:
     joint_damping: list[float] = spec(default_factory=lambda: [98.0, 98.0, 98.0, 98.0, 63.0, 49.0, 28.0],
                                       doc="its damping, N m s/rad (4 sqrt(stiffness): on franky-sim's FR3 half of "
                                       "this overshot the reference by half its speed)", low=0.0, high=500.0, length=7)
+    max_torque_step: float = spec(2.5, "franky's max_delta_tau, its bound on how fast the commanded torques change: "
+                                  "measured on franky-sim, 1.0 (franky's default) let them change 0.39 N m per ms and "
+                                  "the fast lift oscillated and sank, 2.0 still did; 2.5 (0.98 N m per ms, under "
+                                  "libfranka's 1 N m per ms) tracked", low=0.1, high=2.5)
     contact_force: float = spec(30.0, "an external force at the hand above this on any axis (franky's estimate) "
                                 "stops the motion (a franky reaction, in its 1 kHz loop) and holds the arm, N",
                                 low=5.0, high=150.0)

@@ -133,10 +133,12 @@ class FrankyStation(RealStation):
         if self.hw.control_mode == "position":
             motion = fr.JointImpedanceTrackingMotion(stiffness=np.asarray(cfg.joint_stiffness),
                                                      damping=np.asarray(cfg.joint_damping),
+                                                     max_delta_tau=cfg.max_torque_step,
                                                      lower_joint_limits=low, upper_joint_limits=high)
         else:
             motion = fr.CartesianImpedanceTrackingMotion(translational_stiffness=cfg.translational_stiffness,
                                                          rotational_stiffness=cfg.rotational_stiffness,
+                                                         max_delta_tau=cfg.max_torque_step,
                                                          lower_joint_limits=low, upper_joint_limits=high)
         f = cfg.contact_force
         force = [fr.Measure.FORCE_X, fr.Measure.FORCE_Y, fr.Measure.FORCE_Z]
