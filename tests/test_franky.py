@@ -360,3 +360,20 @@ def test_a_grasp_and_a_shift_through_franky_sim(mode, primitive):
         finally:
             station.close()
         assert station.held == "session closed"
+
+
+def test_the_recording_keeps_frankys_force_estimate_beside_the_joints(tmp_path):
+    from picking.recording import entity_paths
+    from picking.recording.session import SessionRecorder
+
+    station, robot, _ = _fake_station()
+    robot.force = np.array([1.0, -2.0, 3.0])
+    path = tmp_path / "franky.rrd"
+    recorder = SessionRecorder(path)
+    for _ in range(3):
+        station.advance(0.01)
+        recorder.on_tick(station)
+    recorder.flush_motion()
+    recorder.close()
+    paths = set(entity_paths(path))
+    assert {"/robot/hand/external_force", "/robot/joints/torque_measured", "/world/robot/tcp_commanded"} <= paths

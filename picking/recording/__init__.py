@@ -24,6 +24,7 @@ Entity tree::
     robot/joints/position_measured, position_commanded, torque_commanded, torque_measured
                                   7 series each, per control tick, where the station has the port (torque
                                   measured: the real arm only); world/robot/tcp_commanded: the commanded TCP
+    robot/hand/external_force     6 series (force N, torque N m at the hand, base frame): franky's estimate
     log/safety                    TextLog: safety events and stops (the arm held, a refused motion)
 
 Depth, height and Q-maps each carry a colour scale (``<image>/scale`` and ``<image>/scale/labels``) with the

@@ -35,6 +35,7 @@ ARM_SIGNALS = {
     "arm.position_commanded": "robot/joints/position_commanded",
     "arm.torque_commanded": "robot/joints/torque_commanded",
     "arm.torque_measured": "robot/joints/torque_measured",  # the real arm's sensors; not simulated
+    "arm.external_force": "robot/hand/external_force",  # franky's estimate at the hand: force N, torque N m (6)
 }
 
 
