@@ -276,13 +276,14 @@ class _ClusterWorker:
 
     def __init__(self, scenario, policy_spec: str, policy_bytes: bytes | None, seed: int, decisions: str,
                  overrides: dict | None):
-        if policy_bytes is not None:
-            import tempfile
-
-            folder = Path(tempfile.mkdtemp(prefix="picking-eval-"))
-            (folder / Path(policy_spec).name).write_bytes(policy_bytes)
-            policy_spec = str(folder / Path(policy_spec).name)
-        _worker_init(scenario, policy_spec, seed, 1, decisions, overrides)
+        if policy_bytes is None:
+            _worker_init(scenario, policy_spec, seed, 1, decisions, overrides)
+            return
+        import tempfile
+        with tempfile.TemporaryDirectory(prefix="picking-eval-") as folder:  # the policy is read at its build
+            path = Path(folder) / Path(policy_spec).name
+            path.write_bytes(policy_bytes)
+            _worker_init(scenario, str(path), seed, 1, decisions, overrides)
 
     def run(self, task: tuple[int, bool]) -> dict[str, Any]:
         return _worker_run(task)
@@ -402,8 +403,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "seed": int(seed),
         "grasp_only": bool(grasp_only),
         "workers": workers, "ray_address": ray_address,
-        "wall_s": wall_before + time.perf_counter() - start,
-        "resumed_episodes": len(done),
+        "wall_s": wall_before + time.perf_counter() - start, "resumed_episodes": len(done),
         "code": code,
         "summary": summary,
         "records": [r.to_dict() for r in records],
