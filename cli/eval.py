@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from .arguments import add_decision_arguments, decision_overrides, non_negative_int, positive_int
 
@@ -28,6 +29,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ray-address", metavar="ADDR", default=None,
                    help="run the episodes on this Ray cluster (host:port of its head, or auto); the code, the "
                         "scene and the policy file travel with them")
+    p.add_argument("--resume", metavar="FILE", default=None,
+                   help="keep every finished episode in FILE; the same command with the same FILE goes on where "
+                        "a stopped evaluation ended (same scene, policy file, decisions and code)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--report", metavar="DIR", help="also write report.md and PNG plots into DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -46,10 +50,13 @@ def main(args: argparse.Namespace) -> int:
     try:
         if args.report:
             check_output_dir(args.report)  # before the episodes, not after them
+        if args.resume and not Path(args.resume).resolve().parent.is_dir():
+            raise ValueError(f"--resume {args.resume}: folder {Path(args.resume).resolve().parent} does not exist")
         overrides = decision_overrides(args.policy_set)
         result = evaluate(args.scene, args.policy, episodes=args.episodes, seed=args.seed,
                           grasp_only=args.grasp_only, workers=args.workers, progress=not args.no_progress,
-                          decisions=args.decisions, overrides=overrides, ray_address=args.ray_address)
+                          decisions=args.decisions, overrides=overrides, ray_address=args.ray_address,
+                          resume=args.resume)
     except (FileNotFoundError, ValueError, EvaluationError) as e:
         print(f"picking-cli eval: {e}", file=sys.stderr)
         return 2

@@ -31,7 +31,6 @@ its env or policy, an episode raises, or the process dies) ends the whole evalua
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import multiprocessing
 import os
@@ -45,6 +44,7 @@ import numpy as np
 
 from picking import atomic
 from picking.episode import SOURCE_COUNTS, EpisodeTally
+from picking.provenance import code_version, policy_digest
 
 METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
 METRIC_LABELS = {"clearance": "Clearance", "completion": "Completion", "grasp_success": "Grasp success",
@@ -414,37 +414,14 @@ def _resumed(path, run_key: dict, seeds: range) -> tuple[list[EpisodeRecord], fl
     """The records (of ``seeds``) and wall time a resume file holds for this very run; none for another."""
     if path is None or not Path(path).is_file():
         return [], 0.0
-    saved = json.loads(Path(path).read_text())
+    try:
+        saved = json.loads(Path(path).read_text())
+        kept, wall = list(saved["records"]), float(saved["wall_s"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"resume file {path}: not one that evaluate wrote ({type(e).__name__}: {e})") from None
     changed = [k for k in run_key if saved.get(k) != run_key[k]]
     if changed:
         print(f"eval: {path} was written by another run ({changed[0]}: {saved.get(changed[0])!r}, now "
               f"{run_key[changed[0]]!r}); starting over", file=sys.stderr)
         return [], 0.0
-    records = [EpisodeRecord.from_dict(r) for r in saved["records"] if r["seed"] in seeds]
-    return records, float(saved["wall_s"])
-
-
-def policy_digest(policy_spec: str) -> str | None:
-    """SHA-256 of a policy file (None for a built-in policy), so a result names the exact weights."""
-    from picking.policies import resolve_policy_file
-
-    path = resolve_policy_file(policy_spec)
-    if not path.is_file():
-        return None
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def code_version() -> str | None:
-    """The checkout's commit (short), "+dirty" when tracked files differ from it; None outside a git checkout.
-    The policy files are named by their own SHA-256: a freshly copied one does not make the code dirty."""
-    import subprocess
-
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10, check=True,
-                              cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-
-    try:
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ":/", ":(exclude,top)models/policies")
-        return git("rev-parse", "--short", "HEAD") + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return None
+    return [EpisodeRecord.from_dict(r) for r in kept if r["seed"] in seeds], wall

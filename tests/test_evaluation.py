@@ -260,3 +260,15 @@ def test_eval_resumes_a_stopped_run_from_its_file(heuristic_cube, tmp_path, caps
     other = evaluate("cube_center", "heuristic", episodes=1, seed=3, grasp_only=True, workers=1,
                      progress=False, resume=resume)
     assert other["resumed_episodes"] == 0 and "another run (grasp_only" in capsys.readouterr().err
+
+
+def test_cli_eval_resume_file_errors_name_the_file(tmp_path, capsys):
+    from cli.main import main
+
+    junk = tmp_path / "junk.json"
+    junk.write_text("not json")
+    assert main(["eval", "--policy", "heuristic", "--scene", "cube_center", "--resume", str(junk), "--no-progress"]) == 2
+    assert "junk.json: not one that evaluate wrote" in capsys.readouterr().err
+    missing = tmp_path / "nowhere" / "partial.json"
+    assert main(["eval", "--policy", "heuristic", "--scene", "cube_center", "--resume", str(missing)]) == 2
+    assert "does not exist" in capsys.readouterr().err
