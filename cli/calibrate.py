@@ -69,6 +69,8 @@ def _problem(args: argparse.Namespace) -> str | None:
         return None  # offline: the scene gives the board and the robot model, no cell is driven
     if scenario.hardware is not None and args.image_noise > 0:
         return "--image-noise is for the simulated cell; the real camera has its own"
+    if not scenario.board.enabled:  # before a real cell is reached
+        return f"{scenario.source}: field 'board.enabled' is false; calibration needs the board"
     return None
 
 

@@ -167,15 +167,17 @@ def test_saved_samples_solve_offline_to_the_live_answer(tmp_path, capsys):
 
 
 def test_calibrate_refuses_bad_arguments_before_the_arm_moves(tmp_path, capsys):
-    """Each bad argument is one line naming it, before any view is taken; a hardware scene is refused (its
-    simulated twin's answer is not the real cell's extrinsic); a failed write leaves no temporary file."""
+    """Each bad argument is one line naming it, before any view is taken or a real cell is reached (a
+    hardware scene without the board, simulated image noise on a real camera); a failed write leaves no
+    temporary file."""
     from cli.main import main
 
     (tmp_path / "folder").mkdir()
     cases = {("--methods", ","): "--methods ',': no method", ("--methods", "tsai,bogus"): "unknown bogus",
              ("--out", str(tmp_path / "folder")): "is a folder",
              ("--out", str(tmp_path / "missing" / "x.yaml")): "does not exist",
-             ("--scene", "real_cell"): "has a hardware: section"}
+             ("--scene", "real_cell"): "field 'board.enabled' is false",
+             ("--scene", "real_cell", "--image-noise", "4"): "--image-noise is for the simulated cell"}
     for argv, says in cases.items():
         assert main(["calibrate", *argv]) == 2, argv
         err = capsys.readouterr().err.strip()
