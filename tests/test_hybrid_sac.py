@@ -26,7 +26,7 @@ from picking.policies.hybrid_sac import (
 )
 from picking.policies.hybrid_sac.configuration import PAPER
 from picking.policies.hybrid_sac.model import FCN, PRIMITIVES, encode_actions
-from picking.policies.hybrid_sac.policy import HybridSACPolicy
+from picking.policies.hybrid_sac.policy import HybridSACPolicy, search_grid
 from picking.primitives import Action
 
 torch.set_num_threads(1)  # the machine is shared: 2 threads collapse under contention
@@ -735,6 +735,32 @@ def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
     # The paper's decision has no such candidates: nothing passes its critic search here.
     agent.config.heuristic_candidates = agent.config.heuristic_when_stuck = False
     assert HybridSACPolicy(agent, OnlyTheProposal(0)).heuristic is None
+
+
+def test_without_actor_proposals_the_critic_search_scores_the_grid_alone():
+    """actor_proposals False (ours): the actor's own parameters never reach the critic search, so no decision
+    of it is the actor's; with them (the default) the actor's are scored beside the grid."""
+    hm = random_heightmap(np.random.default_rng(7), SMALL)
+    mask = np.zeros(SMALL, bool)
+    mask[4:8, 10:14] = True
+    obs = types.SimpleNamespace(heightmap=hm, mask=mask)
+    seen = {}
+
+    class Recording(RejectRows):
+        def batch_feasible(self, primitive, params, heightmap, pixels):
+            seen.setdefault(primitive, []).append(np.asarray(params).copy())
+            return super().batch_feasible(primitive, params, heightmap, pixels)
+
+    for proposals in (True, False):
+        seen.clear()
+        agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, actor_proposals=proposals))
+        policy = HybridSACPolicy(agent, Recording(99))
+        sources = {policy.act(obs).source for _ in range(3)}
+        grid = len(search_grid(Primitive.GRASP))
+        scored = sum(len(a) for a in seen[Primitive.GRASP])
+        assert scored % (grid + proposals) == 0  # per pixel: the grid, and the actor's own when proposals
+        if not proposals:
+            assert sources <= {"grid"}
 
 
 def test_poses_like_a_failed_action_go_last():

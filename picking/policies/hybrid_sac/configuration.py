@@ -24,6 +24,9 @@ class DecisionConfig:
     act_on_objects: bool = spec(True)  # rank pixels of the change-detection mask first (the paper: exploration only)
     object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
     critic_search: bool = spec(True)  # greedy decisions also score a fixed grid of parameters with the critic
+    actor_proposals: bool = spec(True)  # the critic search scores the actor's own parameters beside the grid; False
+    #                               (ours): the grid alone (networks-only cells: grasps at the actor's own held
+    #                               17 % randomized / 3 % close to the walls, the grid's 81 % / 48 %)
     search_fp32: bool = spec(True)  # ours: the critic search scores in fp32 (bf16 spacing tied most yaws); ties at random
     tabu: bool = spec(True)  # ours: after an action that changed nothing near it, the episode's next decisions avoid
     #                    that pixel neighbourhood with similar parameters until the scene there changes

@@ -257,6 +257,9 @@ class HybridSACPolicy:
                 params = np.concatenate([params] + [a for a, _ in extra])
                 where = np.concatenate([where] + [w for _, w in extra])
                 origin = np.concatenate([origin, np.full(sum(len(a) for a, _ in extra), "heuristic_pose", object)])
+            if not self.agent.config.actor_proposals:  # the grid (and heuristic poses) alone
+                keep = origin != "actor"
+                params, where, origin = params[keep], where[keep], origin[keep]
             ok = np.asarray(self.validator.batch_feasible(p, params, heightmap, where), bool)
             if not ok.any():
                 continue
