@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import json
 import re
 import sys
@@ -339,11 +340,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--heuristic", type=non_negative_int, default=0,
                    help="also execute this many of the heuristic's own proposals per case (first action, shift search)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="env reset seed and sampling seed")
+    p.add_argument("--shift-tilt", type=float, default=None, metavar="DEG",
+                   help="what if: sample shift roll and pitch up to +-DEG degrees instead of the action space's "
+                        "(changed in this process only; no policy acts in this benchmark)")
     p.add_argument("--json", action="store_true", help="print the JSON result instead of the tables")
     p.add_argument("--out", help="also write the JSON result to this file (atomically)")
     args = p.parse_args(argv)
+    from picking import action_space
     from picking.action_space import Primitive
     from picking.atomic import write_text
+
+    if args.shift_tilt is not None:
+        if not 0 < args.shift_tilt < 90:
+            p.error(f"--shift-tilt {args.shift_tilt}: degrees between 0 and 90 (exclusive)")
+        tilt = np.radians(args.shift_tilt)
+        ranges = list(action_space.SHIFT_PARAMETERS)
+        for i in (0, 1):  # roll, pitch
+            ranges[i] = dataclasses.replace(ranges[i], low=-tilt, high=tilt)
+        action_space.PARAMETERS[Primitive.SHIFT] = tuple(ranges)
 
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     for c in cases:
@@ -357,6 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--out: folder {Path(args.out).parent} does not exist")
     primitives = [Primitive[s.upper()] for s in names]
     result = {"seed": args.seed, "samples": args.samples, "execute": args.execute, "heuristic": args.heuristic,
+              "shift_tilt_deg": args.shift_tilt,
               "shift_away_m": SHIFT_AWAY,
               "validator_note": VALIDATOR_NOTE, "cases": {}}
     for c in cases:
