@@ -83,6 +83,7 @@ class FrankyStation(RealStation):
     pass a fake one, or the real one connected to franky-sim."""
 
     backend = "franky"
+    _width_read_at = -np.inf  # when the finger width was last read (clock time)
 
     def __init__(self, scenario: Scenario, clock=None, confirm: Callable[[str], bool] = ask_operator, camera=None,
                  franky=None):
@@ -181,24 +182,22 @@ class FrankyStation(RealStation):
             self._width_measured, self._width_read_at = float(self.gripper.width), now
         return self._width_measured
 
-    _width_read_at = -np.inf
-
     # ----------------------------------------------------------------- one command cycle
     def _cycle(self) -> None:
         self._refresh()
         if self._motion is None:
             self._start_motion()
-        problem = self._problem()
+        q, v = self.arm_positions(), self.output("arm.velocity_measured")
+        problem = self._problem(q, v)
         if problem is not None:
             self.hold(problem)
             raise SafetyStop(f"arm held: {problem}")
-        q, v = self.arm_positions(), self.output("arm.velocity_measured")
         q_ref, _ = self._step_reference(q, v)
         self._send_arm(q_ref, (q_ref - self._q_sent) / self.hw.control_period)
         if abs(self._width - self._width_sent) > 1e-6:
             self._send_hand(self._width)
 
-    def _problem(self) -> str | None:
+    def _problem(self, q: np.ndarray, v: np.ndarray) -> str | None:
         """Why the arm must be held now: franky stopped the motion (a reaction, an error), or our checks."""
         if self._contact is not None:
             return self._contact
@@ -211,7 +210,6 @@ class FrankyStation(RealStation):
         now, t = self.clock.now(), float(self._state.time.to_sec())
         if t != self._state_time:
             self._state_time, self._state_seen = t, now
-        q, v = self.arm_positions(), self.output("arm.velocity_measured")
         return check_status(now - self._state_seen, self.output("arm.torque_measured"), self._tcp_speed(q, v), self.hw)
 
     def _send_arm(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:

@@ -100,7 +100,8 @@ class RealSenseCamera:
         self.intrinsics = Intrinsics(k.width, k.height, k.fx, k.fy, k.ppx, k.ppy)
         # the colour lens's five Brown-Conrady coefficients as the device reports them (OpenCV's order), for
         # what undistorts (calibration's board detection); the heightmap's projection does not model them
-        self.distortion = np.array(list(k.coeffs)[:5] + [0.0] * (5 - len(list(k.coeffs)[:5])), dtype=float)
+        coeffs = list(k.coeffs)[:5]
+        self.distortion = np.array(coeffs + [0.0] * (5 - len(coeffs)), dtype=float)
         if (k.width, k.height) != (scenario.camera.width, scenario.camera.height):
             raise RuntimeError(f"{scenario.source}: the camera streams {k.width}x{k.height}, the scene asks for "
                                f"{scenario.camera.width}x{scenario.camera.height}")
