@@ -29,7 +29,7 @@ def _render_ms(station) -> float:
     from picking.cell import camera_cores
 
     color, depth = camera_cores(station.scenario)
-    query = station.output("query_object")
+    query = station.output("render_query_object")
     X_WC = station.output("camera.pose")
     world = station.scene_graph.world_frame_id()
     t = time.perf_counter()

@@ -1,6 +1,7 @@
 """The picking station: one factory that turns a scenario into a running Drake diagram of the cell.
 
-``make_station(scenario)`` builds MultibodyPlant + SceneGraph (RenderEngineVtk), the wrist RGB-D sensor,
+``make_station(scenario)`` builds MultibodyPlant + SceneGraph, a render-only SceneGraph (RenderEngineVtk,
+:mod:`picking.render_scene`) for the wrist RGB-D sensor,
 the arm driver (differential IK + Cartesian impedance) and the hand driver, and exports ports named for
 what they carry:
 
@@ -18,7 +19,8 @@ port                       kind    carries
 ``camera.depth_image``     output  ImageDepth32F, metres
 ``camera.pose``            output  X_WC of the depth camera, RigidTransform
 ``body_poses``             output  every body's pose (simulation only; for viewers)
-``query_object``           output  SceneGraph's QueryObject (simulation only)
+``query_object``           output  SceneGraph's QueryObject (simulation only; no render engine)
+``render_query_object``    output  the render scene's QueryObject, for images (simulation only)
 =========================  ======  =========================================================
 
 The hardware station (:mod:`picking.hardware.station`) keeps the same ports over LCM and pyrealsense2;
@@ -38,13 +40,11 @@ from pydrake.all import (
     DiagramBuilder,
     DiscreteDerivative,
     LeafSystem,
-    MakeRenderEngineVtk,
     MultibodyPlant,
     MultibodyPlantConfig,
     PdControllerGains,
     Quaternion,
     QuaternionFloatingJoint,
-    RenderEngineVtkParams,
     RgbdSensor,
     RigidTransform,
     RollPitchYaw,
@@ -57,6 +57,7 @@ from picking.cell import BIN_WALL_HEIGHT, CAMERA_FRAME, SOURCE_BIN_INNER, TCP_FR
 from picking.control import CartesianImpedanceController, HandDriver, ImpedanceGains, StateSplitter, make_diff_ik
 from picking.objects import FAMILIES, ObjectFamily, object_sdf
 from picking.perception import Intrinsics
+from picking.render_scene import RenderScene
 from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
 from picking.scenario import Scenario
 
@@ -104,7 +105,6 @@ class PickingStation:
             penetration_allowance=0.001)
         plant, scene_graph = AddMultibodyPlant(plant_config, builder)
         self.plant, self.scene_graph = plant, scene_graph
-        scene_graph.AddRenderer(cell.RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
         self.models = add_cell(plant, scenario)
         self.objects = self._add_object_pool(plant)
         for joint_name in ("panda_finger_joint1", "panda_finger_joint2"):
@@ -137,15 +137,17 @@ class PickingStation:
 
         driver_inputs, driver_outputs = self._add_drivers(builder, physics.time_step)
 
-        # Wrist camera on the D415's depth_optical frame.
+        # Wrist camera on the D415's depth_optical frame, rendered from a SceneGraph of its own (the
+        # simulator's carries no render engine: see picking.render_scene).
         color_camera, depth_camera = cell.camera_cores(scenario)
         camera_frame = plant.GetFrameByName(CAMERA_FRAME, self.models.camera)
         camera_body = camera_frame.body()
+        self.render_scene = RenderScene(builder, plant, scene_graph, cell.RENDERER, mounts=(camera_body,))
         sensor = builder.AddSystem(RgbdSensor(
-            plant.GetBodyFrameIdOrThrow(camera_body.index()), camera_frame.GetFixedPoseInBodyFrame(),
+            self.render_scene.frame_id(camera_body), camera_frame.GetFixedPoseInBodyFrame(),
             color_camera, depth_camera))
         sensor.set_name("wrist_camera")
-        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        builder.Connect(self.render_scene.scene_graph.get_query_output_port(), sensor.query_object_input_port())
         # camera.pose is what the cell believes: the mount's true pose, times a calibration error when the
         # scene asks for one (to measure what a wrong extrinsic costs; identity by default).
         believed = camera_frame.GetFixedPoseInBodyFrame() @ pose_to_transform(scenario.camera.calibration_error)
@@ -166,6 +168,7 @@ class PickingStation:
         builder.ExportOutput(camera_pose.GetOutputPort("pose"), "camera.pose")
         builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
         builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+        builder.ExportOutput(self.render_scene.scene_graph.get_query_output_port(), "render_query_object")
         self.diagram = builder.Build()
         self.diagram.set_name("picking_station")
 

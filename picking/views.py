@@ -32,7 +32,7 @@ def overview_image(station: PickingStation, width: int = 960, height: int = 720,
     """Renders the whole cell from a fixed viewpoint through SceneGraph (no extra sensor needed)."""
     core = RenderCameraCore(RENDERER, CameraInfo(width, height, np.radians(45.0)), ClippingRange(0.05, 10.0),
                             RigidTransform())
-    query = station.output("query_object")
+    query = station.output("render_query_object")
     image = query.RenderColorImage(ColorRenderCamera(core), station.scene_graph.world_frame_id(),
                                    look_at(np.array(eye, float), np.array(target, float)))
     return np.array(image.data, copy=True)[:, :, :3]

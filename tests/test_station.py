@@ -103,6 +103,33 @@ def test_camera_sees_the_objects(stations):
     assert 0.005 < changed.mean() < 0.05
 
 
+def test_only_the_render_scene_renders_and_it_has_every_perception_geometry(stations):
+    """The simulator's SceneGraph has no render engine (its pose updates run at every plant step); the
+    cameras' SceneGraph has one and a copy of each perception geometry, posed where the plant's are."""
+    from pydrake.all import Role
+
+    station = stations("random")
+    station.reset(0)
+    render = station.render_scene.scene_graph
+    sim_context = station.scene_graph.GetMyContextFromRoot(station.context)
+    render_context = render.GetMyContextFromRoot(station.context)
+    assert station.scene_graph.RendererCount() == 0 and render.RendererCount() == 1
+    sim_ids = station.scene_graph.model_inspector().GetAllGeometryIds(Role.kPerception)
+    render_ids = render.model_inspector().GetAllGeometryIds(Role.kPerception)
+    assert len(render_ids) == len(sim_ids) > 10
+    sim_query = station.scene_graph.get_query_output_port().Eval(sim_context)
+    render_query = render.get_query_output_port().Eval(render_context)
+
+    def keyed(inspector, ids):  # geometry names repeat across bodies (both fingers have a "pad")
+        return {(inspector.GetName(inspector.GetFrameId(g)), inspector.GetName(g)): g for g in ids}
+
+    sim, copy = keyed(station.scene_graph.model_inspector(), sim_ids), keyed(render.model_inspector(), render_ids)
+    assert sim.keys() == copy.keys()
+    for key, g in sim.items():
+        X_sim, X_copy = sim_query.GetPoseInWorld(g), render_query.GetPoseInWorld(copy[key])
+        assert np.abs(X_sim.GetAsMatrix4() - X_copy.GetAsMatrix4()).max() < 1e-6, key
+
+
 def test_arm_holds_the_observation_pose(stations):
     station = stations("cube_center")
     station.reset(0)
