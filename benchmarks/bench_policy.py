@@ -27,6 +27,7 @@ matmul, and the encoder at batch 16.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import platform
 import statistics
@@ -104,16 +105,34 @@ def _timed_together(fns: dict, repeats: int, warmup: int) -> dict[str, dict[str,
             for name, t in times.items()}
 
 
-def network_per_decision(pixels: int, repeats: int) -> dict[str, object]:
-    """ms and GFLOP of one decision's networks (see the module docstring) and this CPU's GFLOP/s."""
+def parse_sizes(text: str) -> list[dict[str, int]]:
+    """``"64x256,32x128"`` -> network sizes (encoder_width, head_channels); the paper's is 64x256."""
+    sizes = []
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        try:
+            width, heads = (int(v) for v in item.lower().split("x"))
+        except ValueError:
+            raise SystemExit(f"--sizes: {item!r} is not WIDTHxHEADS (e.g. 64x256, the paper's)") from None
+        sizes.append({"encoder_width": width, "head_channels": heads})
+    return sizes
+
+
+def size_name(size: dict[str, int]) -> str:
+    return f"{size['encoder_width']}x{size['head_channels']}"
+
+
+def network_per_decision(pixels: int, repeats: int, size: dict[str, int] | None = None) -> dict[str, object]:
+    """ms and GFLOP of one decision's networks (see the module docstring) and this CPU's GFLOP/s;
+    ``size``: encoder_width and head_channels (default the paper's 64 and 256)."""
+    size = size or {}
     rng = np.random.default_rng(0)
     heightmap = _heightmap(rng)
     cells = HEIGHTMAP_SHAPE[0] * HEIGHTMAP_SHAPE[1]
     where = np.argwhere(np.ones(HEIGHTMAP_SHAPE, bool))[np.sort(rng.choice(cells, pixels, replace=False))]
     bf16 = bf16_supported()
     precision = "bf16" if bf16 else "fp32"
-    agent = HybridSAC(HybridSACConfig(use_bf16=bf16))
-    fp32 = HybridSAC(HybridSACConfig(use_bf16=False))  # the FLOP counter sees F.linear, not the fused bf16 kernel
+    agent = HybridSAC(HybridSACConfig(use_bf16=bf16, **size))
+    fp32 = HybridSAC(HybridSACConfig(use_bf16=False, **size))  # the FLOP counter sees F.linear, not the fused bf16 kernel
     runs, counted = _decision_networks(agent, heightmap, where), _decision_networks(fp32, heightmap, where)
     # This CPU's sustained rate in the inference precision: a large matmul, and the encoder at batch 16.
     dtype = torch.bfloat16 if bf16 else torch.float32
@@ -126,7 +145,8 @@ def network_per_decision(pixels: int, repeats: int) -> dict[str, object]:
     counted["encoder_batch16"] = lambda: fp32.networks.fcn(0, Primitive.GRASP).embed(fp32._heightmaps(batch))
     times = _timed_together(runs, repeats, 3)
 
-    out: dict[str, object] = {"precision": precision, "candidate_pixels": pixels, "of_pixels": cells}
+    out: dict[str, object] = {"precision": precision, "candidate_pixels": pixels, "of_pixels": cells,
+                              "parameters_per_fcn": sum(p.numel() for p in agent.networks.fcn(0, Primitive.GRASP).parameters())}
     for name in ("sparse_heads", "encoders_only", "whole_maps"):
         out[name] = {**times[name], "gflop": round(_flop_count(counted[name]), 3)}
     encoder_gflop = _flop_count(counted["encoder_batch16"])
@@ -152,13 +172,18 @@ def main() -> None:
                         help="of the --variants updates; auto: bf16 where this CPU has it natively, else fp32")
     parser.add_argument("--network", action="store_true", help="only the networks of one greedy decision")
     parser.add_argument("--pixels", type=int, default=760, help="--network: candidate pixels of the sparse heads")
+    parser.add_argument("--sizes", default="64x256", help="network sizes, ENCODER_WIDTHxHEAD_CHANNELS, comma-separated "
+                        "(--network: one block each; --variants: each variant at each size); the paper's is 64x256")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    sizes = parse_sizes(args.sizes)
     if args.network:
+        blocks = {size_name(size): network_per_decision(args.pixels, args.repeats, size) for size in sizes}
         print(json.dumps({"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
                           "threads": torch.get_num_threads(),
-                          "network_per_decision": network_per_decision(args.pixels, args.repeats)}, indent=2))
+                          "network_per_decision": blocks[size_name(sizes[0])] if len(sizes) == 1 else blocks},
+                         indent=2))
         return
 
     rng = np.random.default_rng(0)
@@ -199,17 +224,18 @@ def main() -> None:
         it = iter(batches)
         result[f"update_{name}"] = _timed(lambda learner=learner, it=it: learner.update(next(it)), args.update_repeats, 1)
     updates = {}
-    for variant in [v.strip() for v in args.variants.split(",") if v.strip()]:
+    for variant, size in itertools.product([v.strip() for v in args.variants.split(",") if v.strip()], sizes):
         if variant not in VARIANTS:
             parser.error(f"--variants: {variant!r} is not one of {sorted(VARIANTS)}")
-        cfg = HybridSACConfig(batch_size=args.batch_size, use_bf16=variant_bf16, **VARIANTS[variant])
+        cfg = HybridSACConfig(batch_size=args.batch_size, use_bf16=variant_bf16, **{**VARIANTS[variant], **size})
         learner = HybridSAC(cfg)
         share = cfg.shift_share if cfg.balance_per_primitive else None
         sampler = np.random.default_rng(1)  # the same batches for every variant
         batches = [memory.sample(args.batch_size, rng=sampler, shift_share=share)
                    for _ in range(args.update_repeats + 1)]
         it = iter(batches)
-        updates[f"update_{result['variants_precision']}_{variant}"] = lambda learner=learner, it=it: learner.update(next(it))
+        label = variant if len(sizes) == 1 else f"{variant}@{size_name(size)}"
+        updates[f"update_{result['variants_precision']}_{label}"] = lambda learner=learner, it=it: learner.update(next(it))
     # in turns, one update of each variant after the other, so that each sees the same load of a shared CPU
     result.update(_timed_together(updates, args.update_repeats, 1))
     paper, ours = (f"update_{result['variants_precision']}_{v}" for v in ("paper", "ours"))

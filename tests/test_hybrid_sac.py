@@ -114,6 +114,27 @@ def test_map_shapes_and_critic_at_matches_map():
 def test_encoder_keeps_odd_sizes():
     with torch.no_grad():
         assert PixelEncoder()(torch.zeros(1, 4, 61, 83)).shape == (1, 64, 61, 83)
+        assert PixelEncoder(out_channels=32, width=32)(torch.zeros(1, 4, 61, 83)).shape == (1, 32, 61, 83)
+
+
+def test_a_narrower_network_is_built_saved_and_loaded_at_its_size(tmp_path):
+    """encoder_width and head_channels size every layer (the paper's 64 and 256 by default, which files that
+    predate the fields had); the greedy decision's stacked encoder and the file keep the size."""
+    config = small_config(use_bf16=False, seed=3, encoder_width=16, head_channels=32)
+    agent = HybridSAC(config)
+    fcn = agent.networks.fcn(0, Primitive.GRASP)
+    assert fcn.encoder.conv_in.out_channels == 16 and fcn.encoder.rb2.conv2.out_channels == 64
+    assert fcn.actor.layers[0].out_channels == 32 and fcn.critic.layers[0].out_channels == 32
+    paper = HybridSAC(small_config(use_bf16=False, seed=3)).networks.fcn(0, Primitive.GRASP)
+    assert paper.encoder.conv_in.out_channels == 64 and paper.critic.layers[0].out_channels == 256
+    path = tmp_path / "narrow.pt"
+    save_policy(path, agent)
+    loaded = load_policy(path, use_bf16=False)
+    assert (loaded.config.encoder_width, loaded.config.head_channels) == (16, 32)
+    hm = random_heightmap(np.random.default_rng(1), SMALL)
+    a, b = agent.act(hm, t=0), loaded.act(hm, t=0)
+    assert (a.primitive, a.row, a.col) == (b.primitive, b.row, b.col)
+    assert HybridSACConfig.from_dict({}).encoder_width == 64  # a file without the fields: the paper's size
 
 
 def test_squashed_gaussian_log_prob_matches_change_of_variables():

@@ -98,6 +98,11 @@ class HybridSACConfig(DecisionConfig):
     target_tau: float = 0.005  # Polyak rate of the target copy when use_target_network
     log_std_min: float = -5.0  # clamp of the actor's log standard deviation (pre-tanh)
     log_std_max: float = 2.0  # clamp of the actor's log standard deviation (pre-tanh)
+    # --- network size (paper appendix "Network setting": 64 and 256) ---
+    encoder_width: int = spec(64, low=8, high=256)  # channels of the Pixel Encoder's first level and of its
+    #                                                 embedding (levels: w, 2w, 4w, 2w, w); paper 64
+    head_channels: int = spec(256, low=16, high=1024)  # hidden channels of the actor's and critic's per-pixel
+    #                                                    layers; paper 256
     # --- critic input (ours; the paper: normalized + concat) ---
     action_encoding: str = "periodic"  # "normalized" (paper) or "periodic": yaw as (cos 2 yaw, sin 2 yaw), tilts as vectors
     critic_fusion: str = "product"  # "concat" (paper) or "product": critic input (state, state * action features)

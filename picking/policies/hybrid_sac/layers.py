@@ -103,6 +103,7 @@ class ResBlock(nn.Module):
 
 class PixelEncoder(nn.Module):
     """C(3,64)-MP-RB(128)-MP-RB(256)-RB(128)-UP-RB(64)-UP-C(64); output has the input's H x W exactly.
+    (The paper's widths; ``width`` scales them all: C(3,w)-MP-RB(2w)-MP-RB(4w)-RB(2w)-UP-RB(w)-UP-C(out).)
 
     C(3,64) is a 3x3 conv with 64 channels; MP a 3x3 max-pool with stride 2 and padding 1 (60x80 -> 30x40
     -> 15x20); UP a bilinear upsampling to the size of the matching encoder level (x2 for 60x80); the final
@@ -110,16 +111,17 @@ class PixelEncoder(nn.Module):
     """
 
     def __init__(self, in_channels: int = HEIGHTMAP_CHANNELS, out_channels: int = EMBEDDING_CHANNELS,
-                 copies: int = 1):
+                 copies: int = 1, width: int = 64):
         super().__init__()
         n = copies  # see stacked(): n encoders of one input side by side, their channels concatenated
-        self.conv_in = nn.Conv2d(in_channels, 64 * n, 3, padding=1)
+        w = self.width = int(width)  # the paper's 64; levels w, 2w, 4w, 2w, w (FLOPs scale with w^2)
+        self.conv_in = nn.Conv2d(in_channels, w * n, 3, padding=1)
         self.pool = nn.MaxPool2d(3, stride=2, padding=1)
-        self.rb1 = ResBlock(64, 128, n)
-        self.rb2 = ResBlock(128, 256, n)
-        self.rb3 = ResBlock(256, 128, n)
-        self.rb4 = ResBlock(128, 64, n)
-        self.conv_out = nn.Conv2d(64 * n, out_channels * n, 3, padding=1, groups=n)
+        self.rb1 = ResBlock(w, 2 * w, n)
+        self.rb2 = ResBlock(2 * w, 4 * w, n)
+        self.rb3 = ResBlock(4 * w, 2 * w, n)
+        self.rb4 = ResBlock(2 * w, w, n)
+        self.conv_out = nn.Conv2d(w * n, out_channels * n, 3, padding=1, groups=n)
 
     @classmethod
     def stacked(cls, encoders: list[PixelEncoder]) -> PixelEncoder:
@@ -132,7 +134,7 @@ class PixelEncoder(nn.Module):
         """
         first = encoders[0]
         weight = first.conv_in.weight
-        out = cls(first.conv_in.in_channels, first.conv_out.out_channels, copies=len(encoders))
+        out = cls(first.conv_in.in_channels, first.conv_out.out_channels, copies=len(encoders), width=first.width)
         out = out.to(dtype=weight.dtype, device=weight.device).requires_grad_(False).eval()
         if weight.is_contiguous(memory_format=torch.channels_last):
             out = out.to(memory_format=torch.channels_last)

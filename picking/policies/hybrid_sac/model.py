@@ -33,14 +33,12 @@ from picking.policies.pose_code import periodic_code
 from .configuration import HybridSACConfig
 from .features import ORIENTATION_CHANNELS, STEERED_ACROSS, OrientationFeatures, steered_along, steered_offsets
 from .layers import (
-    EMBEDDING_CHANNELS,
     HEIGHTMAP_CHANNELS,
     PixelEncoder,
     PointwiseMLP,
     PrepackedConvs,
 )
 
-HEAD_CHANNELS = 256
 # Rows of the heads' matmuls at gathered pixels are padded to a multiple of this: MKL's fp32 GEMM computes
 # fewer than 16 rows, and the last M mod 16 rows, with other kernels than whole blocks, 1 ulp apart from the
 # whole map's rows (measured; bf16's oneDNN kernels gave equal rows either way). Equal rows, equal choices.
@@ -129,8 +127,8 @@ class FCN(nn.Module):
         std = torch.tensor([config.rgb_std] * 3 + [config.height_scale], dtype=torch.float32)
         self.register_buffer("input_mean", mean.view(1, 4, 1, 1), persistent=False)
         self.register_buffer("input_std", std.view(1, 4, 1, 1), persistent=False)
-        c, h = EMBEDDING_CHANNELS, HEAD_CHANNELS
-        self.encoder = PixelEncoder(HEIGHTMAP_CHANNELS, c)
+        c, h = int(config.encoder_width), int(config.head_channels)  # the paper's 64 and 256 by default
+        self.encoder = PixelEncoder(HEIGHTMAP_CHANNELS, c, width=c)
         # ours: the embedding carries the height's local orientation beside the encoder's 64 channels
         self.orientation = OrientationFeatures() if config.orientation_features else None
         if self.orientation is not None:
