@@ -45,6 +45,15 @@ class Physics:
                               choices=("hydroelastic_with_fallback", "hydroelastic", "point"))
     discrete_contact_approximation: str = spec("lagged", "Drake discrete contact approximation",
                                                choices=("sap", "lagged", "similar"))
+    object_sleep: bool = spec(False, "ours: objects at rest that nothing moving is near are frozen (joint locked) "
+                              "until the robot or a moving object comes within sleep_margin (picking/sleeping.py); "
+                              "false: every object is simulated at every step")
+    sleep_margin: float = spec(0.01, "object_sleep: distance, m, at which the robot or a moving object wakes an object",
+                               low=0.002, high=0.1)
+    sleep_speed: float = spec(0.005, "object_sleep: an object slower than this, m/s, counts as at rest",
+                              low=0.0005, high=0.05)
+    sleep_after: float = spec(0.1, "object_sleep: seconds at rest before an object sleeps",
+                              low=0.01, high=2.0)
 
 
 @dataclasses.dataclass

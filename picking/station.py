@@ -43,12 +43,9 @@ from pydrake.all import (
     MultibodyPlant,
     MultibodyPlantConfig,
     PdControllerGains,
-    Quaternion,
     QuaternionFloatingJoint,
     RgbdSensor,
     RigidTransform,
-    RollPitchYaw,
-    RotationMatrix,
     Simulator,
 )
 
@@ -60,6 +57,8 @@ from picking.perception import Intrinsics
 from picking.render_scene import RenderScene
 from picking.robot import HAND_OPEN, READY_Q, make_control_plant, observation_camera_pose, solve_arm_ik
 from picking.scenario import Scenario
+from picking.sleeping import CHECK_PERIOD, ObjectSleep
+from picking.spawning import choose_objects, spawn_poses
 
 PARK_ORIGIN = np.array([20.0, 0.0, -5.0])  # where unused objects wait, locked, out of every query
 
@@ -180,6 +179,9 @@ class PickingStation:
         self._width_input = self.diagram.GetInputPort("hand.width_commanded") if driver_inputs else None
         self.rng = np.random.default_rng(0)
         self.last_reset_stats: dict = {}
+        self.sleep = ObjectSleep(plant, scene_graph, (self.models.arm, self.models.hand, self.models.camera),
+                                 physics.sleep_margin, physics.sleep_speed, physics.sleep_after) \
+            if physics.object_sleep else None
 
     # ----------------------------------------------------------------- construction helpers
     def _configure_arm(self, plant: MultibodyPlant) -> None:
@@ -312,6 +314,8 @@ class PickingStation:
         joint.set_translational_velocity(self.plant_context, np.zeros(3))
         joint.Lock(self.plant_context)
         obj.active = False
+        if self.sleep is not None:
+            self.sleep.forget(obj)
 
     def place(self, obj: SpawnedObject, X_BinO: RigidTransform) -> None:
         """Puts an object at a pose in the source bin frame, at rest, free to move."""
@@ -321,6 +325,8 @@ class PickingStation:
         joint.set_angular_velocity(self.plant_context, np.zeros(3))
         joint.set_translational_velocity(self.plant_context, np.zeros(3))
         obj.active = True
+        if self.sleep is not None:
+            self.sleep.wake(obj, self.object_body)
 
     def max_object_speed(self) -> float:
         speeds = [np.linalg.norm(self.plant.EvalBodySpatialVelocityInWorld(
@@ -328,7 +334,13 @@ class PickingStation:
         return float(max(speeds, default=0.0))
 
     def advance(self, duration: float) -> None:
-        self.simulator.AdvanceTo(self.context.get_time() + duration)
+        end = self.context.get_time() + duration
+        if self.sleep is None:
+            self.simulator.AdvanceTo(end)
+            return
+        while self.context.get_time() < end - 1e-9:  # objects wake and sleep every CHECK_PERIOD (picking.sleeping)
+            self.sleep.update(self.plant_context, self.context, self.object_joint, self.object_body)
+            self.simulator.AdvanceTo(min(self.context.get_time() + CHECK_PERIOD, end))
 
     def settle(self, max_time: float | None = None, chunk: float = 0.1) -> float:
         """Simulates until every active object is slower than the threshold; returns simulated seconds."""
@@ -354,8 +366,8 @@ class PickingStation:
         self.set_arm(self.q_observation, width=HAND_OPEN)
         for obj in self.objects:
             self.park(obj)
-        chosen = self._choose_objects(rng)
-        poses = self._spawn_poses(chosen, rng)
+        chosen = choose_objects(self.scenario.objects, self.objects, rng)
+        poses = spawn_poses(self.scenario.objects, chosen, rng)
         for obj, X in zip(chosen, poses):
             self.place(obj, X)
         self.simulator.Initialize()
@@ -366,7 +378,7 @@ class PickingStation:
             if not outside:
                 break
             respawns += len(outside)
-            for obj, X in zip(outside, self._spawn_poses(outside, rng, placement="random")):
+            for obj, X in zip(outside, spawn_poses(self.scenario.objects, outside, rng, placement="random")):
                 self.place(obj, X)
             sim_time += self.settle()
         for obj in chosen:
@@ -377,57 +389,6 @@ class PickingStation:
             "simulated_s": sim_time, "wall_s": time.perf_counter() - wall_start,
         }
         return self.last_reset_stats
-
-    def _choose_objects(self, rng: np.random.Generator) -> list[SpawnedObject]:
-        spec = self.scenario.objects
-        if spec.placement == "listed":
-            return list(self.objects)
-        n = int(rng.integers(spec.count[0], spec.count[1] + 1))
-        free = {name: [o for o in self.objects if o.family.name == name] for name in spec.families}
-        chosen = []
-        for _ in range(n):
-            names = [k for k, v in free.items() if v]
-            name = names[int(rng.integers(len(names)))]
-            pool = free[name]
-            chosen.append(pool.pop(int(rng.integers(len(pool)))))
-        return chosen
-
-    def _spawn_poses(self, objs: list[SpawnedObject], rng: np.random.Generator,
-                     placement: str | None = None) -> list[RigidTransform]:
-        spec = self.scenario.objects
-        placement = placement or spec.placement
-        if placement == "mixed":  # one draw per episode: all its objects go the same way
-            placement = "close_to_wall" if rng.uniform() < spec.close_to_wall_share else "random"
-        if placement == "listed":
-            # Listed objects are built in list order, so a pool index is the list index.
-            return [RigidTransform(RollPitchYaw(np.radians(spec.listed[o.index].rpy_deg)),
-                                   spec.listed[o.index].position) for o in objs]
-        hx, hy = SOURCE_BIN_INNER[0] / 2, SOURCE_BIN_INNER[1] / 2
-        z = spec.drop_height[0]
-        poses = []
-        for obj in objs:
-            r = obj.family.half_extent(obj.size)
-            margin = min(r, 0.6 * hx)
-            if placement == "close_to_wall":
-                band = max(spec.wall_band, margin + 0.005)
-                wall = int(rng.integers(4))
-                along = rng.uniform(-1.0, 1.0)
-                depth = rng.uniform(margin * 0.6, band)
-                x, y = [(hx - depth, along * (hy - margin)), (-hx + depth, along * (hy - margin)),
-                        (along * (hx - margin), hy - depth), (along * (hx - margin), -hy + depth)][wall]
-                # A flat, wall-parallel pose puts the object against the wall, as the setting intends.
-                yaw = (0.0 if wall >= 2 else np.pi / 2) + rng.normal(0.0, 0.15)
-                R = RotationMatrix.MakeZRotation(yaw)
-            else:
-                x, y = rng.uniform(-hx + margin, hx - margin), rng.uniform(-hy + margin, hy - margin)
-                q = rng.normal(size=4)
-                R = RotationMatrix(Quaternion(q / np.linalg.norm(q)))
-            # Stack drop heights so no two objects start interpenetrating.
-            z_lo = max(z, spec.drop_height[0]) + r
-            height = min(z_lo + rng.uniform(0.0, max(spec.drop_height[1] - spec.drop_height[0], 0.0) / 4), 0.6)
-            poses.append(RigidTransform(R, [x, y, height]))
-            z = height + r + 0.005
-        return poses
 
     # ----------------------------------------------------------------- perception inputs
     def capture(self) -> dict:

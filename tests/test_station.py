@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from picking.scenario import load_scenario
+from picking.spawning import spawn_poses
 from picking.station import make_station
 
 PORTS_IN = {"arm.pose_commanded", "hand.width_commanded"}
@@ -59,7 +60,7 @@ def test_the_mixed_placement_draws_one_setting_per_episode(stations):
     def at_walls(share, seed):
         station.scenario.objects = dataclasses.replace(spec, close_to_wall_share=share)
         try:
-            poses = station._spawn_poses(objs, np.random.default_rng(seed))
+            poses = spawn_poses(station.scenario.objects, objs, np.random.default_rng(seed))
         finally:
             station.scenario.objects = spec
         gaps = [min(hx - abs(X.translation()[0]), hy - abs(X.translation()[1])) for X in poses]
@@ -184,3 +185,29 @@ def test_a_grasp_runs_through_the_station_interface_alone(make_env):
     outcome = Executor(PortsOnly(env.station), teleport=False).run(validation.plan, validation.joint_path[0])
     assert outcome.success and outcome.held is None  # held: a simulation-only name
     assert env.station.object_pose(env.station.active_objects()[0]).translation()[2] > 0.15
+
+
+def test_objects_at_rest_sleep_and_wake_for_the_hand_and_a_grasp_still_holds():
+    """physics.object_sleep: settled objects are locked (out of the contact solver) until the robot comes
+    near; a grasp of the centred cube then runs as it does without sleep, and the cube wakes for it."""
+    import dataclasses
+
+    from picking import action_space as A
+    from picking.action_space import Primitive
+    from picking.env import PickingEnv
+    from picking.primitives import Action
+
+    scenario = load_scenario("cube_center")
+    scenario.physics = dataclasses.replace(scenario.physics, object_sleep=True)
+    env = PickingEnv(scenario)
+    obs, _ = env.reset(0)
+    station = env.station
+    (cube,) = station.active_objects()
+    station.advance(0.3)
+    assert cube.body_name in station.sleep.asleep and station.object_joint(cube).is_locked(station.plant_context)
+    woken = []
+    env.executor.observer = lambda st: woken.append(cube.body_name not in st.sleep.asleep)
+    r, c = A.xy_to_pixel(0.0, 0.0)
+    _, _, _, _, info = env.step(Action(Primitive.GRASP, r, c, A.normalize(Primitive.GRASP, [0.0, 0.0, 0.07])))
+    assert info["feasible"] and info["success"], info["reason"]
+    assert any(woken) and not woken[0]  # asleep while the hand was away, awake when it came near
