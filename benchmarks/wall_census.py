@@ -172,6 +172,27 @@ def wall_clearances(station, obj) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------------------- one case
+def corner_drag_params(rng: np.random.Generator, n: int, p_bin: np.ndarray) -> np.ndarray:
+    """What if (``--corner-drag``): normalized shift parameters that tilt the hand toward the object's corner
+    and drag away from it. The closing axis lies across the corner's diagonal (the housing's 204 mm along
+    it, away from both walls), the tool z axis leans toward the corner by 20-85 degrees (pitch, about the
+    closing axis) so that the fingertips land on the object while the housing stays over the bin's middle,
+    roll within +-10 degrees; the push goes away from the corner (+-45 degrees), any distance."""
+    from picking import action_space as A
+
+    to_corner = np.arctan2(np.sign(p_bin[1]), np.sign(p_bin[0]))  # the bin frame is the world's, translated
+    pitch = np.radians(rng.uniform(20.0, 85.0, n))
+    # tool z = Rz(yaw) (-sin pitch, 0, -cos pitch): its horizontal part points along yaw + pi for pitch > 0
+    yaw = to_corner + np.pi + np.radians(rng.uniform(-20.0, 20.0, n))
+    roll = np.radians(rng.uniform(-10.0, 10.0, n))
+    yaw, roll, pitch = A.wrap_yaws(np.angle(np.exp(1j * yaw)), roll, pitch)
+    reach = A.SHIFT_PARAMETERS[3]  # distance
+    distance = rng.uniform(reach.low, reach.high, n)
+    direction = np.angle(np.exp(1j * (to_corner + np.pi + np.radians(rng.uniform(-45.0, 45.0, n)))))
+    physical = np.stack([roll, pitch, yaw, distance, direction], -1)
+    return np.stack([A.normalize(A.Primitive.SHIFT, v) for v in physical])
+
+
 def run_case(name: str, args, primitives) -> dict:
     from picking import action_space as A
     from picking.env import PickingEnv
@@ -203,6 +224,8 @@ def run_case(name: str, args, primitives) -> dict:
         pname = prim.name.lower()
         picks = pixels[rng.integers(len(pixels), size=args.samples)]
         params = rng.uniform(-1.0, 1.0, size=(args.samples, A.ACTION_DIMS[prim]))
+        if args.corner_drag and prim == A.Primitive.SHIFT:
+            params = corner_drag_params(rng, args.samples, X.translation())
         stages, hits, reasons = collections.Counter(), collections.Counter(), collections.Counter()
         feasible, ms = [], []
         for (r, c), u in zip(picks, params):
@@ -343,6 +366,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shift-tilt", type=float, default=None, metavar="DEG",
                    help="what if: sample shift roll and pitch up to +-DEG degrees instead of the action space's "
                         "(changed in this process only; no policy acts in this benchmark)")
+    p.add_argument("--corner-drag", action="store_true",
+                   help="what if: shifts sampled tilted 20-85 degrees toward the object's corner, dragging away from "
+                        "it (corner_drag_params; roll and pitch ranges widened to +-85 degrees in this process only)")
     p.add_argument("--json", action="store_true", help="print the JSON result instead of the tables")
     p.add_argument("--out", help="also write the JSON result to this file (atomically)")
     args = p.parse_args(argv)
@@ -350,6 +376,10 @@ def main(argv: list[str] | None = None) -> int:
     from picking.action_space import Primitive
     from picking.atomic import write_text
 
+    if args.corner_drag:
+        if args.shift_tilt is not None:
+            p.error("--corner-drag sets its own tilts; leave out --shift-tilt")
+        args.shift_tilt = 85.0
     if args.shift_tilt is not None:
         if not 0 < args.shift_tilt < 90:
             p.error(f"--shift-tilt {args.shift_tilt}: degrees between 0 and 90 (exclusive)")
