@@ -200,7 +200,7 @@ def test_objects_at_rest_sleep_and_wake_for_the_hand_and_a_grasp_still_holds():
     scenario = load_scenario("cube_center")
     scenario.physics = dataclasses.replace(scenario.physics, object_sleep=True)
     env = PickingEnv(scenario)
-    obs, _ = env.reset(0)
+    env.reset(0)
     station = env.station
     (cube,) = station.active_objects()
     station.advance(0.3)
