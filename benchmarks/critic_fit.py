@@ -145,8 +145,24 @@ def evaluate(fcn: FCN, memory: ReplayMemory, idx: np.ndarray, axes: dict, yaws: 
             "best_yaw_median_error_deg": float(np.median(errors))}
 
 
+def variant_settings(name: str) -> dict:
+    """A variant's HybridSACConfig settings; ``NAME@WxH`` is NAME with encoder_width W and head_channels H
+    (the network's size; the paper's is 64x256)."""
+    base, _, size = name.partition("@")
+    if base not in VARIANTS:
+        raise ValueError(f"{base!r} is not one of {sorted(VARIANTS)}")
+    settings = dict(VARIANTS[base])
+    if size:
+        try:
+            width, heads = (int(v) for v in size.lower().split("x"))
+        except ValueError:
+            raise ValueError(f"{name!r}: the size after @ is WIDTHxHEADS, e.g. ours@32x128") from None
+        settings.update(encoder_width=width, head_channels=heads)
+    return settings
+
+
 def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, variant: str, args) -> list[dict]:
-    config = HybridSACConfig(seed=args.seed, **VARIANTS[variant])
+    config = HybridSACConfig(seed=args.seed, **variant_settings(variant))
     torch.manual_seed(args.seed)
     fcn = FCN(3, config, Primitive.GRASP).to(memory_format=torch.channels_last)
     params = list(fcn.encoder.parameters()) + list(fcn.state_bridge.parameters()) + \
@@ -166,10 +182,10 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
     for update in range(args.updates + 1):
         if update % args.eval_every == 0:
             row = {"variant": variant, "updates": update, "wall_s": round(time.perf_counter() - start, 1),
-                   **evaluate(fcn, memory, test, axes, yaws, rotated=variant == "rotated")}
+                   **evaluate(fcn, memory, test, axes, yaws, rotated=variant.startswith("rotated"))}
             if averaged is not None:
                 row["ema"] = {"decay": args.ema, **evaluate(averaged.module, memory, test, axes, yaws,
-                                                            rotated=variant == "rotated")}
+                                                            rotated=variant.startswith("rotated"))}
             history.append(row)
             print(json.dumps(row), flush=True)
         if update == args.updates:
@@ -181,7 +197,7 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
                  "primitive": torch.as_tensor(memory.primitive[idx])}
         target = torch.as_tensor(memory.reward[idx], dtype=torch.float32)
         with autocast():
-            if variant == "rotated":  # the turn by -yaw replaces the random rotation
+            if variant.startswith("rotated"):  # the turn by -yaw replaces the random rotation
                 raw = rotated_scores(fcn, batch["heightmap"], batch["pixel"], batch["params"])
                 kept = torch.isfinite(raw)
                 raw, target = raw[kept], target[kept]
@@ -215,10 +231,12 @@ def trained_critics(path: str, memory: ReplayMemory, test: np.ndarray, axes: dic
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--replay", default="runs/hybrid/replay.npz")
+    p.add_argument("--replay", default="runs/hybrid/replay.npz",
+                   help="replay memory file(s) of the dataset; comma-separated files are concatenated first")
     p.add_argument("--updates", type=int, default=1500)
     p.add_argument("--eval-every", type=int, default=250)
-    p.add_argument("--variants", default="paper,ours", help=f"comma-separated from {sorted(VARIANTS)}")
+    p.add_argument("--variants", default="paper,ours",
+                   help=f"comma-separated from {sorted(VARIANTS)}, each optionally @WIDTHxHEADS (e.g. ours@32x128)")
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default: HybridSACConfig.lr, 1e-4)")
     p.add_argument("--held-out", type=float, default=0.25, help="share of episodes held out")
     p.add_argument("--yaws", type=int, default=16)
@@ -241,11 +259,14 @@ def main() -> int:
         p.error(f"--ema: {args.ema} is outside (0, 1)")
     variants = [e.strip() for e in args.variants.split(",") if e.strip()]
     for e in variants:
-        if e not in VARIANTS:
-            p.error(f"--variants: {e!r} is not one of {sorted(VARIANTS)}")
+        try:
+            variant_settings(e)
+        except ValueError as error:
+            p.error(f"--variants: {error}")
     torch.set_num_threads(args.threads)
     try:
-        memory = ReplayMemory.load(args.replay)
+        # several files (comma-separated, e.g. the chunks of one collection) are one dataset
+        memory = ReplayMemory.concatenate([ReplayMemory.load(f.strip()) for f in args.replay.split(",") if f.strip()])
         extra = ReplayMemory.load(args.extra_replay) if args.extra_replay else None
     except ValueError as e:  # missing, truncated or not a replay memory: one line, no traceback
         print(f"critic_fit: {e}", file=sys.stderr)

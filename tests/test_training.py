@@ -170,6 +170,28 @@ def test_network_benchmark_runs():
     assert result["sustained_gflop_per_s"]["matmul_2048"] > 0
 
 
+def test_network_sizes_scale_the_flops_and_parse_in_both_benchmarks(monkeypatch):
+    """--sizes WxH: the encoder's FLOPs go with the square of its width (counted, not timed); critic_fit's
+    variants take the same size after an @."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "benchmarks/bench_policy.py", "--network", "--threads", "1", "--repeats", "1",
+                          "--sizes", "64x256,32x128"], capture_output=True, text=True, timeout=600, check=True).stdout
+    blocks = json.loads(out)["network_per_decision"]
+    ratio = blocks["32x128"]["encoders_only"]["gflop"] / blocks["64x256"]["encoders_only"]["gflop"]
+    assert 0.2 < ratio < 0.3 and blocks["32x128"]["parameters_per_fcn"] < blocks["64x256"]["parameters_per_fcn"] / 3
+    monkeypatch.syspath_prepend("benchmarks")  # the script imports its neighbour critic_auc, as when run
+    spec = importlib.util.spec_from_file_location("critic_fit", "benchmarks/critic_fit.py")
+    critic_fit = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(critic_fit)
+    assert critic_fit.variant_settings("ours@32x128")["encoder_width"] == 32
+    assert "encoder_width" not in critic_fit.variant_settings("ours")
+    with pytest.raises(ValueError, match="WIDTHxHEADS"):
+        critic_fit.variant_settings("ours@wide")
+
+
 def test_second_trainer_at_the_same_out_is_refused(tmp_path):
     from picking.training import TrainingError
 
