@@ -81,17 +81,20 @@ class RenderScene:
             if body is None:
                 raise ValueError(f"perception geometry {inspector.GetName(geometry_id)!r} is on a frame that is "
                                  "not a plant body's: the render scene cannot pose it")
-            index = int(body.index())
-            if index not in self._frames:
-                self._frames[index] = self.scene_graph.RegisterFrame(source, GeometryFrame(_scoped(plant, body)))
-            self.scene_graph.RegisterGeometry(source, self._frames[index], instance)
+            self.scene_graph.RegisterGeometry(source, self._frame_of(plant, source, body), instance)
         for body in mounts:
-            if int(body.index()) not in self._frames:
-                self._frames[int(body.index())] = self.scene_graph.RegisterFrame(source, GeometryFrame(_scoped(plant, body)))
+            self._frame_of(plant, source, body)
         poses = builder.AddSystem(BodyFramePoses(self._frames))
         poses.set_name("render_frame_poses")
         builder.Connect(plant.get_body_poses_output_port(), poses.body_poses_port)
         builder.Connect(poses.GetOutputPort("frame_poses"), self.scene_graph.get_source_pose_port(source))
+
+    def _frame_of(self, plant: MultibodyPlant, source, body) -> object:
+        """The render scene's frame that follows ``body``, registered the first time it is asked for."""
+        index = int(body.index())
+        if index not in self._frames:
+            self._frames[index] = self.scene_graph.RegisterFrame(source, GeometryFrame(_scoped(plant, body)))
+        return self._frames[index]
 
     def frame_id(self, body) -> object:
         """The render scene's frame of a plant body that carries perception geometry (a camera's mount)."""
