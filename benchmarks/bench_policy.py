@@ -38,7 +38,7 @@ import torch
 
 from picking.action_space import ACTION_DIMS, HEIGHTMAP_SHAPE, Primitive
 from picking.policies.hybrid_sac import HybridSAC, HybridSACConfig, ReplayMemory, bf16_supported
-from picking.policies.hybrid_sac.configuration import PAPER
+from picking.policies.hybrid_sac.configuration import PAPER, network_size
 
 # learner variants for the update A/B: the paper's choices, with one of ours switched on, or all of ours
 VARIANTS = {
@@ -107,14 +107,10 @@ def _timed_together(fns: dict, repeats: int, warmup: int) -> dict[str, dict[str,
 
 def parse_sizes(text: str) -> list[dict[str, int]]:
     """``"64x256,32x128"`` -> network sizes (encoder_width, head_channels); the paper's is 64x256."""
-    sizes = []
-    for item in (t.strip() for t in text.split(",") if t.strip()):
-        try:
-            width, heads = (int(v) for v in item.lower().split("x"))
-        except ValueError:
-            raise SystemExit(f"--sizes: {item!r} is not WIDTHxHEADS (e.g. 64x256, the paper's)") from None
-        sizes.append({"encoder_width": width, "head_channels": heads})
-    return sizes
+    try:
+        return [network_size(item) for item in text.split(",") if item.strip()]
+    except ValueError as error:
+        raise SystemExit(f"--sizes: {error}") from None
 
 
 def size_name(size: dict[str, int]) -> str:

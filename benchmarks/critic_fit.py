@@ -56,7 +56,7 @@ from critic_auc import ALIGNED_DEG, long_axis, roc_auc, yaw_error_deg, yaw_sweep
 from picking import action_space as A
 from picking import atomic
 from picking.action_space import Primitive
-from picking.policies.hybrid_sac.configuration import HybridSACConfig
+from picking.policies.hybrid_sac.configuration import HybridSACConfig, network_size
 from picking.policies.hybrid_sac.model import FCN
 from picking.policies.hybrid_sac.processing import augment_batch
 from picking.policies.hybrid_sac.replay import ReplayMemory
@@ -151,18 +151,12 @@ def variant_settings(name: str) -> dict:
     base, _, size = name.partition("@")
     if base not in VARIANTS:
         raise ValueError(f"{base!r} is not one of {sorted(VARIANTS)}")
-    settings = dict(VARIANTS[base])
-    if size:
-        try:
-            width, heads = (int(v) for v in size.lower().split("x"))
-        except ValueError:
-            raise ValueError(f"{name!r}: the size after @ is WIDTHxHEADS, e.g. ours@32x128") from None
-        settings.update(encoder_width=width, head_channels=heads)
-    return settings
+    return {**VARIANTS[base], **(network_size(size) if size else {})}
 
 
 def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, variant: str, args) -> list[dict]:
     config = HybridSACConfig(seed=args.seed, **variant_settings(variant))
+    rotated = variant.partition("@")[0] == "rotated"
     torch.manual_seed(args.seed)
     fcn = FCN(3, config, Primitive.GRASP).to(memory_format=torch.channels_last)
     params = list(fcn.encoder.parameters()) + list(fcn.state_bridge.parameters()) + \
@@ -182,10 +176,10 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
     for update in range(args.updates + 1):
         if update % args.eval_every == 0:
             row = {"variant": variant, "updates": update, "wall_s": round(time.perf_counter() - start, 1),
-                   **evaluate(fcn, memory, test, axes, yaws, rotated=variant.startswith("rotated"))}
+                   **evaluate(fcn, memory, test, axes, yaws, rotated=rotated)}
             if averaged is not None:
                 row["ema"] = {"decay": args.ema, **evaluate(averaged.module, memory, test, axes, yaws,
-                                                            rotated=variant.startswith("rotated"))}
+                                                            rotated=rotated)}
             history.append(row)
             print(json.dumps(row), flush=True)
         if update == args.updates:
@@ -197,7 +191,7 @@ def fit(memory: ReplayMemory, train: np.ndarray, test: np.ndarray, axes: dict, v
                  "primitive": torch.as_tensor(memory.primitive[idx])}
         target = torch.as_tensor(memory.reward[idx], dtype=torch.float32)
         with autocast():
-            if variant.startswith("rotated"):  # the turn by -yaw replaces the random rotation
+            if rotated:  # the turn by -yaw replaces the random rotation
                 raw = rotated_scores(fcn, batch["heightmap"], batch["pixel"], batch["params"])
                 kept = torch.isfinite(raw)
                 raw, target = raw[kept], target[kept]
@@ -266,7 +260,8 @@ def main() -> int:
     torch.set_num_threads(args.threads)
     try:
         # several files (comma-separated, e.g. the chunks of one collection) are one dataset
-        memory = ReplayMemory.concatenate([ReplayMemory.load(f.strip()) for f in args.replay.split(",") if f.strip()])
+        memories = [ReplayMemory.load(f.strip()) for f in args.replay.split(",") if f.strip()]
+        memory = memories[0] if len(memories) == 1 else ReplayMemory.concatenate(memories)
         extra = ReplayMemory.load(args.extra_replay) if args.extra_replay else None
     except ValueError as e:  # missing, truncated or not a replay memory: one line, no traceback
         print(f"critic_fit: {e}", file=sys.stderr)

@@ -185,12 +185,11 @@ def corner_drag_params(rng: np.random.Generator, n: int, p_bin: np.ndarray) -> n
     # tool z = Rz(yaw) (-sin pitch, 0, -cos pitch): its horizontal part points along yaw + pi for pitch > 0
     yaw = to_corner + np.pi + np.radians(rng.uniform(-20.0, 20.0, n))
     roll = np.radians(rng.uniform(-10.0, 10.0, n))
-    yaw, roll, pitch = A.wrap_yaws(np.angle(np.exp(1j * yaw)), roll, pitch)
+    yaw, roll, pitch = A.wrap_yaws(yaw, roll, pitch)
     reach = A.SHIFT_PARAMETERS[3]  # distance
     distance = rng.uniform(reach.low, reach.high, n)
     direction = np.angle(np.exp(1j * (to_corner + np.pi + np.radians(rng.uniform(-45.0, 45.0, n)))))
-    physical = np.stack([roll, pitch, yaw, distance, direction], -1)
-    return np.stack([A.normalize(A.Primitive.SHIFT, v) for v in physical])
+    return A.normalize(A.Primitive.SHIFT, np.stack([roll, pitch, yaw, distance, direction], -1))
 
 
 def run_case(name: str, args, primitives) -> dict:
@@ -401,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--out: folder {Path(args.out).parent} does not exist")
     primitives = [Primitive[s.upper()] for s in names]
     result = {"seed": args.seed, "samples": args.samples, "execute": args.execute, "heuristic": args.heuristic,
-              "shift_tilt_deg": args.shift_tilt,
+              "shift_tilt_deg": args.shift_tilt, "corner_drag": args.corner_drag,
               "shift_away_m": SHIFT_AWAY,
               "validator_note": VALIDATOR_NOTE, "cases": {}}
     for c in cases:

@@ -32,8 +32,9 @@ class ObjectSleep:
     """Locks and unlocks the station's object joints (see the module docstring)."""
 
     def __init__(self, plant: MultibodyPlant, scene_graph: SceneGraph, robot_instances, margin: float,
-                 speed: float, after: float):
+                 speed: float, after: float, object_joint, object_body):
         self.plant, self.scene_graph = plant, scene_graph
+        self._joint, self._body = object_joint, object_body  # the station's: object -> its joint, its body
         self.margin, self.speed, self.after = float(margin), float(speed), float(after)
         inspector = scene_graph.model_inspector()
         robot = {int(i) for i in robot_instances}
@@ -46,10 +47,10 @@ class ObjectSleep:
         self._rest_since: dict[str, float] = {}  # object body name -> simulated time it came to rest
         self.asleep: set[str] = set()
 
-    def wake(self, obj, object_body) -> None:
+    def wake(self, obj) -> None:
         """An object was put somewhere (placed, respawned: its joint unlocked by the station): awake, tracked."""
         inspector = self.scene_graph.model_inspector()
-        for geometry in inspector.GetGeometries(self.plant.GetBodyFrameIdOrThrow(object_body(obj).index())):
+        for geometry in inspector.GetGeometries(self.plant.GetBodyFrameIdOrThrow(self._body(obj).index())):
             self._objects[geometry] = obj
         self._rest_since.pop(obj.body_name, None)
         self.asleep.discard(obj.body_name)
@@ -60,7 +61,7 @@ class ObjectSleep:
         self._rest_since.pop(obj.body_name, None)
         self.asleep.discard(obj.body_name)
 
-    def update(self, plant_context, root_context, object_joint, object_body) -> None:
+    def update(self, plant_context, root_context) -> None:
         """Wakes and puts to sleep (see the module docstring); before each CHECK_PERIOD of simulation."""
         objects = {o.body_name: o for o in self._objects.values()}
         now = root_context.get_time()
@@ -68,12 +69,11 @@ class ObjectSleep:
         for name, obj in objects.items():
             if name in self.asleep:
                 continue
-            v = self.plant.EvalBodySpatialVelocityInWorld(plant_context, object_body(obj)).translational()
+            v = self.plant.EvalBodySpatialVelocityInWorld(plant_context, self._body(obj)).translational()
             if float(np.linalg.norm(v)) > self.speed:
                 self._rest_since.pop(name, None)
-            else:
-                self._rest_since.setdefault(name, now)
-            if now - self._rest_since.get(name, -np.inf) < self.after - 1e-9 or name not in self._rest_since:
+                restless.add(name)
+            elif now - self._rest_since.setdefault(name, now) < self.after - 1e-9:
                 restless.add(name)
         if not self.asleep and len(restless) == len(objects):
             return  # nothing sleeps and nothing may: no distances needed
@@ -93,9 +93,9 @@ class ObjectSleep:
                 frontier.append(other)
         for name, obj in objects.items():
             if name in awake and name in self.asleep:
-                object_joint(obj).Unlock(plant_context)
+                self._joint(obj).Unlock(plant_context)
                 self.asleep.discard(name)
                 self._rest_since.pop(name, None)
             elif name not in awake and name not in self.asleep:
-                object_joint(obj).Lock(plant_context)  # also sets its velocity to zero
+                self._joint(obj).Lock(plant_context)  # also sets its velocity to zero
                 self.asleep.add(name)

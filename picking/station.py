@@ -180,8 +180,8 @@ class PickingStation:
         self.rng = np.random.default_rng(0)
         self.last_reset_stats: dict = {}
         self.sleep = ObjectSleep(plant, scene_graph, (self.models.arm, self.models.hand, self.models.camera),
-                                 physics.sleep_margin, physics.sleep_speed, physics.sleep_after) \
-            if physics.object_sleep else None
+                                 physics.sleep_margin, physics.sleep_speed, physics.sleep_after,
+                                 self.object_joint, self.object_body) if physics.object_sleep else None
 
     # ----------------------------------------------------------------- construction helpers
     def _configure_arm(self, plant: MultibodyPlant) -> None:
@@ -326,7 +326,7 @@ class PickingStation:
         joint.set_translational_velocity(self.plant_context, np.zeros(3))
         obj.active = True
         if self.sleep is not None:
-            self.sleep.wake(obj, self.object_body)
+            self.sleep.wake(obj)
 
     def max_object_speed(self) -> float:
         speeds = [np.linalg.norm(self.plant.EvalBodySpatialVelocityInWorld(
@@ -339,7 +339,7 @@ class PickingStation:
             self.simulator.AdvanceTo(end)
             return
         while self.context.get_time() < end - 1e-9:  # objects wake and sleep every CHECK_PERIOD (picking.sleeping)
-            self.sleep.update(self.plant_context, self.context, self.object_joint, self.object_body)
+            self.sleep.update(self.plant_context, self.context)
             self.simulator.AdvanceTo(min(self.context.get_time() + CHECK_PERIOD, end))
 
     def settle(self, max_time: float | None = None, chunk: float = 0.1) -> float:

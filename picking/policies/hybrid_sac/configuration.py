@@ -176,6 +176,16 @@ class HybridSACConfig(DecisionConfig):
         return config_from_dict(cls, {**LEGACY, **data})
 
 
+def network_size(text: str) -> dict[str, int]:
+    """``"32x128"`` -> ``{"encoder_width": 32, "head_channels": 128}`` (benchmarks' ``WxH``; the paper's is
+    64x256). ValueError for anything else."""
+    try:
+        width, heads = (int(v) for v in text.strip().lower().split("x"))
+    except ValueError:
+        raise ValueError(f"{text!r} is not WIDTHxHEADS, e.g. 32x128 (the paper's: 64x256)") from None
+    return {"encoder_width": width, "head_channels": heads}
+
+
 # The paper's choice for every field where ours departs from it (the README's ablation switches them one
 # by one): ``HybridSACConfig(**PAPER)`` is the paper's learner with our decision rule's older form.
 PAPER: dict[str, Any] = {
