@@ -1195,6 +1195,40 @@ def test_behaviour_cloning_pulls_the_grasp_actor_toward_the_heuristics_successes
     assert "bc_loss/t1/grasp" not in HybridSAC(small_config(bc_weight=5.0, **config)).update(failed)
 
 
+def test_behaviour_cloning_of_shifts_pulls_the_shift_actor_toward_the_heuristics_effective_shifts():
+    """bc_shifts (ours, off by default): with bc_weight, the shift actor's mean at the stored pixel of the
+    heuristic's shifts that moved the objects moves toward the stored parameters; shifts that moved nothing
+    are not cloned, and without bc_shifts no shift is."""
+    rng = np.random.default_rng(6)
+    memory = ReplayMemory(capacity=8, heightmap_shape=SMALL, seed=0)
+    target = np.array([0.3, -0.4, 0.5, 0.6, -0.2])  # roll, pitch, yaw, distance, direction (normalized)
+    for _ in range(8):
+        memory.add(random_heightmap(rng, SMALL), Primitive.SHIFT, (5, 6), target, 0.0, random_heightmap(rng, SMALL),
+                   True, 0, effective=True, demo=True)
+    batch = memory.sample(4, balanced=False)
+    config = dict(use_bf16=False, rotation_augmentation=False, bc_weight=5.0)
+
+    def distance(agent):
+        fcn = agent.networks.fcn(0, Primitive.SHIFT)
+        with torch.no_grad():
+            x = agent._heightmaps(batch["heightmap"])
+            mean, _ = fcn.actor_points(FCN.gather(fcn.embed(x), torch.as_tensor(batch["pixel"])))
+        ours = encode_actions(Primitive.SHIFT, torch.tanh(mean), "periodic")
+        theirs = encode_actions(Primitive.SHIFT, torch.as_tensor(np.tile(target, (4, 1)), dtype=torch.float32),
+                                "periodic")
+        return float(((ours - theirs) ** 2).sum(-1).mean())
+
+    cloned, plain = HybridSAC(small_config(bc_shifts=True, **config)), HybridSAC(small_config(**config))
+    start = distance(cloned)
+    assert start == pytest.approx(distance(plain))
+    for _ in range(40):
+        assert "bc_loss/t0/shift" in cloned.update(batch)
+        assert "bc_loss/t0/shift" not in plain.update(batch)
+    assert distance(cloned) < 0.5 * start and distance(cloned) < 0.5 * distance(plain)
+    moved_nothing = {**batch, "effective": np.zeros(4, bool)}
+    assert "bc_loss/t0/shift" not in HybridSAC(small_config(bc_shifts=True, **config)).update(moved_nothing)
+
+
 @pytest.mark.parametrize("bf16", [True, False])
 def test_stacked_encoders_embed_as_each_primitives_own(bf16):
     """Without autograd both primitives' encoders run as one stacked, grouped encoder (prepacked oneDNN

@@ -346,6 +346,11 @@ def test_config_files_in_configs_load(tmp_path, capsys):
     # the same budget and flags as ours, and the fixes that are not specific to our method
     assert {k: v for k, v in baseline.items() if k != "algo"} == {k: v for k, v in train.items() if k != "algo"}
     assert baseline["algo"] == "berscheid" and baseline["heuristic_fallback"] and not baseline["store_rejected"]
+    assert main(["train", "--out", str(tmp_path / "r"), "--config", "configs/demos.yaml", "--print-config"]) == 0
+    demos = json.loads(capsys.readouterr().out)
+    # 30,000 env steps in all (demonstrations and online), networks of at most a third of the paper's FLOPs
+    assert demos["train"]["demo_steps"] + demos["train"]["steps"] >= 30_000
+    assert (demos["policy"]["encoder_width"], demos["policy"]["head_channels"]) == (32, 128)
 
 
 def test_the_run_folder_keeps_the_resolved_config(tmp_path):

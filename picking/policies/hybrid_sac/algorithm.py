@@ -188,6 +188,7 @@ class HybridSAC:
         out["done"] = torch.as_tensor(np.asarray(batch.get("done", np.zeros(b)), dtype=bool))
         out["step"] = torch.as_tensor(np.asarray(batch.get("step", np.zeros(b)))).long()
         out["demo"] = torch.as_tensor(np.asarray(batch.get("demo", np.zeros(b)), dtype=bool))
+        out["effective"] = torch.as_tensor(np.asarray(batch.get("effective", np.zeros(b)), dtype=bool))
         mask = batch.get("next_mask")
         out["next_mask"] = None if mask is None else torch.as_tensor(np.asarray(mask, dtype=bool))
         prior = float(batch.get("grasp_prior", np.nan))
@@ -295,7 +296,8 @@ class HybridSAC:
                 return torch.zeros((), device=self.device), {}, None
             batch = {"heightmap": batch["heightmap"][rows.to(batch["heightmap"].device)], "pixel": batch["pixel"][rows],
                      "params": batch["params"][rows], "primitive": batch["primitive"][rows],
-                     "reward": batch["reward"][rows], "demo": batch["demo"][rows]}
+                     "reward": batch["reward"][rows], "demo": batch["demo"][rows],
+                     "effective": batch["effective"][rows]}
             y, train = y[rows], train[rows]
         heightmap = self._heightmaps(batch["heightmap"])
         shape = tuple(heightmap.shape[-2:])
@@ -349,13 +351,15 @@ class HybridSAC:
     def _bc_loss(self, fcn: FCN, primitive: Primitive, embedding: torch.Tensor, batch: dict[str, torch.Tensor],
                  states: torch.Tensor) -> torch.Tensor | None:
         """Behaviour cloning (ours, ``bc_weight``): the grasp actor's mean at the stored pixel of the heuristic's
-        successful grasps, pulled toward the stored parameters; squared distance in the periodic code (the
-        hand's half turn is the same grasp), weighted by bc_weight decaying to 0 over bc_updates."""
+        successful grasps (with ``bc_shifts`` also the shift actor's, at its shifts that moved the objects),
+        pulled toward the stored parameters; squared distance in the periodic code (the hand's half turn is the
+        same grasp), weighted by bc_weight decaying to 0 over bc_updates."""
         cfg = self.config
         weight = cfg.bc_weight * max(0.0, 1.0 - self.num_updates / max(cfg.bc_updates, 1))
-        if weight <= 0.0 or primitive != Primitive.GRASP:
+        if weight <= 0.0 or (primitive != Primitive.GRASP and not cfg.bc_shifts):
             return None
-        rows = states.cpu() & batch["demo"] & (batch["primitive"] == int(primitive)) & (batch["reward"] > 0.5)
+        good = batch["reward"] > 0.5 if primitive == Primitive.GRASP else batch["effective"]
+        rows = states.cpu() & batch["demo"] & (batch["primitive"] == int(primitive)) & good
         if not bool(rows.any()):
             return None
         d = ACTION_DIMS[primitive]

@@ -74,6 +74,8 @@ class HybridSACConfig(DecisionConfig):
     #                         the actor's mean at the stored pixel pulled toward the heuristic's successful
     #                         grasps (squared distance in the critic's periodic code); 0: none (the paper)
     bc_updates: int = 2000  # updates over which bc_weight decays linearly to 0 ("early in training")
+    bc_shifts: bool = False  # ours: with bc_weight, the shift actor is also pulled toward the heuristic's shifts
+    #                          that moved the objects (feasible parameters where the walls leave few); False: grasps only
     # --- exploration (paper appendix): epsilon-greedy between the heuristic policy and this policy ---
     epsilon_start: float = 0.9  # probability of a heuristic exploration step at env step 0
     epsilon_end: float = 0.2  # probability reached after epsilon_decay_steps and kept afterwards
