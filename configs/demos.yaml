@@ -15,7 +15,7 @@ steps: 8000
 workers: 2
 updates_per_step: 0.25
 learner_threads: 2
-max_minutes: 125
+max_minutes: 180
 policy:
   encoder_width: 32
   head_channels: 128
