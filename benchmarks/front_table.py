@@ -72,15 +72,19 @@ def main() -> int:
 
     head = ["bin"] + [title for title, _ in COLUMNS[:2]] + ["the paper's"] + [title for title, _ in COLUMNS[2:]]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    marks: set[str] = set()  # the marks of earlier cells standing in
     for title, cell in ROWS:
         setting, variant = cell.split("-")
-        row = [figures(*cell_or_earlier(f"{cell}-{slug}", slug)) for _, slug in COLUMNS]
+        found = [cell_or_earlier(f"{cell}-{slug}", slug) for _, slug in COLUMNS]
+        marks.update(mark for result, mark in found if result is not None and mark)
+        row = [figures(*pair) for pair in found]
         paper = PAPER.get((setting, variant, "Ours"))
         row.insert(2, " / ".join(f"{v:g}" for v in paper) if paper else "")
         lines.append(f"| {title} | " + " | ".join(row) + " |")
     lines += ["", "Who chose the shipped policy's executed actions (" + ", ".join(t for t, _ in SOURCES) + "):", ""]
     lines += [f"- {title}: {shares(load(f'{cell}-ours'))}" for title, cell in ROWS]
-    lines += ["", "† the baseline before its generic decision rules (docs/results/tables/baseline_before_rules/)."]
+    if "†" in marks:
+        lines += ["", "† the baseline before its generic decision rules (docs/results/tables/baseline_before_rules/)."]
     print("\n".join(lines))
     return 0
 
