@@ -30,13 +30,13 @@ def main(args: argparse.Namespace) -> int:
     config = CollectConfig(scene=args.scene, steps=args.steps, workers=args.workers, seed=args.seed,
                            noise=args.noise, random_yaw_share=args.random_yaw_share)
     try:
-        summary = collect(config, args.out)
+        summary = collect(config, args.out, show_progress=not args.json)
     except ValueError as e:
         print(f"picking-cli collect: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
-        print(f"picking-cli collect: interrupted; the workers stopped and {args.out} holds no part of this run",
-              file=sys.stderr)
+        print(f"picking-cli collect: interrupted; the workers stopped, {args.out} keeps the chunks they finished "
+              "and the same command goes on after them", file=sys.stderr)
         return 143 if isinstance(e, Interrupted) else 130
     print(json.dumps(summary) if args.json else
           f"collected {summary['steps']} env steps ({summary['stored']} stored, {summary['rejected']} rejected) "

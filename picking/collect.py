@@ -9,16 +9,19 @@ pixels as its bootstrap mask, and for shifts whether they moved the objects. ``b
 fits critics on it, its episodes split into train and held out.
 
 Every worker plays its own episode seeds (:func:`picking.episode.training_episode_seed`, never an evaluation
-seed) and writes its part
-atomically; the parts are merged in worker order, so a dataset depends only on its arguments. An interrupted
-collection (Ctrl-C, SIGTERM: :class:`Interrupted`) stops its workers and leaves the folder as it was before,
-without parts; a rerun writes the whole dataset again.
+seed; the heuristic is reseeded with each) and writes its transitions in chunks of about ``CHUNK_STEPS`` env
+steps, each at an episode's end, atomically (``part-W-K.npz``, then ``part-W-K.json`` naming the arguments,
+the episodes and counts so far). The chunks are merged in worker and chunk order, so a dataset depends only on
+its arguments. An interrupted collection (Ctrl-C, SIGTERM: :class:`Interrupted`) stops its workers; its
+finished chunks stay, and the same command goes on after them (each worker from its next episode), so a stop
+loses at most a chunk per worker. Chunks of other arguments are refused, not mixed in.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import json
 import multiprocessing
 import signal
@@ -27,7 +30,9 @@ from pathlib import Path
 
 from picking import atomic
 
-PART = "part-{worker}.npz"
+PART = "part-{worker}-{chunk:04d}"  # + ".npz" (the transitions) and ".json" (written after it: the chunk is done)
+CHUNK_STEPS = 500  # env steps per worker between chunks
+_progress = None  # the env steps played by all workers (a shared counter, set in each worker process)
 
 
 @dataclasses.dataclass
@@ -49,9 +54,26 @@ def _on_sigterm(signum, frame) -> None:
     raise Interrupted()
 
 
-def _ignore_interrupts() -> None:
+def _count_into(progress) -> None:
+    """This process's workers count their env steps in ``progress`` (None: not counted)."""
+    global _progress
+    _progress = progress
+
+
+def _start_worker(progress) -> None:
     """Pool workers leave Ctrl-C to the parent, which stops them (no traceback from each)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _count_into(progress)
+
+
+def _chunks(out: Path, worker: int) -> list[dict]:
+    """The finished chunks of ``worker`` in ``out``, in order (a chunk without its .json is not finished)."""
+    found = []
+    for k in itertools.count():
+        info = out / (PART.format(worker=worker, chunk=k) + ".json")
+        if not info.is_file():
+            return found
+        found.append(json.loads(info.read_text()))
 
 
 def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
@@ -64,34 +86,54 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
     from picking.policies.heuristic import HeuristicPolicy
     from picking.policies.hybrid_sac.replay import ReplayMemory
 
-    env = PickingEnv(config.scene, mode="train")
-    heuristic = HeuristicPolicy(env.validator, noise=config.noise, random_yaw_share=config.random_yaw_share)
-    memory = ReplayMemory(capacity=steps + 400, heightmap_shape=env.reference.shape[-2:])
-    played = rejected = episodes = 0
-    start = time.perf_counter()
+    folder, arguments = Path(out), dataclasses.asdict(config)
+    done_chunks = _chunks(folder, worker)
+    last = done_chunks[-1] if done_chunks else {"played": 0, "rejected": 0, "episodes": 0, "wall_s": 0.0}
+    played, rejected, episodes = last["played"], last["rejected"], last["episodes"]
+    if _progress is not None:
+        with _progress.get_lock():
+            _progress.value += played
+    env = heuristic = None  # built only if there is something left to play
+    start = time.perf_counter() - last["wall_s"]
+    chunk = len(done_chunks)
     while played < steps:
-        seed = training_episode_seed(config.seed, worker, episodes)
-        obs, _ = env.reset(seed)
-        heuristic.reset(seed)
-        step, done = 0, False
-        while not done:
-            action = heuristic.act(obs)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            if info["feasible"]:
-                mask = bootstrap_masks(next_obs.mask, config.object_margin_cells)
-                memory.add(obs.heightmap, action.primitive, (action.row, action.col), action.params, reward,
-                           next_obs.heightmap, terminated, step, next_masks=mask,
-                           episode=worker * 1_000_000 + episodes, effective=info["effective"])
-            else:
-                rejected += 1
-            played += 1
-            step += 1
-            obs, done = next_obs, terminated or truncated
-            if len(memory) >= memory.capacity:
-                break
-        episodes += 1
-    memory.save(out)
-    return {"worker": worker, "steps": played, "stored": len(memory), "rejected": rejected,
+        if env is None:
+            env = PickingEnv(config.scene, mode="train")
+            heuristic = HeuristicPolicy(env.validator, noise=config.noise, random_yaw_share=config.random_yaw_share)
+        memory = ReplayMemory(capacity=min(CHUNK_STEPS, steps) + 400, heightmap_shape=env.reference.shape[-2:])
+        chunk_start = played
+        while played < steps and played - chunk_start < CHUNK_STEPS and len(memory) < memory.capacity:
+            seed = training_episode_seed(config.seed, worker, episodes)
+            obs, _ = env.reset(seed)
+            heuristic.reset(seed)
+            step, done = 0, False
+            while not done:
+                action = heuristic.act(obs)
+                next_obs, reward, terminated, truncated, info = env.step(action)
+                if info["feasible"]:
+                    mask = bootstrap_masks(next_obs.mask, config.object_margin_cells)
+                    memory.add(obs.heightmap, action.primitive, (action.row, action.col), action.params, reward,
+                               next_obs.heightmap, terminated, step, next_masks=mask,
+                               episode=worker * 1_000_000 + episodes, effective=info["effective"])
+                else:
+                    rejected += 1
+                played += 1
+                step += 1
+                if _progress is not None:
+                    with _progress.get_lock():
+                        _progress.value += 1
+                obs, done = next_obs, terminated or truncated
+                if len(memory) >= memory.capacity:
+                    break
+            episodes += 1
+        name = PART.format(worker=worker, chunk=chunk)
+        memory.save(folder / (name + ".npz"))
+        atomic.write_text(folder / (name + ".json"), json.dumps({
+            "arguments": arguments, "worker": worker, "chunk": chunk, "stored": len(memory), "played": played,
+            "rejected": rejected, "episodes": episodes, "wall_s": round(time.perf_counter() - start, 1)}))
+        chunk += 1
+    stored = sum(c["stored"] for c in _chunks(folder, worker))
+    return {"worker": worker, "steps": played, "stored": stored, "rejected": rejected,
             "episodes": episodes, "wall_s": round(time.perf_counter() - start, 1)}
 
 
@@ -111,8 +153,20 @@ def _merge(parts: list[Path], out: Path) -> int:
     return total
 
 
-def collect(config: CollectConfig, out: str | Path) -> dict:
-    """Plays the episodes in ``config.workers`` processes and writes ``out``/replay.npz and collect.json."""
+def _refuse_other_chunks(config: CollectConfig, out: Path, workers: int) -> None:
+    """ValueError when ``out`` holds chunks of a collection with other arguments, or of more workers."""
+    arguments = dataclasses.asdict(config)
+    for info in sorted(out.glob("part-*.json")):
+        other = json.loads(info.read_text())
+        if other.get("arguments") != arguments or other.get("worker", 0) >= workers:
+            raise ValueError(f"--out {out} holds chunks of another collection ({info.name}: "
+                             f"{other.get('arguments')}); remove its part-* files or choose another --out")
+
+
+def collect(config: CollectConfig, out: str | Path, show_progress: bool = False) -> dict:
+    """Plays the episodes in ``config.workers`` processes and writes ``out``/replay.npz and collect.json,
+    going on after the chunks a stopped run of the same arguments left there; ``show_progress``: a progress
+    bar of the env steps on stderr."""
     if config.steps < 1:
         raise ValueError(f"steps must be >= 1, got {config.steps}")
     if config.workers < 1:
@@ -128,30 +182,52 @@ def collect(config: CollectConfig, out: str | Path) -> dict:
     except OSError as e:
         raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
     shares = [config.steps // config.workers + (w < config.steps % config.workers) for w in range(config.workers)]
-    jobs = [(config, w, n, str(out / PART.format(worker=w))) for w, n in enumerate(shares) if n > 0]
+    jobs = [(config, w, n, str(out)) for w, n in enumerate(shares) if n > 0]
+    _refuse_other_chunks(config, out, len(jobs))
     start = time.perf_counter()
-    parts = [Path(j[3]) for j in jobs]
     previous = signal.getsignal(signal.SIGTERM)
     with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
         signal.signal(signal.SIGTERM, _on_sigterm)
+    context = multiprocessing.get_context("spawn")
+    progress = context.Value("q", 0)
+    bar = None
+    if show_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.steps, unit="step", dynamic_ncols=True, desc="demonstrations (heuristic)")
     try:
         if len(jobs) == 1:
-            reports = [_play(*jobs[0])]
-        else:
-            pool = multiprocessing.get_context("spawn").Pool(len(jobs), _ignore_interrupts)
+            _count_into(progress)
             try:
-                reports = pool.starmap(_play, jobs)
+                reports = [_play(*jobs[0])]
+            finally:
+                _count_into(None)
+        else:
+            pool = context.Pool(len(jobs), _start_worker, (progress,))
+            try:
+                pending = pool.starmap_async(_play, jobs)
+                while not pending.ready():
+                    pending.wait(1.0)
+                    if bar is not None:
+                        bar.update(max(0, min(progress.value, config.steps) - bar.n))
+                reports = pending.get()
                 pool.close()
             finally:
-                pool.terminate()  # on an interrupt too: no worker goes on to write its part later
+                pool.terminate()  # on an interrupt too: no worker goes on to write a chunk later
                 pool.join()
+        if bar is not None:
+            bar.update(max(0, min(progress.value, config.steps) - bar.n))
+        parts = [out / (PART.format(worker=w, chunk=c["chunk"]) + ".npz")
+                 for _, w, _, _ in jobs for c in _chunks(out, w)]
         stored = _merge(parts, out / "replay.npz")
     finally:
+        if bar is not None:
+            bar.close()
         with contextlib.suppress(ValueError):
             signal.signal(signal.SIGTERM, previous)
-        for p in parts:
-            with contextlib.suppress(OSError):
-                p.unlink()
+    for p in out.glob("part-*"):  # merged into replay.npz
+        with contextlib.suppress(OSError):
+            p.unlink()
     summary = {"config": dataclasses.asdict(config), "workers": reports, "stored": stored,
                "steps": sum(r["steps"] for r in reports), "rejected": sum(r["rejected"] for r in reports),
                "wall_s": round(time.perf_counter() - start, 1), "replay": str(out / "replay.npz")}

@@ -7,8 +7,9 @@ the outcomes of the heuristic's actions, and with ``policy.bc_weight`` the grasp
 successful grasps.
 
 The dataset is ``OUT/demonstrations/`` (``demo_steps`` env steps, collected once; a resumed run finds it and
-collects nothing) or a folder of ``picking-cli collect`` given as ``demonstrations``. Its episodes come from
-their own seed stream, never the online workers' nor an evaluation's (picking.episode.training_episode_seed).
+collects nothing, and one stopped while collecting goes on after the chunks it finished, picking.collect) or a
+folder of ``picking-cli collect`` given as ``demonstrations``. Its episodes come from their own seed stream,
+never the online workers' nor an evaluation's (picking.episode.training_episode_seed).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ class DemonstrationError(ValueError):
     """A demonstration dataset that cannot be used, said in one line naming it."""
 
 
-def dataset_path(config, out: Path) -> Path | None:
+def dataset_path(config, out: Path, progress: bool = False) -> Path | None:
     """The replay.npz of the run's demonstrations, collected first when ``demo_steps`` asks for them and
     the run folder has none yet; None when the run has no demonstrations."""
     if config.demonstrations:
@@ -43,7 +44,7 @@ def dataset_path(config, out: Path) -> Path | None:
 
         collect(CollectConfig(scene=config.scene, steps=config.demo_steps, workers=config.demo_workers,
                               seed=config.seed + DEMONSTRATION_STREAM, noise=config.heuristic_noise,
-                              random_yaw_share=config.heuristic_random_yaw), folder)
+                              random_yaw_share=config.heuristic_random_yaw), folder, show_progress=progress)
     return replay
 
 
@@ -72,7 +73,7 @@ def prepare(trainer, t_start: float) -> None:
     its checkpoint left them). Both count in the run's wall time (``t_start``). DemonstrationError for a
     dataset that cannot be used."""
     cfg = trainer.config
-    replay = dataset_path(cfg, trainer.out)
+    replay = dataset_path(cfg, trainer.out, trainer.progress)
     if replay is None:
         return
     trainer.demo_transitions = load(trainer.learner, replay, cfg.demo_share)

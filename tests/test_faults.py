@@ -477,7 +477,7 @@ def test_collect_refuses_an_out_that_is_a_file(tmp_path, capsys):
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
     """SIGTERM or Ctrl-C to `picking-cli collect`: it exits with one line, no worker keeps playing, and no
-    part of the dataset appears later."""
+    chunk of the dataset appears after it has exited."""
     import psutil
 
     out = tmp_path / "dataset"

@@ -430,3 +430,54 @@ def test_training_seeds_never_reach_the_evaluation_seeds():
 
     seeds = {training_episode_seed(s, w, k) for s in (0, 1, 7) for w in range(4) for k in range(0, 100_000, 997)}
     assert min(seeds) >= 10_000_000 and len(seeds) == 3 * 4 * len(range(0, 100_000, 997))
+
+
+def test_a_stopped_collection_goes_on_after_its_chunks_and_writes_the_same_dataset(tmp_path, monkeypatch):
+    """picking.collect writes chunks at episode ends; a collection stopped after its first chunk and run
+    again plays only what is left and merges into the dataset an uninterrupted one writes, bit for bit.
+    Chunks of other arguments are refused."""
+    import numpy as np
+
+    from picking import collect as collect_module
+    from picking.collect import CollectConfig, collect
+    from picking.policies.hybrid_sac.replay import ReplayMemory
+
+    monkeypatch.setattr(collect_module, "CHUNK_STEPS", 2)  # an episode or two per chunk
+    config = CollectConfig(scene=SCENE, steps=5, workers=1, seed=4)
+    whole = collect(config, tmp_path / "whole")
+
+    played_episodes = []
+    real_play = collect_module._play
+
+    def stop_after_first_chunk(*args):
+        from picking.env import PickingEnv
+
+        real_reset = PickingEnv.reset
+
+        def reset(env, seed):
+            played_episodes.append(seed)
+            if collect_module._chunks(tmp_path / "cut", 0):  # the first chunk is on disk: stop
+                raise KeyboardInterrupt
+            return real_reset(env, seed)
+
+        monkeypatch.setattr(PickingEnv, "reset", reset)
+        try:
+            return real_play(*args)
+        finally:
+            monkeypatch.setattr(PickingEnv, "reset", real_reset)
+
+    monkeypatch.setattr(collect_module, "_play", stop_after_first_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        collect(config, tmp_path / "cut")
+    first = collect_module._chunks(tmp_path / "cut", 0)
+    assert len(first) == 1 and not (tmp_path / "cut" / "replay.npz").exists()
+    monkeypatch.setattr(collect_module, "_play", real_play)
+    with pytest.raises(ValueError, match="another collection"):
+        collect(CollectConfig(scene=SCENE, steps=5, workers=1, seed=5), tmp_path / "cut")
+    resumed = collect(config, tmp_path / "cut")
+    assert (resumed["steps"], resumed["stored"], resumed["rejected"]) == (
+        whole["steps"], whole["stored"], whole["rejected"])
+    a, b = (ReplayMemory.load(tmp_path / d / "replay.npz") for d in ("whole", "cut"))
+    for name in ("rgb", "height", "next_height", "primitive", "pixel", "params", "reward", "episode", "effective"):
+        np.testing.assert_array_equal(getattr(a, name)[: len(a)], getattr(b, name)[: len(b)], err_msg=name)
+    assert not list((tmp_path / "cut").glob("part-*"))
