@@ -187,8 +187,8 @@ class HybridSAC:
         b = out["reward"].shape[0]
         out["done"] = torch.as_tensor(np.asarray(batch.get("done", np.zeros(b)), dtype=bool))
         out["step"] = torch.as_tensor(np.asarray(batch.get("step", np.zeros(b)))).long()
-        out["demo"] = torch.as_tensor(np.asarray(batch.get("demo", np.zeros(b)), dtype=bool))
-        out["effective"] = torch.as_tensor(np.asarray(batch.get("effective", np.zeros(b)), dtype=bool))
+        for key in ("demo", "effective"):
+            out[key] = torch.as_tensor(np.asarray(batch.get(key, np.zeros(b)), dtype=bool))
         mask = batch.get("next_mask")
         out["next_mask"] = None if mask is None else torch.as_tensor(np.asarray(mask, dtype=bool))
         prior = float(batch.get("grasp_prior", np.nan))
@@ -294,10 +294,8 @@ class HybridSAC:
             rows = torch.nonzero((batch["primitive"] == int(primitive)) & train)[:, 0]
             if len(rows) == 0:
                 return torch.zeros((), device=self.device), {}, None
-            batch = {"heightmap": batch["heightmap"][rows.to(batch["heightmap"].device)], "pixel": batch["pixel"][rows],
-                     "params": batch["params"][rows], "primitive": batch["primitive"][rows],
-                     "reward": batch["reward"][rows], "demo": batch["demo"][rows],
-                     "effective": batch["effective"][rows]}
+            batch = {"heightmap": batch["heightmap"][rows.to(batch["heightmap"].device)],
+                     **{k: batch[k][rows] for k in ("pixel", "params", "primitive", "reward", "demo", "effective")}}
             y, train = y[rows], train[rows]
         heightmap = self._heightmaps(batch["heightmap"])
         shape = tuple(heightmap.shape[-2:])
@@ -351,9 +349,8 @@ class HybridSAC:
     def _bc_loss(self, fcn: FCN, primitive: Primitive, embedding: torch.Tensor, batch: dict[str, torch.Tensor],
                  states: torch.Tensor) -> torch.Tensor | None:
         """Behaviour cloning (ours, ``bc_weight``): the grasp actor's mean at the stored pixel of the heuristic's
-        successful grasps (with ``bc_shifts`` also the shift actor's, at its shifts that moved the objects),
-        pulled toward the stored parameters; squared distance in the periodic code (the hand's half turn is the
-        same grasp), weighted by bc_weight decaying to 0 over bc_updates."""
+        successful grasps (``bc_shifts``: also the shift actor's at its shifts that moved objects) pulled toward
+        the stored parameters, squared distance in the periodic code, weight bc_weight decaying over bc_updates."""
         cfg = self.config
         weight = cfg.bc_weight * max(0.0, 1.0 - self.num_updates / max(cfg.bc_updates, 1))
         if weight <= 0.0 or (primitive != Primitive.GRASP and not cfg.bc_shifts):
