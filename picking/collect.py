@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import itertools
 import json
 import multiprocessing
@@ -32,7 +33,7 @@ from picking import atomic
 
 PART = "part-{worker}-{chunk:04d}"  # + ".npz" (the transitions) and ".json" (written after it: the chunk is done)
 CHUNK_STEPS = 500  # env steps per worker between chunks
-_progress = None  # the env steps played by all workers (a shared counter, set in each worker process)
+_count = None  # called with the env steps a worker plays (set in each worker process; None: not counted)
 
 
 @dataclasses.dataclass
@@ -54,16 +55,22 @@ def _on_sigterm(signum, frame) -> None:
     raise Interrupted()
 
 
-def _count_into(progress) -> None:
-    """This process's workers count their env steps in ``progress`` (None: not counted)."""
-    global _progress
-    _progress = progress
+def _count_into(count) -> None:
+    """This process's workers call ``count(n)`` for the env steps they play (None: not counted)."""
+    global _count
+    _count = count
 
 
-def _start_worker(progress) -> None:
-    """Pool workers leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+def _add(shared, n: int) -> None:
+    with shared.get_lock():
+        shared.value += n
+
+
+def _start_worker(shared) -> None:
+    """Pool workers leave Ctrl-C to the parent, which stops them (no traceback from each), and count their
+    env steps in ``shared``, which the parent's progress bar reads."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _count_into(progress)
+    _count_into(functools.partial(_add, shared))
 
 
 def _chunks(out: Path, worker: int) -> list[dict]:
@@ -90,9 +97,9 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
     done_chunks = _chunks(folder, worker)
     last = done_chunks[-1] if done_chunks else {"played": 0, "rejected": 0, "episodes": 0, "wall_s": 0.0}
     played, rejected, episodes = last["played"], last["rejected"], last["episodes"]
-    if _progress is not None:
-        with _progress.get_lock():
-            _progress.value += played
+    stored = sum(c["stored"] for c in done_chunks)
+    if _count is not None:
+        _count(played)
     env = heuristic = None  # built only if there is something left to play
     start = time.perf_counter() - last["wall_s"]
     chunk = len(done_chunks)
@@ -119,9 +126,8 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
                     rejected += 1
                 played += 1
                 step += 1
-                if _progress is not None:
-                    with _progress.get_lock():
-                        _progress.value += 1
+                if _count is not None:
+                    _count(1)
                 obs, done = next_obs, terminated or truncated
                 if len(memory) >= memory.capacity:
                     break
@@ -131,8 +137,7 @@ def _play(config: CollectConfig, worker: int, steps: int, out: str) -> dict:
         atomic.write_text(folder / (name + ".json"), json.dumps({
             "arguments": arguments, "worker": worker, "chunk": chunk, "stored": len(memory), "played": played,
             "rejected": rejected, "episodes": episodes, "wall_s": round(time.perf_counter() - start, 1)}))
-        chunk += 1
-    stored = sum(c["stored"] for c in _chunks(folder, worker))
+        chunk, stored = chunk + 1, stored + len(memory)
     return {"worker": worker, "steps": played, "stored": stored, "rejected": rejected,
             "episodes": episodes, "wall_s": round(time.perf_counter() - start, 1)}
 
@@ -188,35 +193,33 @@ def collect(config: CollectConfig, out: str | Path, show_progress: bool = False)
     previous = signal.getsignal(signal.SIGTERM)
     with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
         signal.signal(signal.SIGTERM, _on_sigterm)
-    context = multiprocessing.get_context("spawn")
-    progress = context.Value("q", 0)
     bar = None
     if show_progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.steps, unit="step", dynamic_ncols=True, desc="demonstrations (heuristic)")
+        bar = tqdm(total=config.steps, unit="step", dynamic_ncols=True, desc="heuristic env steps")
     try:
-        if len(jobs) == 1:
-            _count_into(progress)
+        if len(jobs) == 1:  # in this process: the bar moves with each step
+            _count_into(bar.update if bar is not None else None)
             try:
                 reports = [_play(*jobs[0])]
             finally:
                 _count_into(None)
         else:
-            pool = context.Pool(len(jobs), _start_worker, (progress,))
+            context = multiprocessing.get_context("spawn")
+            shared = context.Value("q", 0)  # env steps played by the workers, for the bar
+            pool = context.Pool(len(jobs), _start_worker, (shared,))
             try:
                 pending = pool.starmap_async(_play, jobs)
                 while not pending.ready():
                     pending.wait(1.0)
                     if bar is not None:
-                        bar.update(max(0, min(progress.value, config.steps) - bar.n))
+                        bar.update(shared.value - bar.n)
                 reports = pending.get()
                 pool.close()
             finally:
                 pool.terminate()  # on an interrupt too: no worker goes on to write a chunk later
                 pool.join()
-        if bar is not None:
-            bar.update(max(0, min(progress.value, config.steps) - bar.n))
         parts = [out / (PART.format(worker=w, chunk=c["chunk"]) + ".npz")
                  for _, w, _, _ in jobs for c in _chunks(out, w)]
         stored = _merge(parts, out / "replay.npz")

@@ -1157,6 +1157,19 @@ def test_exploration_with_sparse_heads_samples_as_the_whole_maps():
     assert not np.isnan(learners[1].last_q_maps[Primitive.GRASP]).any()
 
 
+def _actor_distance(agent, t: int, primitive, batch: dict, target: np.ndarray) -> float:
+    """Mean squared distance, in the periodic code, of step network t's actor mean at the batch's stored
+    pixels from ``target`` (the behaviour-cloning tests)."""
+    fcn = agent.networks.fcn(t, primitive)
+    with torch.no_grad():
+        x = agent._heightmaps(batch["heightmap"])
+        mean, _ = fcn.actor_points(FCN.gather(fcn.embed(x), torch.as_tensor(batch["pixel"])))
+    ours = encode_actions(primitive, torch.tanh(mean), "periodic")
+    theirs = encode_actions(primitive, torch.as_tensor(np.tile(target, (len(mean), 1)), dtype=torch.float32),
+                            "periodic")
+    return float(((ours - theirs) ** 2).sum(-1).mean())
+
+
 def test_behaviour_cloning_pulls_the_grasp_actor_toward_the_heuristics_successes():
     """bc_weight (ours, off by default): the grasp actor's mean at the stored pixel of the heuristic's
     successful grasps moves toward the stored parameters (in the periodic code), and the weight decays to
@@ -1171,13 +1184,7 @@ def test_behaviour_cloning_pulls_the_grasp_actor_toward_the_heuristics_successes
     config = dict(use_bf16=False, rotation_augmentation=False)
 
     def distance(agent):
-        fcn = agent.networks.fcn(1, Primitive.GRASP)
-        with torch.no_grad():
-            x = agent._heightmaps(batch["heightmap"])
-            mean, _ = fcn.actor_points(FCN.gather(fcn.embed(x), torch.as_tensor(batch["pixel"])))
-        ours = encode_actions(Primitive.GRASP, torch.tanh(mean), "periodic")
-        theirs = encode_actions(Primitive.GRASP, torch.as_tensor(np.tile(target, (4, 1)), dtype=torch.float32), "periodic")
-        return float(((ours - theirs) ** 2).sum(-1).mean())
+        return _actor_distance(agent, 1, Primitive.GRASP, batch, target)
 
     cloned, plain = HybridSAC(small_config(bc_weight=5.0, **config)), HybridSAC(small_config(**config))
     start = distance(cloned)
@@ -1209,14 +1216,7 @@ def test_behaviour_cloning_of_shifts_pulls_the_shift_actor_toward_the_heuristics
     config = dict(use_bf16=False, rotation_augmentation=False, bc_weight=5.0)
 
     def distance(agent):
-        fcn = agent.networks.fcn(0, Primitive.SHIFT)
-        with torch.no_grad():
-            x = agent._heightmaps(batch["heightmap"])
-            mean, _ = fcn.actor_points(FCN.gather(fcn.embed(x), torch.as_tensor(batch["pixel"])))
-        ours = encode_actions(Primitive.SHIFT, torch.tanh(mean), "periodic")
-        theirs = encode_actions(Primitive.SHIFT, torch.as_tensor(np.tile(target, (4, 1)), dtype=torch.float32),
-                                "periodic")
-        return float(((ours - theirs) ** 2).sum(-1).mean())
+        return _actor_distance(agent, 0, Primitive.SHIFT, batch, target)
 
     cloned, plain = HybridSAC(small_config(bc_shifts=True, **config)), HybridSAC(small_config(**config))
     start = distance(cloned)
