@@ -22,3 +22,4 @@ policy:
   failed_pose_memory: false
   heuristic_when_stuck: false
   grasp_success_floor: 0.0
+  stuck_samples: 0

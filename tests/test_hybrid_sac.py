@@ -954,6 +954,32 @@ def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
     assert a.source == "actor" and a.row < 3
 
 
+def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
+    """stuck_samples (ours): only shifts rolled past 0.6 (normalized) pass here, a pose neither the actor nor the
+    grid holds; with no heuristic to hand over to, sampled parameters at the object's pixels, ranked by the
+    critic, find one. Without them the decision leaves the object (an infeasible or off-object action)."""
+    from picking.policies.hybrid_sac.configuration import DECISION_MODES
+
+    class RolledShiftsOnly(RejectRows):
+        def batch_feasible(self, primitive, params, heightmap, pixels):
+            return (primitive == Primitive.SHIFT) & (np.asarray(params)[:, 0] > 0.6)
+
+        def check(self, action, heightmap):
+            ok = action.primitive == Primitive.SHIFT and float(action.params[0]) > 0.6
+            return types.SimpleNamespace(feasible=ok, reason="")
+
+    mask = np.zeros(SMALL, bool)
+    mask[8:13, 8:13] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+    config = small_config(**{"use_bf16": False, **DECISION_MODES["networks"]})
+    a = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3).act(obs)
+    assert (a.primitive, a.source) == (Primitive.SHIFT, "grid") and a.params[0] > 0.6
+    assert 7 <= a.row <= 13 and 7 <= a.col <= 13  # on the object (its mask grown by object_margin_cells)
+    config.stuck_samples = 0
+    b = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3).act(obs)
+    assert not RolledShiftsOnly(0).check(b, obs.heightmap).feasible
+
+
 def test_heuristic_takes_turns_after_failures_seen_in_the_mask(monkeypatch):
     """heuristic_after_failures=2 (ours): two actions that changed nothing in the mask, then the heuristic and
     the policy take turns; a grasp that takes an object out of the mask ends the run of failures."""

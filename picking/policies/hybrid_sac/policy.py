@@ -179,6 +179,9 @@ class HybridSACPolicy:
             scripted = self.handoffs.when_stuck(observation, grasp_only, preferred)  # nothing on the objects passed
             if scripted is not None:
                 return self.memory.remember(scripted)
+            sampled = self._sampled_search(heightmap, t, preferred, maps, grasp_only)
+            if sampled is not None:
+                return self.memory.remember(sampled)
         if sparse:  # the feasibility masks rank every pixel
             maps = self._whole_maps(heightmap, t, maps)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
@@ -233,30 +236,53 @@ class HybridSACPolicy:
             out[p] = pixels
         return out
 
+    def _sampled_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
+                        grasp_only: bool) -> Action | None:
+        """Ours (``stuck_samples``): nothing on the objects passed the critic search (an object at a wall or
+        in a corner, where few tilts and rolls fit): uniformly sampled parameters at untried object pixels,
+        the critic ranks those the batch check passes and the best go in turn through the exact check. The
+        networks' own answer where ``heuristic_when_stuck`` hands the decision over; None when none passes."""
+        n = self.agent.config.stuck_samples
+        if not n or preferred is None or not preferred.any():
+            return None
+        pixels = np.argwhere(preferred)
+        proposals = []
+        for p in ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
+            where = pixels[self.rng.integers(len(pixels), size=n)]
+            params = self.rng.uniform(-1.0, 1.0, size=(n, A.ACTION_DIMS[p]))
+            fresh = ~self.memory.tried_mask(p, where[:, 0], where[:, 1])
+            proposals.append((p, params[fresh], where[fresh], "grid"))
+        searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in proposals},
+                                       grasp_only=grasp_only, proposals=proposals)
+        return None if searched is None else searched[0]
+
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
-                       grasp_only: bool = False) -> tuple[Action, bool] | None:
+                       grasp_only: bool = False, proposals: list | None = None) -> tuple[Action, bool] | None:
         """Maximizes Q over parameters more thoroughly than the actor alone: at the pixels of
         :meth:`_search_pixels`, the actor's parameters and a fixed grid (:func:`search_grid`), and with
         ``heuristic_candidates`` the heuristic's candidate poses at untried pixels, are batch checked and
         scored by the critic; the best in turn through the exact check. Returns the first that passes and
         whether it is a grasp unlikely to hold (:meth:`_unlikely_grasps`), None when none passes. Poses like
         a failed action's go last, then unlikely grasps, then pixels off the objects; Phi_0 ranks within
-        each group."""
+        each group. ``proposals``: (primitive, params, pixels, source) scored beside the grid; None: the
+        heuristic's candidate poses (``heuristic_candidates``)."""
         found = []  # (sort key, q, primitive, row, col, params, source)
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
-        proposals = self.handoffs.candidate_poses(observation, grasp_only, self.memory)
+        if proposals is None:
+            proposals = [(prim, a, w, "heuristic_pose")
+                         for prim, a, w in self.handoffs.candidate_poses(observation, grasp_only, self.memory)]
         for p, pixels in pixels_by_primitive.items():
-            actor = maps[p]["action"][0].numpy()
-            grid = search_grid(p)
-            params = np.concatenate([np.vstack([actor[:, r, c][None], grid]) for r, c in pixels])
-            where = np.repeat(np.array(pixels), len(grid) + 1, axis=0)
-            origin = np.array((["actor"] + ["grid"] * len(grid)) * len(pixels), dtype=object)
-            extra = [(a, w) for prim, a, w in proposals if prim == p]
-            if extra:
-                params = np.concatenate([params] + [a for a, _ in extra])
-                where = np.concatenate([where] + [w for _, w in extra])
-                origin = np.concatenate([origin, np.full(sum(len(a) for a, _ in extra), "heuristic_pose", object)])
+            parts = []  # (params, pixels, source) of each group of candidates
+            if pixels:
+                actor, grid = maps[p]["action"][0].numpy(), search_grid(p)
+                parts.append((np.concatenate([np.vstack([actor[:, r, c][None], grid]) for r, c in pixels]),
+                              np.repeat(np.array(pixels), len(grid) + 1, axis=0),
+                              np.array((["actor"] + ["grid"] * len(grid)) * len(pixels), dtype=object)))
+            parts += [(a, w, np.full(len(a), src, object)) for prim, a, w, src in proposals if prim == p and len(a)]
+            if not parts:
+                continue
+            params, where, origin = (np.concatenate(column) for column in zip(*parts))
             if not self.agent.config.actor_proposals:  # the grid (and heuristic poses) alone
                 keep = origin != "actor"
                 params, where, origin = params[keep], where[keep], origin[keep]
