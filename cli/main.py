@@ -7,6 +7,8 @@ import argparse
 import importlib
 import sys
 
+import picking  # noqa: F401  (first: it sets numpy's BLAS threads before numpy loads)
+
 # subcommand -> (module beside this one with `add_arguments(parser)` and `main(args) -> int`, one-line help)
 COMMANDS = {
     "scene": (".scene", "render an overview of the cell and the wrist camera's images"),
