@@ -24,16 +24,20 @@ class DemonstrationError(ValueError):
     """A demonstration dataset that cannot be used, said in one line naming it."""
 
 
-def dataset_path(config, out: Path, progress: bool = False) -> Path | None:
-    """The replay.npz of the run's demonstrations, collected first when ``demo_steps`` asks for them and
-    the run folder has none yet; None when the run has no demonstrations."""
+def dataset_paths(config, out: Path, progress: bool = False) -> list[Path] | None:
+    """The replay.npz files of the run's demonstrations (``demonstrations``: one or more dataset folders,
+    comma-separated), collected first when ``demo_steps`` asks for them and the run folder has none yet; None
+    when the run has no demonstrations."""
     if config.demonstrations:
-        path = Path(config.demonstrations)
-        replay = path / "replay.npz" if path.is_dir() else path
-        if not replay.is_file():
-            raise DemonstrationError(f"demonstrations {config.demonstrations}: no replay.npz there "
-                                     "(write one with picking-cli collect --out DIR)")
-        return replay
+        replays = []
+        for name in (n.strip() for n in config.demonstrations.split(",")):
+            path = Path(name)
+            replay = path / "replay.npz" if path.is_dir() else path
+            if not replay.is_file():
+                raise DemonstrationError(f"demonstrations {name}: no replay.npz there "
+                                         "(write one with picking-cli collect --out DIR)")
+            replays.append(replay)
+        return replays
     if not config.demo_steps:
         return None
     folder = Path(out) / DATASET
@@ -45,24 +49,29 @@ def dataset_path(config, out: Path, progress: bool = False) -> Path | None:
         collect(CollectConfig(scene=config.scene, steps=config.demo_steps, workers=config.demo_workers,
                               seed=config.seed + DEMONSTRATION_STREAM, noise=config.heuristic_noise,
                               random_yaw_share=config.heuristic_random_yaw), folder, show_progress=progress)
-    return replay
+    return [replay]
 
 
-def load(learner, replay: Path, share: float) -> int:
-    """Gives the learner the demonstrations at ``replay``; returns how many transitions they hold."""
+def load(learner, replays: list[Path], share: float) -> int:
+    """Gives the learner the demonstrations in ``replays`` (one memory, their episodes kept apart); returns how
+    many transitions they hold."""
     from picking.policies.hybrid_sac.replay import ReplayMemory
 
     if not hasattr(learner, "add_demonstrations"):
         raise DemonstrationError(f"--algo {learner.algo} does not learn from demonstrations "
                                  "(demo_steps and demonstrations are for hybrid_sac)")
-    try:
-        memory = ReplayMemory.load(replay)
-    except (OSError, ValueError, KeyError) as e:
-        raise DemonstrationError(f"demonstrations {replay}: not a replay memory of picking-cli collect "
-                                 f"({type(e).__name__}: {str(e)[:200]})") from None
-    if memory.shape != learner.replay.shape:
-        raise DemonstrationError(f"demonstrations {replay}: heightmaps {memory.shape}, the learner's are "
-                                 f"{learner.replay.shape}")
+    memories = []
+    for replay in replays:
+        try:
+            memory = ReplayMemory.load(replay)
+        except (OSError, ValueError, KeyError) as e:
+            raise DemonstrationError(f"demonstrations {replay}: not a replay memory of picking-cli collect "
+                                     f"({type(e).__name__}: {str(e)[:200]})") from None
+        if memory.shape != learner.replay.shape:
+            raise DemonstrationError(f"demonstrations {replay}: heightmaps {memory.shape}, the learner's are "
+                                     f"{learner.replay.shape}")
+        memories.append(memory)
+    memory = memories[0] if len(memories) == 1 else ReplayMemory.concatenate(memories)
     learner.add_demonstrations(memory, share)
     return len(memory)
 
@@ -73,10 +82,10 @@ def prepare(trainer, t_start: float) -> None:
     its checkpoint left them). Both count in the run's wall time (``t_start``). DemonstrationError for a
     dataset that cannot be used."""
     cfg = trainer.config
-    replay = dataset_path(cfg, trainer.out, trainer.progress)
-    if replay is None:
+    replays = dataset_paths(cfg, trainer.out, trainer.progress)
+    if replays is None:
         return
-    trainer.demo_transitions = load(trainer.learner, replay, cfg.demo_share)
+    trainer.demo_transitions = load(trainer.learner, replays, cfg.demo_share)
     trainer.wall_s = time.monotonic() - t_start
     if trainer.pretrain_done >= cfg.pretrain_updates or trainer.out_of_time():
         return

@@ -88,8 +88,8 @@ class TrainConfig:
                                          "OUT/demonstrations and kept beside the online replay (0: none, the "
                                          "paper; picking/demonstrations.py)")
     demo_workers: int = spec(2, low=1, doc="processes that collect the demonstrations (one env each)")
-    demonstrations: str | None = spec(None, doc="ours: a dataset folder of picking-cli collect to use as the "
-                                                "demonstrations instead of collecting demo_steps")
+    demonstrations: str | None = spec(None, doc="ours: dataset folders of picking-cli collect, comma-separated, to "
+                                                "use as the demonstrations instead of collecting demo_steps")
     demo_share: float = spec(0.5, low=0.0, high=1.0, doc="share of each mini-batch drawn from the demonstrations "
                                                          "once the online replay holds a batch")
     pretrain_updates: int = spec(0, low=0, doc="learner updates on the demonstrations alone before the first "

@@ -408,6 +408,12 @@ def test_demonstrations_are_collected_once_pretrained_on_and_mixed_into_each_bat
     mtime = (dataset / "replay.npz").stat().st_mtime_ns
     resumed = Trainer(dataclasses.replace(config, steps=6), tmp_path / "run", progress=False).train()
     assert (dataset / "replay.npz").stat().st_mtime_ns == mtime and resumed["pretrain_updates"] == 3
+    # Several dataset folders, comma-separated, are one demonstration memory with their episodes apart.
+    both = Trainer(dataclasses.replace(config, demo_steps=0, demonstrations=f"{dataset}, {dataset / 'replay.npz'}",
+                                       pretrain_updates=1, steps=1), tmp_path / "both", progress=False)
+    assert both.train()["demonstrations"] == 2 * collected["stored"]
+    episodes = both.learner.demonstrations.episode[: 2 * collected["stored"]]
+    assert len(set(episodes[collected["stored"]:]) & set(episodes[: collected["stored"]])) == 0
 
 
 def test_demonstration_errors_are_one_line(tmp_path):
