@@ -26,7 +26,7 @@ ROWS = (("randomized bin", "random-full"), ("close to the walls", "close_to_wall
 COLUMNS = (("shipped policy", "ours"), ("networks only", "ours_networks"), ("Berscheid et al. baseline", "berscheid"),
            ("scripted heuristic", "heuristic"))
 SOURCES = (("the heuristic's handoffs", "heuristic"), ("heuristic poses", "heuristic_pose"),
-           ("the critic's grid", "grid"), ("the actor", "actor"))
+           ("the critic's grid", "grid"), ("sampled parameters", "sampled"), ("the actor", "actor"))
 
 
 # Where a cell has not been run with today's code yet, the earlier one stands in, marked.

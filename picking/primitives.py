@@ -41,9 +41,11 @@ CONTACT_ERROR = 0.008  # m of TCP lag behind a stalled reference that counts as 
 # hybrid SAC's greedy decision tags where the chosen parameters came from: "actor" (the actor's own
 # parameters, or its Gaussian's samples while exploring), "grid" (a fixed set of parameters the critic
 # scored: the critic search's grid, the orientation search's tilts and yaws around the actor's pose),
-# "heuristic_pose" (a candidate pose the heuristic proposed and the critic ranked); "heuristic" is a
-# decision the heuristic made (the heuristic policy itself, a learned policy's handoff, an exploration step).
-SOURCES = ("actor", "grid", "heuristic_pose", "heuristic", "berscheid", "random", "script")
+# "sampled" (uniformly sampled parameters the critic ranked when nothing else on the objects passed,
+# ``stuck_samples``), "heuristic_pose" (a candidate pose the heuristic proposed and the critic ranked);
+# "heuristic" is a decision the heuristic made (the heuristic policy itself, a learned policy's handoff, an
+# exploration step).
+SOURCES = ("actor", "grid", "sampled", "heuristic_pose", "heuristic", "berscheid", "random", "script")
 FROM_HEURISTIC = ("heuristic", "heuristic_pose")  # the sources that take something from the heuristic
 
 

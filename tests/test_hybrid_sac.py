@@ -973,7 +973,7 @@ def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
     config = small_config(**{"use_bf16": False, **DECISION_MODES["networks"]})
     a = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3).act(obs)
-    assert (a.primitive, a.source) == (Primitive.SHIFT, "grid") and a.params[0] > 0.6
+    assert (a.primitive, a.source) == (Primitive.SHIFT, "sampled") and a.params[0] > 0.6
     assert 7 <= a.row <= 13 and 7 <= a.col <= 13  # on the object (its mask grown by object_margin_cells)
     config.stuck_samples = 0
     b = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3).act(obs)

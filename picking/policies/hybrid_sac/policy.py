@@ -251,7 +251,7 @@ class HybridSACPolicy:
             where = pixels[self.rng.integers(len(pixels), size=n)]
             params = self.rng.uniform(-1.0, 1.0, size=(n, A.ACTION_DIMS[p]))
             fresh = ~self.memory.tried_mask(p, where[:, 0], where[:, 1])
-            proposals.append((p, params[fresh], where[fresh], "grid"))
+            proposals.append((p, params[fresh], where[fresh], "sampled"))
         searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in proposals},
                                        grasp_only=grasp_only, proposals=proposals)
         return None if searched is None else searched[0]
