@@ -133,6 +133,7 @@ class HybridSACPolicy:
         self.rng = np.random.default_rng(int(seed))  # breaks ties between equal critic values
         self.memory = EpisodeMemory(tabu=self.agent.config.tabu, failed_poses=self.agent.config.failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
+        self._last_embedding = None  # Phi_1's grasp embedding of the heightmap being decided (_unlikely_grasps)
         self.handoffs.reset(seed)
 
     @property
@@ -160,6 +161,7 @@ class HybridSACPolicy:
         heightmap = observation.heightmap
         preferred = preferred_pixels(self.agent, observation)
         self.memory.note_scene(heightmap)
+        self._last_embedding = None
         # One encoder pass per primitive and decision; the heads at the preferred pixels only while the
         # critic search's rankings stay among them (module docstring), else at every pixel.
         sparse = self.agent.config.critic_search and preferred is not None and not self.full_maps
@@ -349,7 +351,9 @@ class HybridSACPolicy:
         last = self.agent.horizon - 1
         if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params) or rested:
             return np.zeros(len(params), bool)
-        embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
+        if self._last_embedding is None:  # once per decision (the stuck search scores grasps a second time)
+            self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
+        embedding = self._last_embedding
         success = self.agent.critic_values(embedding, Primitive.GRASP, last, where, params, bf16=False)
         return success < floor
 
