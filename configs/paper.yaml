@@ -23,3 +23,4 @@ policy:
   heuristic_when_stuck: false
   grasp_success_floor: 0.0
   stuck_samples: 0
+  stuck_shifts_first: false

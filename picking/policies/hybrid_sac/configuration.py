@@ -40,6 +40,9 @@ class DecisionConfig:
     stuck_samples: int = spec(800, low=0, high=20000)  # ours: when nothing on the objects passes the critic search
     #                          and no heuristic takes over, this many uniformly sampled parameter sets per primitive
     #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none
+    stuck_shifts_first: bool = spec(True)  # ours: in that search the sampled shifts go first and the sampled grasps
+    #                                  only when no shift passes (14 % of its grasps held close to the walls);
+    #                                  False: the critic orders both primitives
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
@@ -199,14 +202,15 @@ PAPER: dict[str, Any] = {
     "balance_per_primitive": False, "search_fp32": False, "tabu": False, "validate_exploration": False,
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
-    "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0,
+    "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
 # stuck, the grasp success floor, the sampled search when stuck), which need no retraining and apply to older
 # policies too.
 DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
-                  "grasp_success_floor", "unlikely_grasps_after", "stuck_samples")
+                  "grasp_success_floor", "unlikely_grasps_after", "stuck_samples",
+                  "stuck_shifts_first")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 
 # The fields that shape a greedy decision (DecisionConfig's): ``picking-cli eval`` and ``run`` may set them

@@ -254,9 +254,14 @@ class HybridSACPolicy:
             params = self.rng.uniform(-1.0, 1.0, size=(n, A.ACTION_DIMS[p]))
             fresh = ~self.memory.tried_mask(p, where[:, 0], where[:, 1])
             proposals.append((p, params[fresh], where[fresh], "sampled"))
-        searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in proposals},
-                                       grasp_only=grasp_only, proposals=proposals)
-        return None if searched is None else searched[0]
+        # stuck_shifts_first: the shifts alone first, the grasps only when none passes
+        groups = [[x] for x in proposals[::-1]] if self.agent.config.stuck_shifts_first else [proposals]
+        for group in groups:
+            searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in group},
+                                           grasp_only=grasp_only, proposals=group)
+            if searched is not None:
+                return searched[0]
+        return None
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
