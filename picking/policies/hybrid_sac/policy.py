@@ -248,14 +248,16 @@ class HybridSACPolicy:
         if not n or preferred is None or not preferred.any():
             return None
         pixels = np.argwhere(preferred)
-        proposals = []
+        proposals = {}  # drawn grasps first, then shifts (the draws' order fixes the samples of a seed)
         for p in ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
             where = pixels[self.rng.integers(len(pixels), size=n)]
             params = self.rng.uniform(-1.0, 1.0, size=(n, A.ACTION_DIMS[p]))
             fresh = ~self.memory.tried_mask(p, where[:, 0], where[:, 1])
-            proposals.append((p, params[fresh], where[fresh], "sampled"))
-        # stuck_shifts_first: the shifts alone first, the grasps only when none passes
-        groups = [[x] for x in proposals[::-1]] if self.agent.config.stuck_shifts_first else [proposals]
+            proposals[p] = (p, params[fresh], where[fresh], "sampled")
+        if self.agent.config.stuck_shifts_first:  # the shifts alone first, the grasps only when none passes
+            groups = [[proposals[p]] for p in (Primitive.SHIFT, Primitive.GRASP) if p in proposals]
+        else:
+            groups = [list(proposals.values())]
         for group in groups:
             searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in group},
                                            grasp_only=grasp_only, proposals=group)
