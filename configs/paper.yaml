@@ -24,3 +24,4 @@ policy:
   grasp_success_floor: 0.0
   stuck_samples: 0
   stuck_shifts_first: false
+  color_augmentation: false

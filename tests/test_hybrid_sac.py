@@ -271,6 +271,25 @@ def test_rotation_that_leaves_the_grid_is_refused_and_random_angles_keep_the_mar
         assert math.cos(direction - theta) == pytest.approx(1.0, abs=1e-5)
 
 
+def test_colour_jitter_turns_hues_keeps_grey_and_height_and_treats_both_heightmaps_alike():
+    from picking.policies.hybrid_sac.processing import hue_matrices, jitter_colors
+    red = torch.tensor([0.85, 0.2, 0.2], dtype=torch.float64)
+    third = hue_matrices(torch.tensor([2 * math.pi / 3]))[0]
+    assert torch.allclose(third @ red, torch.tensor([0.2, 0.85, 0.2], dtype=torch.float64), atol=1e-9)
+    grey = torch.full((3,), 0.4, dtype=torch.float64)
+    assert torch.allclose(hue_matrices(torch.tensor([1.0]))[0] @ grey, grey, atol=1e-9)
+    batch = {"heightmap": torch.rand(64, 4, 6, 8), "next_heightmap": torch.rand(64, 4, 6, 8)}
+    batch["next_heightmap"][:, :3] = batch["heightmap"][:, :3]  # the same colours before and after the action
+    batch["heightmap"][:, :3, 0, 0] = torch.tensor([0.85, 0.2, 0.2])
+    out = jitter_colors(batch, torch.Generator().manual_seed(0))
+    for key in ("heightmap", "next_heightmap"):
+        assert torch.equal(out[key][:, 3], batch[key][:, 3])  # height untouched
+        assert float(out[key][:, :3].min()) >= 0.0 and float(out[key][:, :3].max()) <= 1.0
+    assert torch.allclose(out["heightmap"][:, :3, 1:], out["next_heightmap"][:, :3, 1:])  # one draw per transition
+    dominant = out["heightmap"][:, :3, 0, 0].argmax(dim=1)  # the red cell comes out red, green or blue
+    assert set(dominant.tolist()) == {0, 1, 2}
+
+
 # ---------------------------------------------------------------------------------------------- replay
 def test_balanced_sampling_gives_half_successes():
     memory = filled_replay(40, success_rate=0.1, seed=1)

@@ -7,7 +7,7 @@ Read top to bottom:
    (infeasible pixels masked), with that pixel's parameters (the mean when greedy, a sample otherwise).
 2. ``update``: one gradient step of every FCN on one mini-batch:
 
-   * (optional) rotation augmentation of the batch (``processing.augment_batch``);
+   * (optional) rotation (paper) and colour (ours) augmentation of the batch (``processing.augment``);
    * bootstrap targets under ``torch.no_grad``: for step network t < H-1,
      ``y_t = r + gamma * (1 - done) * max_{phi, pixel} Q_{t+1}^phi(s')`` using network t+1's greedy Q maps
      (a Polyak copy if ``use_target_network``), infeasible next pixels masked; for the last network
@@ -45,7 +45,7 @@ from ..numerics import adam as _adam
 from .configuration import HybridSACConfig
 from .decision import Decision, decide
 from .model import FCN, PRIMITIVES, HybridPolicyNetworks, encode_actions, primitive_name, squashed_gaussian
-from .processing import augment_batch
+from .processing import augment
 
 POLICY_FORMAT = "picking.hybrid_sac"
 TRAINING_FORMAT = "picking.hybrid_sac.training"
@@ -376,8 +376,7 @@ class HybridSAC:
         cfg = self.config
         self.networks.train()
         batch = self._to_torch(batch)
-        if cfg.rotation_augmentation:
-            batch = augment_batch(batch, self.generator, cfg.rotation_tries, cfg.rotation_interpolation)
+        batch = augment(batch, self.generator, cfg)  # rotations (paper), colours (ours)
         batch["heightmap"] = self._heightmaps(batch["heightmap"])
         ys = self.targets(batch)
 

@@ -136,6 +136,9 @@ class HybridSACConfig(DecisionConfig):
     rotation_augmentation: bool = True  # paper: rotate s_t, s_{t+1} and the action's angles by a random angle
     rotation_tries: int = 8  # draws of a random angle until the action pixel stays on the grid, else angle 0
     rotation_interpolation: str = "nearest"  # grid_sample mode for rotated heightmaps: "nearest" or "bilinear"
+    color_augmentation: bool = True  # ours: turn each transition's colours by a random hue, saturation and
+    #                                  brightness (processing.jitter_colors), so objects of other colours are
+    #                                  still objects; paper: colours as rendered
     # --- input normalisation inside the model (heightmap channels: R, G, B in [0, 1], height in m) ---
     heightmap_shape: tuple[int, int] = HEIGHTMAP_SHAPE  # (rows, cols) of the heightmap grid
     rgb_mean: float = 0.5  # subtracted from the colour channels
@@ -203,6 +206,7 @@ PAPER: dict[str, Any] = {
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
+    "color_augmentation": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when

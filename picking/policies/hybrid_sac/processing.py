@@ -7,6 +7,12 @@ both primitives, the push direction for shifts). Conventions are those of :mod:`
 (row, col) = (x, y), so a rotation by theta about world z is the same rotation in index space,
 ``p' = c + R(theta) (p - c)`` with ``c = ((H-1)/2, (W-1)/2)`` the grid centre in cell indices.
 Cells rotated in from outside the grid get height 0 and colour 0; feasibility masks get False there.
+
+Colour augmentation (ours, :func:`jitter_colors`): the training objects come in two colours and the networks
+learned them; on objects of other colours (the unseen set: recoloured to the training colours, the same
+networks cleared 90 % of the unseen bin instead of 61 %, docs/learner.md) they shift where they should grasp.
+Each sampled transition's colours therefore turn by a random hue, with random saturation and brightness, the
+same for s_t and s_{t+1}; the height channel is untouched.
 """
 
 from __future__ import annotations
@@ -105,6 +111,47 @@ def draw_rotations(
         rotated[take] = new[take]
         done |= take
     return theta, rotated
+
+
+def hue_matrices(theta: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) rotations of RGB by theta (B,) radians about the grey axis (1, 1, 1): hue turns, grey stays."""
+    k = torch.full((3,), 3.0 ** -0.5, dtype=torch.float64)
+    cross = torch.tensor([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]], dtype=torch.float64)
+    cos, sin = torch.cos(theta).view(-1, 1, 1), torch.sin(theta).view(-1, 1, 1)
+    return cos * torch.eye(3, dtype=torch.float64) + sin * cross + (1.0 - cos) * torch.outer(k, k)
+
+
+def jitter_colors(batch: dict[str, torch.Tensor], generator: torch.Generator | None = None,
+                  saturation: tuple[float, float] = (0.5, 1.5),
+                  brightness: tuple[float, float] = (0.75, 1.25)) -> dict[str, torch.Tensor]:
+    """A copy of a mini-batch whose colour channels (0-2 of heightmap and next_heightmap, in [0, 1]) are turned
+    by a uniform random hue, scaled in saturation (about each cell's grey) and brightness, clipped to [0, 1];
+    one draw per transition, applied to both of its heightmaps."""
+    b = batch["heightmap"].shape[0]
+    draws = torch.rand((b, 3), generator=generator, dtype=torch.float64)
+    matrix = hue_matrices((draws[:, 0] * 2.0 - 1.0) * math.pi)
+    sat = saturation[0] + draws[:, 1] * (saturation[1] - saturation[0])
+    gain = brightness[0] + draws[:, 2] * (brightness[1] - brightness[0])
+    grey = torch.full((3, 3), 1.0 / 3.0, dtype=torch.float64)  # each channel -> the mean of the three
+    eye = torch.eye(3, dtype=torch.float64)
+    # saturation about grey, then hue, then brightness: one linear map per transition
+    matrix = gain.view(-1, 1, 1) * (matrix @ (grey + sat.view(-1, 1, 1) * (eye - grey)))
+    out = dict(batch)
+    for key in ("heightmap", "next_heightmap"):
+        x = batch[key]
+        rgb = torch.einsum("bij,bjhw->bihw", matrix.to(x.device, torch.float32), x[:, :3].float()).clamp(0.0, 1.0)
+        out[key] = torch.cat([rgb.to(x.dtype), x[:, 3:]], dim=1)
+    return out
+
+
+def augment(batch: dict[str, torch.Tensor], generator: torch.Generator | None, config) -> dict[str, torch.Tensor]:
+    """The learner's augmentations of a mini-batch as its config asks (``rotation_augmentation``, paper;
+    ``color_augmentation``, ours)."""
+    if config.rotation_augmentation:
+        batch = augment_batch(batch, generator, config.rotation_tries, config.rotation_interpolation)
+    if config.color_augmentation:
+        batch = jitter_colors(batch, generator)
+    return batch
 
 
 def augment_batch(
