@@ -25,3 +25,4 @@ policy:
   stuck_samples: 0
   stuck_shifts_first: false
   color_augmentation: false
+  search_after_samples: true

@@ -967,9 +967,11 @@ def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
     mask[8:13, 8:13] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
     assert policy.act(obs) is scripted
-    agent.config.heuristic_when_stuck = False  # before: the best feasible pixel, off the object
-    policy = HybridSACPolicy(agent, RejectRows(3))
-    a = policy.act(obs)
+    agent.config.heuristic_when_stuck = False  # the networks' sampled search finds nothing on the object either:
+    a = HybridSACPolicy(agent, RejectRows(3)).act(obs)  # the actor's grasp there, unchecked (the env refuses it)
+    assert (a.source, a.primitive) == ("actor", Primitive.GRASP) and 7 <= a.row <= 13 and 7 <= a.col <= 13
+    agent.config.search_after_samples = True  # before: the whole map's feasibility search, off the object
+    a = HybridSACPolicy(agent, RejectRows(3)).act(obs)
     assert a.source == "actor" and a.row < 3
 
 
@@ -1108,7 +1110,8 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
     what it chooses with whole maps (``full_maps``: primitive, pixel, parameters, Q), on fixed bins in every
     branch: the critic search among the object pixels (and again with the first choice tabu), a shift where
     no grasp passes, its ranking past them (an object too small for SEARCH_PIXELS spaced pixels), no objects,
-    grasp-only, objects off, and the fallback to the feasibility masks (nothing near the objects feasible).
+    grasp-only, objects off, and the fallback to the feasibility masks or to the actor's grasp unchecked
+    (nothing near the objects feasible).
     One encoder pass per primitive and decision either way. In bf16 (where the CPU has it) and fp32."""
     from picking.policies import DEFAULT_POLICY
     from picking.policies.hybrid_sac.model import FCN, HybridPolicyNetworks
@@ -1128,7 +1131,8 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
     cases += [(crowded, False, None, (Primitive.GRASP,), True, "sparse"), (tiny, False, None, (), True, "sparse, whole"),
               (_bin_scene(rng, 0), False, None, (), True, "whole"), (crowded, True, None, (), True, "sparse"),
               (crowded, False, None, (), False, "whole"),
-              (crowded, False, object_pixels(crowded.mask, 3), (), True, "sparse, whole")]
+              (crowded, False, object_pixels(crowded.mask, 3), (), True, "sparse, whole"),
+              (crowded, False, object_pixels(crowded.mask, 3), (), True, "sparse")]
     runs, embeds = [], []
     predict_maps, embed, embeddings = agent.predict_maps, FCN.embed, HybridPolicyNetworks.embeddings
 
@@ -1161,9 +1165,11 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
     for k, (obs, grasp_only, forbidden, refused, on_objects, expected) in enumerate(cases):
         validator.forbidden, validator.refused = forbidden, refused
         agent.config.act_on_objects = on_objects
-        # the last case is the fallback branch, which runs without heuristic_when_stuck (that rule hands the
-        # decision to the heuristic there; test_the_heuristic_chooses_when_nothing_on_the_objects_passes)
-        agent.config.heuristic_when_stuck = k != len(cases) - 1
+        # the last two cases are the fallback branch, which runs without heuristic_when_stuck (that rule hands
+        # the decision to the heuristic there; test_the_heuristic_chooses_when_nothing_on_the_objects_passes):
+        # the feasibility masks over the whole map (search_after_samples), then the actor's grasp unchecked
+        agent.config.heuristic_when_stuck = k < len(cases) - 2
+        agent.config.search_after_samples = k == len(cases) - 2
         for policy in (sparse, whole):
             policy.reset(k)
         for _ in range(2):  # the second decision with the first one's neighbourhood tabu

@@ -43,6 +43,10 @@ class DecisionConfig:
     stuck_shifts_first: bool = spec(True)  # ours: in that search the sampled shifts go first and the sampled grasps
     #                                  only when no shift passes (14 % of its grasps held close to the walls);
     #                                  False: the critic orders both primitives
+    search_after_samples: bool = spec(False)  # True: when that search finds nothing either, the feasibility masks
+    #                                   over the whole map and the orientation search still run (they found 3
+    #                                   feasible of 777 in two 100-episode networks-only cells, at 40-50 % of
+    #                                   the decision time); ours, False: the actor's grasp there, unchecked
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
@@ -206,7 +210,7 @@ PAPER: dict[str, Any] = {
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
-    "color_augmentation": False,
+    "search_after_samples": True, "color_augmentation": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
@@ -214,7 +218,7 @@ PAPER: dict[str, Any] = {
 # policies too.
 DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
                   "grasp_success_floor", "unlikely_grasps_after", "stuck_samples",
-                  "stuck_shifts_first")
+                  "stuck_shifts_first", "search_after_samples")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 
 # The fields that shape a greedy decision (DecisionConfig's): ``picking-cli eval`` and ``run`` may set them

@@ -184,6 +184,8 @@ class HybridSACPolicy:
             sampled = self._sampled_search(heightmap, t, preferred, maps, grasp_only)
             if sampled is not None:
                 return self.memory.remember(sampled)
+            if self.agent.config.stuck_samples and not self.agent.config.search_after_samples:
+                return self.memory.remember(self._best_unchecked(maps, preferred))
         if sparse:  # the feasibility masks rank every pixel
             maps = self._whole_maps(heightmap, t, maps)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
@@ -210,6 +212,14 @@ class HybridSACPolicy:
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
         return self.memory.remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
+
+    def _best_unchecked(self, maps: dict, preferred: np.ndarray | None) -> Action:
+        """The actor's grasp at the best-ranked pixel, unchecked: the answer when neither search found a
+        feasible action (``search_after_samples`` off; the env refuses it as it refused the old fallback's)."""
+        q = maps[Primitive.GRASP]["q"][0].numpy()
+        r, c = divmod(int(_ranking(np.nan_to_num(q, nan=-np.inf), preferred)[0]), q.shape[1])
+        params = maps[Primitive.GRASP]["action"][0, :, r, c].numpy().astype(np.float64)
+        return Action(Primitive.GRASP, r, c, params, q_value=float(q[r, c]), source="actor")
 
     def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
         """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
