@@ -26,3 +26,4 @@ policy:
   stuck_shifts_first: false
   color_augmentation: false
   search_after_samples: true
+  heuristic_after_samples: false

@@ -996,7 +996,14 @@ def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
     a = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3).act(obs)
     assert (a.primitive, a.source) == (Primitive.SHIFT, "sampled") and a.params[0] > 0.6
     assert 7 <= a.row <= 13 and 7 <= a.col <= 13  # on the object (its mask grown by object_margin_cells)
-    config.stuck_samples = 0
+    config.heuristic_when_stuck = True  # shipped: the heuristic only where the sampled search finds nothing
+    policy = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3)
+    scripted = Action(Primitive.SHIFT, 9, 9, np.zeros(5), source="heuristic")
+    policy.handoffs.heuristic.act = lambda obs, step=0, grasp_only=False: scripted
+    assert policy.act(obs).source == "sampled"
+    config.heuristic_after_samples = False  # before 2026-12-23: the heuristic first
+    assert policy.act(obs) is scripted
+    config.stuck_samples, config.heuristic_when_stuck = 0, False
     b = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3).act(obs)
     assert not RolledShiftsOnly(0).check(b, obs.heightmap).feasible
 

@@ -37,6 +37,9 @@ class DecisionConfig:
     heuristic_when_stuck: bool = spec(True)  # ours: when no candidate on the objects passes the checks (an object in a
     #                                    corner), the heuristic's wall and corner searches choose; False: the
     #                                    actor's action at the best feasible pixel, usually bare floor
+    heuristic_after_samples: bool = spec(True)  # ours, with heuristic_when_stuck: the heuristic chooses only when the
+    #                                      networks' sampled search (stuck_samples) finds nothing either; False:
+    #                                      before that search (files saved before 2026-12-23)
     stuck_samples: int = spec(800, low=0, high=20000)  # ours: when nothing on the objects passes the critic search
     #                          and no heuristic takes over, this many uniformly sampled parameter sets per primitive
     #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none
@@ -46,7 +49,8 @@ class DecisionConfig:
     search_after_samples: bool = spec(False)  # True: when that search finds nothing either, the feasibility masks
     #                                   over the whole map and the orientation search still run (they found 3
     #                                   feasible of 777 in two 100-episode networks-only cells, at 40-50 % of
-    #                                   the decision time); ours, False: the actor's grasp there, unchecked
+    #                                   the decision time; files saved before 2026-12-23); ours, False: the
+    #                                   actor's grasp there, unchecked (the env refuses it)
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
@@ -210,15 +214,16 @@ PAPER: dict[str, Any] = {
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
-    "search_after_samples": True, "color_augmentation": False,
+    "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
 # stuck, the grasp success floor, the sampled search when stuck), which need no retraining and apply to older
-# policies too.
+# policies too. Files saved before 2026-12-23 keep the stuck decisions' older fallback and order
+# (search_after_samples, heuristic_after_samples), so the cells measured on them stand.
 DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
                   "grasp_success_floor", "unlikely_grasps_after", "stuck_samples",
-                  "stuck_shifts_first", "search_after_samples")
+                  "stuck_shifts_first")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 
 # The fields that shape a greedy decision (DecisionConfig's): ``picking-cli eval`` and ``run`` may set them

@@ -178,12 +178,12 @@ class HybridSACPolicy:
                 if unlikely:
                     action = self.handoffs.for_unlikely_grasp(observation, grasp_only) or action
                 return self.memory.remember(action)
-            scripted = self.handoffs.when_stuck(observation, grasp_only, preferred)  # nothing on the objects passed
-            if scripted is not None:
-                return self.memory.remember(scripted)
-            sampled = self._sampled_search(heightmap, t, preferred, maps, grasp_only)
-            if sampled is not None:
-                return self.memory.remember(sampled)
+            # nothing on the objects passed: the heuristic's wall and corner searches, the networks' sampled search
+            stuck = [lambda: self.handoffs.when_stuck(observation, grasp_only, preferred),
+                     lambda: self._sampled_search(heightmap, t, preferred, maps, grasp_only)]
+            for answer in stuck[::-1] if self.agent.config.heuristic_after_samples else stuck:
+                if (action := answer()) is not None:
+                    return self.memory.remember(action)
             if self.agent.config.stuck_samples and not self.agent.config.search_after_samples:
                 return self.memory.remember(self._best_unchecked(maps, preferred))
         if sparse:  # the feasibility masks rank every pixel
