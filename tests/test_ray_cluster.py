@@ -1,13 +1,16 @@
 """Scale-out on an existing Ray cluster: a real one-node cluster on 127.0.0.1 (`ray start --head` in a
 temporary folder, stopped afterwards) that `picking-cli eval --ray-address` and `picking-cli train
 --ray-address` join, their code shipped to it as a runtime environment (picking/cluster.py). The evaluation's
-records equal those of local workers on the same seeds. About 2-3 minutes on 2 shared cores.
+records equal those of local workers on the same seeds. The cluster and its clients share one random token
+(Ray's token authentication, the default from Ray 2.61; older Rays ignore the variables). About 2-3 minutes
+on 2 shared cores.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -29,9 +32,14 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+# The head node and every client of it: token authentication with a token made for this run.
+CLUSTER_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",  # the node's address is the loopback one
+               "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+
+
 def _cli(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "cli.main", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, env={**os.environ, **CLUSTER_ENV})
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +49,7 @@ def ray_cluster():
     if not Path(ray).exists():
         pytest.skip("the ray command is missing (pip install 'ray[default]')")
     temp = tempfile.mkdtemp(prefix="rc", dir="/tmp")  # short: Ray's socket paths must stay under 108 bytes
-    env = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}  # the node's address is the loopback one
+    env = {**os.environ, **CLUSTER_ENV}
     port = _free_port()
     start = subprocess.run([ray, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
                             "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
