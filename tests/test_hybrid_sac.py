@@ -968,8 +968,12 @@ def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
     assert policy.act(obs) is scripted
     agent.config.heuristic_when_stuck = False  # the networks' sampled search finds nothing on the object either:
-    a = HybridSACPolicy(agent, RejectRows(3)).act(obs)  # the actor's grasp there, unchecked (the env refuses it)
-    assert (a.source, a.primitive) == ("actor", Primitive.GRASP) and 7 <= a.row <= 13 and 7 <= a.col <= 13
+    a = HybridSACPolicy(agent, RejectRows(3)).act(obs)  # the actor's shift there, unchecked (the env refuses it)
+    assert (a.source, a.primitive) == ("actor", Primitive.SHIFT) and 7 <= a.row <= 13 and 7 <= a.col <= 13
+    agent.config.stuck_shifts_first = False  # the primitive the critic values higher there
+    a = HybridSACPolicy(agent, RejectRows(3)).act(obs)
+    assert a.source == "actor" and 7 <= a.row <= 13 and 7 <= a.col <= 13
+    agent.config.stuck_shifts_first = True
     agent.config.search_after_samples = True  # before: the whole map's feasibility search, off the object
     a = HybridSACPolicy(agent, RejectRows(3)).act(obs)
     assert a.source == "actor" and a.row < 3
@@ -1174,7 +1178,7 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
         agent.config.act_on_objects = on_objects
         # the last two cases are the fallback branch, which runs without heuristic_when_stuck (that rule hands
         # the decision to the heuristic there; test_the_heuristic_chooses_when_nothing_on_the_objects_passes):
-        # the feasibility masks over the whole map (search_after_samples), then the actor's grasp unchecked
+        # the feasibility masks over the whole map (search_after_samples), then the actor's action unchecked
         agent.config.heuristic_when_stuck = k < len(cases) - 2
         agent.config.search_after_samples = k == len(cases) - 2
         for policy in (sparse, whole):

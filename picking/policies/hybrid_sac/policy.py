@@ -11,12 +11,10 @@ critic heads, which cost more than the encoder at every pixel, only where a rank
 search (``critic_search``) takes the SEARCH_PIXELS best-ranked untried pixels per primitive, preferred ones
 first, so with ``act_on_objects`` the heads run at the preferred pixels only (the grown object mask, 700-830
 of the 4,800 at the start of a randomized episode). When a ranking goes past them (fewer untried, spaced
-preferred pixels than SEARCH_PIXELS), when nothing is preferred, and for the feasibility masks of the
-fallback, they run at every pixel on the same encoder output. The choice is the same as with whole maps
-(``tests/test_hybrid_sac.py`` checks it). ``HybridSACPolicy.full_maps`` runs them at every pixel on every
-decision, for viewers of the Q-maps (``picking-cli run`` sets it when it records); without it
-``last_q_maps`` is NaN where the heads did not run.
-"""
+preferred pixels than SEARCH_PIXELS), when nothing is preferred, and for the fallback's feasibility masks,
+they run at every pixel on the same encoder output: the same choice as whole maps (tests check it).
+``full_maps`` runs them at every pixel on every decision, for viewers of the Q-maps (``picking-cli run``
+sets it when it records); without it ``last_q_maps`` is NaN where the heads did not run."""
 
 from __future__ import annotations
 
@@ -185,7 +183,7 @@ class HybridSACPolicy:
                 if (action := answer()) is not None:
                     return self.memory.remember(action)
             if self.agent.config.stuck_samples and not self.agent.config.search_after_samples:
-                return self.memory.remember(self._best_unchecked(maps, preferred))
+                return self.memory.remember(self._best_unchecked(maps, preferred, grasp_only))
         if sparse:  # the feasibility masks rank every pixel
             maps = self._whole_maps(heightmap, t, maps)
         maps, masks = feasibility_masks(self.agent, self.validator, heightmap, t, grasp_only, preferred=preferred,
@@ -213,13 +211,19 @@ class HybridSACPolicy:
         # feasible one the critic values most.
         return self.memory.remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
 
-    def _best_unchecked(self, maps: dict, preferred: np.ndarray | None) -> Action:
-        """The actor's grasp at the best-ranked pixel, unchecked: the answer when neither search found a
-        feasible action (``search_after_samples`` off; the env refuses it as it refused the old fallback's)."""
-        q = maps[Primitive.GRASP]["q"][0].numpy()
-        r, c = divmod(int(_ranking(np.nan_to_num(q, nan=-np.inf), preferred)[0]), q.shape[1])
-        params = maps[Primitive.GRASP]["action"][0, :, r, c].numpy().astype(np.float64)
-        return Action(Primitive.GRASP, r, c, params, q_value=float(q[r, c]), source="actor")
+    def _best_unchecked(self, maps: dict, preferred: np.ndarray | None, grasp_only: bool) -> Action:
+        """The actor's action at the best-ranked pixel, unchecked, when neither search found a feasible one
+        (``search_after_samples`` off; the env refuses it as it refused the old fallback's): a shift with
+        ``stuck_shifts_first`` (the stuck search's order), else the primitive valued higher there."""
+        best = {}  # {primitive: (Q, row, col)} at its best-ranked pixel
+        for p in ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
+            q = maps[p]["q"][0].numpy()
+            r, c = divmod(int(_ranking(np.nan_to_num(q, nan=-np.inf), preferred)[0]), q.shape[1])
+            best[p] = (float(q[r, c]), r, c)
+        shift_first = Primitive.SHIFT in best and self.agent.config.stuck_shifts_first
+        q_value, r, c = best[p := Primitive.SHIFT if shift_first else max(best, key=lambda k: best[k][0])]
+        params = maps[p]["action"][0, :, r, c].numpy().astype(np.float64)
+        return Action(p, r, c, params, q_value=q_value, source="actor")
 
     def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
         """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
