@@ -220,10 +220,9 @@ class HybridSACPolicy:
             q = maps[p]["q"][0].numpy()
             r, c = divmod(int(_ranking(np.nan_to_num(q, nan=-np.inf), preferred)[0]), q.shape[1])
             best[p] = (float(q[r, c]), r, c)
-        shift_first = Primitive.SHIFT in best and self.agent.config.stuck_shifts_first
-        q_value, r, c = best[p := Primitive.SHIFT if shift_first else max(best, key=lambda k: best[k][0])]
-        params = maps[p]["action"][0, :, r, c].numpy().astype(np.float64)
-        return Action(p, r, c, params, q_value=q_value, source="actor")
+        p = Primitive.SHIFT if Primitive.SHIFT in best and self.agent.config.stuck_shifts_first else max(best, key=best.get)
+        (q_value, r, c), actions = best[p], maps[p]["action"][0]
+        return Action(p, r, c, actions[:, r, c].numpy().astype(np.float64), q_value=q_value, source="actor")
 
     def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
         """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
