@@ -1121,7 +1121,7 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
     what it chooses with whole maps (``full_maps``: primitive, pixel, parameters, Q), on fixed bins in every
     branch: the critic search among the object pixels (and again with the first choice tabu), a shift where
     no grasp passes, its ranking past them (an object too small for SEARCH_PIXELS spaced pixels), no objects,
-    grasp-only, objects off, and the fallback to the feasibility masks or to the actor's grasp unchecked
+    grasp-only, objects off, and the fallback to the feasibility masks or to the actor's action unchecked
     (nothing near the objects feasible).
     One encoder pass per primitive and decision either way. In bf16 (where the CPU has it) and fp32."""
     from picking.policies import DEFAULT_POLICY

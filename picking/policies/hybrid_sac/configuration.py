@@ -50,7 +50,7 @@ class DecisionConfig:
     #                                   over the whole map and the orientation search still run (they found 3
     #                                   feasible of 777 in two 100-episode networks-only cells, at 40-50 % of
     #                                   the decision time; files saved before 2026-12-23); ours, False: the
-    #                                   actor's grasp there, unchecked (the env refuses it)
+    #                                   actor's action there, unchecked (the env refuses it; policy.py)
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
