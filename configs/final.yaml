@@ -1,20 +1,21 @@
 # The shipped policy's run (ours; issue "the networks decide"), one command from scratch in at most 3 h here:
 #   picking-cli train --config configs/final.yaml --out runs/final      # the same command resumes it
-# 1. 24,000 env steps of the change-detection heuristic alone on the training mix (randomized and
+# 1. 26,000 env steps of the change-detection heuristic alone on the training mix (randomized and
 #    close-to-wall drops of 1-6 training objects), both cores, no learner in the loop (picking/collect.py);
-# 2. 2,000 updates on them alone: critics on their outcomes, the actors cloned toward the grasps that held
+# 2. 1,500 updates on them alone: critics on their outcomes, the actors cloned toward the grasps that held
 #    and the shifts that moved the objects (bc_weight, decaying over bc_updates), colours augmented;
-# 3. 6,000 online env steps of hybrid SAC with two workers, half of every batch still from the
-#    demonstrations (demo_share, RLPD style), epsilon-greedy with the heuristic 0.3 -> 0.1.
+# 3. 4,000 online env steps of hybrid SAC with two workers, half of every batch still from the
+#    demonstrations (demo_share, RLPD style), epsilon-greedy with the heuristic 0.3 -> 0.1 over
+#    the online steps. Collection runs at about 3.6 env steps a second here, an update at about 1.4 a second.
 # 30,000 env steps in all. Networks of 32 x 128 channels (0.28x the paper's FLOPs per decision).
 # The paper's learner: configs/paper.yaml. The previous shipped run (online only): configs/final-online.yaml.
 scene: train_mix
 algo: hybrid_sac
-demo_steps: 24000
+demo_steps: 26000
 demo_workers: 2
-pretrain_updates: 2000
+pretrain_updates: 1500
 demo_share: 0.5
-steps: 6000
+steps: 4000
 workers: 2
 updates_per_step: 0.25
 learner_threads: 2
