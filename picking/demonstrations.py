@@ -7,17 +7,25 @@ the outcomes of the heuristic's actions, and with ``policy.bc_weight`` the grasp
 successful grasps.
 
 The dataset is ``OUT/demonstrations/`` (``demo_steps`` env steps, collected once; a resumed run finds it and
-collects nothing, and one stopped while collecting goes on after the chunks it finished, picking.collect) or a
+collects nothing, and one stopped while collecting goes on after the chunks it finished, picking.collect, with
+the wall time it spent counted from ``wall.json``) or a
 folder of ``picking-cli collect`` given as ``demonstrations``. Its episodes come from their own seed stream,
 never the online workers' nor an evaluation's (picking.episode.training_episode_seed).
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
+import threading
 import time
 from pathlib import Path
 
+from picking import atomic
+
 DATASET = "demonstrations"  # the run folder's dataset folder
+WALL = "wall.json"  # the run's wall time while it collects: its first checkpoint comes after the collection
+WALL_NOTE_EVERY_S = 30.0  # seconds between those notes (a stop loses at most this much of the count)
 
 
 class DemonstrationError(ValueError):
@@ -52,6 +60,34 @@ def dataset_paths(config, out: Path, progress: bool = False) -> list[Path] | Non
     return [replay]
 
 
+@contextlib.contextmanager
+def _wall_noted(out: Path, t_start: float):
+    """Writes the run's wall time into ``out``/wall.json every WALL_NOTE_EVERY_S seconds inside the block, so that a
+    run stopped while it collects still counts that time against ``max_minutes`` when it resumes (the
+    collection's finished chunks stay; a checkpoint would only come after them)."""
+    stop = threading.Event()
+
+    def note() -> None:
+        while not stop.wait(WALL_NOTE_EVERY_S):
+            atomic.write_text(out / WALL, json.dumps({"wall_s": round(time.monotonic() - t_start, 1)}))
+
+    thread = threading.Thread(target=note, name="wall-time note", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
+def noted_wall_s(out: Path) -> float:
+    """The wall time a run folder's collection noted (0.0 when it has none or it cannot be read)."""
+    try:
+        return float(json.loads((Path(out) / WALL).read_text())["wall_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0.0
+
+
 def load(learner, replays: list[Path], share: float) -> int:
     """Gives the learner the demonstrations in ``replays`` (one memory, their episodes kept apart); returns how
     many transitions they hold."""
@@ -82,7 +118,8 @@ def prepare(trainer, t_start: float) -> None:
     its checkpoint left them). Both count in the run's wall time (``t_start``). DemonstrationError for a
     dataset that cannot be used."""
     cfg = trainer.config
-    replays = dataset_paths(cfg, trainer.out, trainer.progress)
+    with _wall_noted(trainer.out, t_start):
+        replays = dataset_paths(cfg, trainer.out, trainer.progress)
     if replays is None:
         return
     trainer.demo_transitions = load(trainer.learner, replays, cfg.demo_share)

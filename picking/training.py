@@ -158,6 +158,7 @@ class Trainer:
         return self.out / "checkpoint.pt"
 
     def _resume(self) -> None:
+        self.wall_s = demonstrations.noted_wall_s(self.out)  # a run stopped while collecting counts that time
         if not self.checkpoint_path.exists():
             self._write_config()
             return
@@ -183,7 +184,7 @@ class Trainer:
             raise TrainingError(" ".join(str(exc).split())[:400]) from None
         self.env_steps, self.updates = int(data["env_steps"]), int(data["updates"])
         self.episodes = list(data["episodes"])
-        self.wall_s = float(data["wall_s"])
+        self.wall_s = max(self.wall_s, float(data["wall_s"]))
         self.grasp_window.extend(data["grasp_window"])
         self.policy_grasp_window.extend(data.get("policy_grasp_window", []))  # absent in older checkpoints
         self.policy_rejected_window.extend(data.get("policy_rejected_window", []))

@@ -445,6 +445,30 @@ def test_training_seeds_never_reach_the_evaluation_seeds():
     assert min(seeds) >= 10_000_000 and len(seeds) == 3 * 4 * len(range(0, 100_000, 997))
 
 
+def test_a_run_stopped_while_collecting_counts_that_time_when_resumed(tmp_path, monkeypatch):
+    """Its first checkpoint comes after the collection: the time spent collecting is noted beside it, so the
+    resumed run's wall-time budget (max_minutes) still counts it."""
+    import dataclasses
+
+    from picking import collect as collect_module
+    from picking import demonstrations
+
+    monkeypatch.setattr(demonstrations, "WALL_NOTE_EVERY_S", 0.05)
+
+    def stopped(config, folder, show_progress=False):
+        time.sleep(0.6)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(collect_module, "collect", stopped)
+    config = dataclasses.replace(_config(2), demo_steps=4)
+    first = Trainer(config, tmp_path / "run", progress=False)
+    with pytest.raises(KeyboardInterrupt):
+        first.train()
+    first.release()
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+    assert 0.4 <= Trainer(config, tmp_path / "run", progress=False).wall_s < 30
+
+
 def test_a_stopped_collection_goes_on_after_its_chunks_and_writes_the_same_dataset(tmp_path, monkeypatch):
     """picking.collect writes chunks at episode ends; a collection stopped after its first chunk and run
     again plays only what is left and merges into the dataset an uninterrupted one writes, bit for bit.
