@@ -138,6 +138,8 @@ def main(args: argparse.Namespace) -> int:
         return 0
     summary = trainer.train()
     print(json.dumps(summary) if args.json else
-          f"trained {summary['env_steps']} env steps, {summary['updates']} updates in {summary['wall_s']} s; "
-          f"policy: {summary['policy']}")
+          f"trained {summary['env_steps']} env steps"
+          + (f" after {summary['demonstration_env_steps']} of the heuristic's demonstrations and "
+             f"{summary['pretrain_updates']} updates on them alone" if summary["demonstration_env_steps"] else "")
+          + f", {summary['updates']} updates in {summary['wall_s']} s; policy: {summary['policy']}")
     return 0

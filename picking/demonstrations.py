@@ -112,6 +112,16 @@ def load(learner, replays: list[Path], share: float) -> int:
     return len(memory)
 
 
+def played_steps(replays: list[Path]) -> int:
+    """The env steps the heuristic played to collect ``replays`` (their collect.json; a replay without one
+    counts 0): rejected actions are steps too, though they are not stored."""
+    steps = 0
+    for replay in replays:
+        with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+            steps += int(json.loads((Path(replay).parent / "collect.json").read_text())["steps"])
+    return steps
+
+
 def prepare(trainer, t_start: float) -> None:
     """For :meth:`picking.training.Trainer.train`: collects the demonstrations if the run asks for them and has
     none yet, gives them to the learner, then runs the pretraining updates still due (a resume goes on where
@@ -123,6 +133,7 @@ def prepare(trainer, t_start: float) -> None:
     if replays is None:
         return
     trainer.demo_transitions = load(trainer.learner, replays, cfg.demo_share)
+    trainer.demo_env_steps = played_steps(replays)
     trainer.wall_s = time.monotonic() - t_start
     if trainer.pretrain_done >= cfg.pretrain_updates or trainer.out_of_time():
         return

@@ -150,6 +150,7 @@ class Trainer:
         self.wall_s = 0.0
         self.pretrain_done = 0  # updates on the demonstrations alone (pretrain_updates)
         self.demo_transitions = 0  # transitions in the demonstration memory (picking/demonstrations.py)
+        self.demo_env_steps = 0  # env steps the heuristic played for them (its rejected actions too)
         self._resume()
 
     # ---------------------------------------------------------------- checkpoints
@@ -266,7 +267,8 @@ class Trainer:
         if self.progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=cfg.steps, initial=min(self.env_steps, cfg.steps), unit="step", dynamic_ncols=True)
+            bar = tqdm(total=cfg.steps, initial=min(self.env_steps, cfg.steps), unit="step", dynamic_ncols=True,
+                       desc=f"online, after {self.demo_env_steps:,} demonstration steps" if self.demo_env_steps else None)
         metrics_file = open(self.out / "metrics.jsonl", "a")  # noqa: SIM115  (closed in the loop's finally)
         last_checkpoint = time.monotonic()
         try:
@@ -430,7 +432,7 @@ class Trainer:
         return {
             "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
             "updates": self.updates, "episodes": len(done), "wall_s": round(self.wall_s, 1),
-            "demonstrations": self.demo_transitions, "pretrain_updates": self.pretrain_done,
-            "grasp_success_last_100": round(100.0 * float(np.mean(self.grasp_window)), 1) if self.grasp_window else None,
+            "demonstrations": self.demo_transitions, "demonstration_env_steps": self.demo_env_steps,
+            "pretrain_updates": self.pretrain_done, "grasp_success_last_100": round(100.0 * float(np.mean(self.grasp_window)), 1) if self.grasp_window else None,
             "policy": str(self.out / "policy.pt"),
         }

@@ -418,7 +418,10 @@ def test_demonstrations_are_collected_once_pretrained_on_and_mixed_into_each_bat
     # Several dataset folders, comma-separated, are one demonstration memory with their episodes apart.
     both = Trainer(dataclasses.replace(config, demo_steps=0, demonstrations=f"{dataset}, {dataset / 'replay.npz'}",
                                        pretrain_updates=1, steps=1), tmp_path / "both", progress=False)
-    assert both.train()["demonstrations"] == 2 * collected["stored"]
+    both_summary = both.train()
+    assert both_summary["demonstrations"] == 2 * collected["stored"]
+    # the env steps the heuristic played for them, rejected ones too (each folder's collect.json)
+    assert both_summary["demonstration_env_steps"] == 2 * collected["steps"] >= both_summary["demonstrations"]
     episodes = both.learner.demonstrations.episode[: 2 * collected["stored"]]
     assert len(set(episodes[collected["stored"]:]) & set(episodes[: collected["stored"]])) == 0
 
