@@ -433,6 +433,7 @@ class Trainer:
             "algo": self.config.algo, "scene": self.config.scene, "env_steps": self.env_steps,
             "updates": self.updates, "episodes": len(done), "wall_s": round(self.wall_s, 1),
             "demonstrations": self.demo_transitions, "demonstration_env_steps": self.demo_env_steps,
-            "pretrain_updates": self.pretrain_done, "grasp_success_last_100": round(100.0 * float(np.mean(self.grasp_window)), 1) if self.grasp_window else None,
+            "pretrain_updates": self.pretrain_done,
+            "grasp_success_last_100": round(100.0 * float(np.mean(self.grasp_window)), 1) if self.grasp_window else None,
             "policy": str(self.out / "policy.pt"),
         }
