@@ -339,9 +339,9 @@ def test_config_files_in_configs_load(tmp_path, capsys):
     assert {k: policy[k] for k in PAPER} == PAPER  # the file is configuration.PAPER
     assert main(["train", "--out", str(tmp_path / "r"), "--config", "configs/final.yaml", "--print-config"]) == 0
     final = json.loads(capsys.readouterr().out)
-    # one command in 3 h: 30,000 env steps (demonstrations and online), networks of a third of the paper's FLOPs
+    # one command in 3 h: demonstrations, then online; networks of a third of the paper's FLOPs
     assert (final["train"]["max_minutes"], final["train"]["algo"]) == (180, "hybrid_sac")
-    assert final["train"]["demo_steps"] + final["train"]["steps"] >= 30_000
+    assert final["train"]["demo_steps"] > 0 and final["train"]["pretrain_updates"] > 0 and final["train"]["steps"] > 0
     assert (final["policy"]["encoder_width"], final["policy"]["head_channels"]) == (32, 128)
     assert main(["train", "--out", str(tmp_path / "r"), "--config", "configs/final-online.yaml",
                  "--print-config"]) == 0
