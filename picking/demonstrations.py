@@ -8,8 +8,9 @@ successful grasps.
 
 The dataset is ``OUT/demonstrations/`` (``demo_steps`` env steps, collected once; a resumed run finds it and
 collects nothing, and one stopped while collecting goes on after the chunks it finished, picking.collect, its
-time so far counted from ``OUT/wall.json``) or a folder of ``picking-cli collect`` given as ``demonstrations``. Its episodes come from their own seed stream,
-never the online workers' nor an evaluation's (picking.episode.training_episode_seed).
+time so far counted from ``OUT/wall.json``) or a folder of ``picking-cli collect`` given as ``demonstrations``.
+Its episodes come from their own seed stream, never the online workers' nor an evaluation's
+(picking.episode.training_episode_seed).
 """
 
 from __future__ import annotations
