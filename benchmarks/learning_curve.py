@@ -21,6 +21,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from picking.demonstrations import DATASET, played_steps
 from picking.primitives import Primitive
 
 
@@ -37,11 +38,11 @@ def demonstrations(run: Path) -> tuple[int, float | None, int]:
     (RUN/demonstrations, collected by ``demo_steps``); (0, None, 0) for a run without them."""
     import numpy as np
 
-    summary = run / "demonstrations" / "collect.json"
-    if not summary.is_file():
+    replay_path = run / DATASET / "replay.npz"
+    steps = played_steps([replay_path])  # the same count as the run's summary
+    if not steps:
         return 0, None, 0
-    steps = int(json.loads(summary.read_text())["steps"])
-    with np.load(run / "demonstrations" / "replay.npz") as replay:  # two arrays read, not the heightmaps
+    with np.load(replay_path) as replay:  # two arrays read, not the heightmaps
         grasps = replay["primitive"] == int(Primitive.GRASP)
         held = replay["reward"][grasps] > 0.5
     config = json.loads((run / "config.json").read_text()) if (run / "config.json").is_file() else {}
@@ -56,7 +57,7 @@ def main() -> int:
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
     for run in args.runs:
         demo_steps, demo_grasps, pretrain = demonstrations(run)
-        # Online rows only once an episode or grasp has been played (the line after pretraining has none).
+        # Online rows only once an env step has been played (the line logged after pretraining has none).
         rows = [dict(r, env_step=r["env_step"] + demo_steps) for r in read(run) if r["episodes"] or r["env_step"]]
         steps = [r["env_step"] for r in rows]
         line, = axes[0].plot(steps, [r["grasp_success_100"] for r in rows], label=run.name)
