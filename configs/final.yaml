@@ -1,4 +1,6 @@
-# The shipped policy's run (ours; issue "the networks decide"), one command from scratch in at most 3 h here:
+# Demonstrations, pretraining and online hybrid SAC (ours; issue "the networks decide"), one command from
+# scratch in at most 3 h here; its run of 2026-12-23 is models/policies/demos-online.pt, measured below
+# default.pt and so not shipped (README, "The one command with demonstrations"):
 #   picking-cli train --config configs/final.yaml --out runs/final      # the same command resumes it
 # 1. 12,000 env steps of the change-detection heuristic alone on the training mix (randomized and
 #    close-to-wall drops of 1-6 training objects), both cores, no learner in the loop (picking/collect.py);
@@ -10,7 +12,7 @@
 # (2.8 a second from two collectors, against 3.9 the day before on the same code) and an update 0.7 s, so
 # 30,000 steps alone fill the 3 h; this split keeps the updates the networks need and ends in about 2 h
 # (docs/learner.md). Networks of 32 x 128 channels (0.28x the paper's FLOPs per decision).
-# The paper's learner: configs/paper.yaml. The previous shipped run (online only): configs/final-online.yaml.
+# The paper's learner: configs/paper.yaml. The shipped run (online only): configs/final-online.yaml.
 scene: train_mix
 algo: hybrid_sac
 demo_steps: 12000
