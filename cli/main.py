@@ -17,6 +17,7 @@ COMMANDS = {
     "train": (".train", "train a policy (hybrid SAC or the Berscheid baseline)"),
     "collect": (".collect", "collect a fixed dataset of heuristic transitions for offline benchmarks"),
     "eval": (".eval", "evaluate a policy over seeded episodes"),
+    "policy": (".policy", "show a policy file, or write a copy that decides with other rules"),
     "view": (".view", "open a rerun recording (native or web viewer)"),
     "calibrate": (".calibrate", "hand-eye calibration of the wrist camera with a ChArUco board"),
     "reachability": (".reachability", "build the map of where the arm reaches in a scene's cell"),

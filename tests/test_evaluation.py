@@ -272,3 +272,37 @@ def test_cli_eval_resume_file_errors_name_the_file(tmp_path, capsys):
     missing = tmp_path / "nowhere" / "partial.json"
     assert main(["eval", "--policy", "heuristic", "--scene", "cube_center", "--resume", str(missing)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_cli_policy_writes_a_copy_that_decides_with_other_rules(tmp_path, capsys):
+    """`picking-cli policy FILE --set ... --out COPY`: the same networks, the rules in its config (what eval's
+    --set would decide with), its source named in the metadata; a wrong field writes nothing."""
+    import hashlib
+
+    import torch
+
+    from cli.main import main
+    from picking.policies.hybrid_sac import HybridSAC, HybridSACConfig, save_policy
+    from picking.policies.registry import decision_overrides, get
+
+    source, copy = tmp_path / "tiny.pt", tmp_path / "copy.pt"
+    save_policy(source, HybridSAC(HybridSACConfig(heightmap_shape=(16, 20), batch_size=4, actor_pixels=8, seed=3,
+                                                  use_bf16=False, unlikely_grasps_after="grasps")))
+    argv = ["policy", str(source), "--decisions", "networks", "--set", "policy.unlikely_grasps_after=heuristic"]
+    assert main([*argv, "--out", str(copy)]) == 0
+    before, after = (torch.load(p, weights_only=True) for p in (source, copy))
+    wanted = decision_overrides(get("hybrid_sac"), "networks", {"unlikely_grasps_after": "heuristic"}, "test")
+    assert {k: after["config"][k] for k in wanted} == wanted and after["config"]["heuristic_when_stuck"] is False
+    assert before["config"]["unlikely_grasps_after"] == "grasps"  # the source is untouched
+    assert all(torch.equal(before["networks"][k], after["networks"][k]) for k in before["networks"])
+    assert after["metadata"]["decisions_from"] == {"file": "tiny.pt", "set": wanted,
+                                                   "sha256": hashlib.sha256(source.read_bytes()).hexdigest()}
+    capsys.readouterr()
+    assert main(["policy", str(copy)]) == 0  # shown: its rules as they now are
+    shown = json.loads(capsys.readouterr().out)
+    assert shown["decision_rules"]["unlikely_grasps_after"] == "heuristic" and shown["algorithm"] == "hybrid_sac"
+    bad = tmp_path / "bad.pt"
+    assert main(["policy", str(source), "--set", "policy.lr=1e-3", "--out", str(bad)]) == 2
+    assert "policy.lr is not a decision field" in capsys.readouterr().err and not bad.exists()
+    assert main(["policy", str(source), "--set", "policy.grasp_success_floor=2", "--out", str(bad)]) == 2
+    assert "grasp_success_floor" in capsys.readouterr().err and not bad.exists()

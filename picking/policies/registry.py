@@ -158,3 +158,28 @@ def load_any_policy(path, env, seed: int = 0, decisions: str = "shipped",
     settings = decision_overrides(algorithm, decisions, overrides, str(path))
     with building(path, checkpoint["format"]):
         return algorithm.policy(checkpoint, env.validator, seed, settings)
+
+
+def write_with_decisions(path, out, decisions: str = "shipped", overrides: dict | None = None) -> dict:
+    """Writes to ``out`` (atomically) a copy of the policy file ``path`` that decides, with no flags, as
+    ``--decisions decisions --set ...`` (``overrides``) makes it decide: the same networks, the decision
+    fields in its config changed, and in its metadata ``decisions_from`` (the source file's name and
+    SHA-256, the fields set). Returns the fields set. Raises PolicyFileError / ConfigError naming the file."""
+    import hashlib
+    from pathlib import Path
+
+    from picking import atomic
+    from picking.policies.loading import building, read_checkpoint, read_checkpoint_version
+
+    path, out = Path(path), Path(out)
+    checkpoint = read_checkpoint(path, policy_formats(), required=("config", "networks"))
+    algorithm = by_format(checkpoint["format"])
+    checkpoint = read_checkpoint_version(path, checkpoint, algorithm.files()[1])
+    settings = decision_overrides(algorithm, decisions, overrides, str(path))
+    config = {**checkpoint["config"], **settings}
+    with building(path, checkpoint["format"]):
+        algorithm.decisions()[0].from_dict(config)  # the copy must load: every field of its type and range
+    metadata = {**checkpoint.get("metadata", {}), "decisions_from": {
+        "file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "set": dict(settings)}}
+    atomic.torch_save({**checkpoint, "config": config, "metadata": metadata}, out)
+    return settings
