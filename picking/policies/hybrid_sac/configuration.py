@@ -40,9 +40,10 @@ class DecisionConfig:
     heuristic_after_samples: bool = spec(True)  # ours, with heuristic_when_stuck: the heuristic chooses only when the
     #                                      networks' sampled search (stuck_samples) finds nothing either; False:
     #                                      before that search (files saved before 2026-12-23)
-    stuck_samples: int = spec(800, low=0, high=20000)  # ours: when nothing on the objects passes the critic search
+    stuck_samples: int = spec(4000, low=0, high=20000)  # ours: when nothing on the objects passes the critic search
     #                          and no heuristic takes over, this many uniformly sampled parameter sets per primitive
-    #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none
+    #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none;
+    #                          800 until 2026-12-24 (4000: +9 completion close to the walls, docs/learner.md)
     stuck_shifts_first: bool = spec(True)  # ours: in that search the sampled shifts go first and the sampled grasps
     #                                  only when no shift passes (14 % of its grasps held close to the walls);
     #                                  False: the critic orders both primitives
