@@ -1,6 +1,7 @@
 # Demonstrations, pretraining and online hybrid SAC (ours; issue "the networks decide"), one command from
 # scratch in at most 3 h here; its run of 2026-12-23 is models/policies/demos-online.pt, measured below
-# default.pt and so not shipped (README, "The one command with demonstrations"):
+# the offline files and so not shipped (the shipped default.pt is demos-24k.pt's networks; README, "The one
+# command with demonstrations"):
 #   picking-cli train --config configs/final.yaml --out runs/final      # the same command resumes it
 # 1. 12,000 env steps of the change-detection heuristic alone on the training mix (randomized and
 #    close-to-wall drops of 1-6 training objects), both cores, no learner in the loop (picking/collect.py);
