@@ -23,7 +23,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from picking.policies import registry, resolve_policy_file
-    from picking.policies.loading import read_checkpoint
 
     path = resolve_policy_file(args.policy)  # a file, or a shipped policy by name (default, berscheid)
     if args.out:
@@ -34,8 +33,7 @@ def main(args: argparse.Namespace) -> int:
     if args.decisions != "shipped" or args.policy_set:
         print("picking-cli policy: --decisions and --set need --out (the file itself is never changed)", file=sys.stderr)
         return 2
-    checkpoint = read_checkpoint(path, registry.policy_formats(), required=("config", "networks"))
-    algorithm = registry.by_format(checkpoint["format"])
+    checkpoint, algorithm = registry.read_policy_file(path, required=("config", "networks"))
     _, fields, _ = algorithm.decisions()
     config = checkpoint["config"]
     parameters = sum(t.numel() for t in checkpoint["networks"].values() if hasattr(t, "numel"))

@@ -147,17 +147,25 @@ def load_any_policy(path, env, seed: int = 0, decisions: str = "shipped",
     """The policy stored in ``path``, acting through ``env.validator`` (feasibility masks; None is
     allowed for checking a file), deciding as ``decisions`` says with the decision fields of ``overrides``
     (:func:`decision_overrides`)."""
-    from pathlib import Path
+    from picking.policies.loading import building
 
-    from picking.policies.loading import building, read_checkpoint, read_checkpoint_version
-
-    path = Path(path)
-    checkpoint = read_checkpoint(path, policy_formats())
-    algorithm = by_format(checkpoint["format"])
-    checkpoint = read_checkpoint_version(path, checkpoint, algorithm.files()[1])
+    checkpoint, algorithm = read_policy_file(path)
     settings = decision_overrides(algorithm, decisions, overrides, str(path))
     with building(path, checkpoint["format"]):
         return algorithm.policy(checkpoint, env.validator, seed, settings)
+
+
+def read_policy_file(path, required: tuple[str, ...] = ()) -> tuple[dict, Algorithm]:
+    """The checked checkpoint of any policy file and the algorithm that wrote it (its format marker and a
+    version that algorithm reads); PolicyFileError naming the file otherwise."""
+    from pathlib import Path
+
+    from picking.policies.loading import read_checkpoint, read_checkpoint_version
+
+    path = Path(path)
+    checkpoint = read_checkpoint(path, policy_formats(), required=required)
+    algorithm = by_format(checkpoint["format"])
+    return read_checkpoint_version(path, checkpoint, algorithm.files()[1]), algorithm
 
 
 def write_with_decisions(path, out, decisions: str = "shipped", overrides: dict | None = None) -> dict:
@@ -165,21 +173,19 @@ def write_with_decisions(path, out, decisions: str = "shipped", overrides: dict 
     ``--decisions decisions --set ...`` (``overrides``) makes it decide: the same networks, the decision
     fields in its config changed, and in its metadata ``decisions_from`` (the source file's name and
     SHA-256, the fields set). Returns the fields set. Raises PolicyFileError / ConfigError naming the file."""
-    import hashlib
     from pathlib import Path
 
     from picking import atomic
-    from picking.policies.loading import building, read_checkpoint, read_checkpoint_version
+    from picking.policies.loading import building
+    from picking.provenance import policy_digest
 
-    path, out = Path(path), Path(out)
-    checkpoint = read_checkpoint(path, policy_formats(), required=("config", "networks"))
-    algorithm = by_format(checkpoint["format"])
-    checkpoint = read_checkpoint_version(path, checkpoint, algorithm.files()[1])
+    path = Path(path)
+    checkpoint, algorithm = read_policy_file(path, required=("config", "networks"))
     settings = decision_overrides(algorithm, decisions, overrides, str(path))
     config = {**checkpoint["config"], **settings}
     with building(path, checkpoint["format"]):
         algorithm.decisions()[0].from_dict(config)  # the copy must load: every field of its type and range
     metadata = {**checkpoint.get("metadata", {}), "decisions_from": {
-        "file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "set": dict(settings)}}
+        "file": path.name, "sha256": policy_digest(str(path)), "set": dict(settings)}}
     atomic.torch_save({**checkpoint, "config": config, "metadata": metadata}, out)
     return settings
