@@ -173,11 +173,11 @@ def write_with_decisions(path, out, decisions: str = "shipped", overrides: dict 
     ``--decisions decisions --set ...`` (``overrides``) makes it decide: the same networks, the decision
     fields in its config changed, and in its metadata ``decisions_from`` (the source file's name and
     SHA-256, the fields set). Returns the fields set. Raises PolicyFileError / ConfigError naming the file."""
+    import hashlib
     from pathlib import Path
 
     from picking import atomic
     from picking.policies.loading import building
-    from picking.provenance import policy_digest
 
     path = Path(path)
     checkpoint, algorithm = read_policy_file(path, required=("config", "networks"))
@@ -186,6 +186,7 @@ def write_with_decisions(path, out, decisions: str = "shipped", overrides: dict 
     with building(path, checkpoint["format"]):
         algorithm.decisions()[0].from_dict(config)  # the copy must load: every field of its type and range
     metadata = {**checkpoint.get("metadata", {}), "decisions_from": {
-        "file": path.name, "sha256": policy_digest(str(path)), "set": dict(settings)}}
+        # hashed here, not through picking.provenance.policy_digest: provenance imports picking.policies
+        "file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "set": dict(settings)}}
     atomic.torch_save({**checkpoint, "config": config, "metadata": metadata}, out)
     return settings
