@@ -26,7 +26,8 @@ from picking.policies.hybrid_sac import (
 )
 from picking.policies.hybrid_sac.configuration import PAPER
 from picking.policies.hybrid_sac.model import FCN, PRIMITIVES, encode_actions
-from picking.policies.hybrid_sac.policy import HybridSACPolicy, search_grid
+from picking.policies.hybrid_sac.policy import HybridSACPolicy
+from picking.policies.hybrid_sac.search import search_grid
 from picking.primitives import Action
 
 torch.set_num_threads(1)  # the machine is shared: 2 threads collapse under contention
@@ -1352,3 +1353,20 @@ def test_decision_overrides_are_checked_against_the_decision_fields():
         with pytest.raises(ConfigError, match=re.escape(says)) as e:
             registry.decision_overrides(hybrid, mode, overrides, "f.pt")
         assert str(e.value).startswith("f.pt: ") and "\n" not in str(e.value)
+
+
+def test_stuck_draws_come_from_the_actor_gaussian_at_each_pixel():
+    from picking.policies.hybrid_sac.search import actor_draws
+
+    rng = np.random.default_rng(0)
+    mean = torch.zeros(1, 3, 4, 5)
+    mean[0, :, 2, 3] = torch.tensor([0.5, -1.0, 2.0])
+    maps = {"mean": mean, "log_std": torch.full((1, 3, 4, 5), -12.0)}  # std ~6e-6: the draw is tanh(mean)
+    where = np.array([[2, 3], [0, 0], [2, 3], [1, 1]])
+    uniform = rng.uniform(-1, 1, size=(4, 3))
+    drawn = actor_draws(maps, where, uniform, rng, "actor")
+    assert np.allclose(drawn[0], np.tanh([0.5, -1.0, 2.0]), atol=1e-4) and np.allclose(drawn[1], 0.0, atol=1e-4)
+    mixed = actor_draws(maps, where, uniform, rng, "mixed")  # the first half from the actor, the rest as drawn
+    assert np.allclose(mixed[:2], drawn[:2], atol=1e-4) and np.array_equal(mixed[2:], uniform[2:])
+    wide = actor_draws({**maps, "log_std": torch.zeros(1, 3, 4, 5)}, where, uniform, rng, "actor")
+    assert np.abs(wide).max() < 1.0 and not np.allclose(wide[0], np.tanh([0.5, -1.0, 2.0]), atol=1e-2)

@@ -44,6 +44,9 @@ class DecisionConfig:
     #                          and no heuristic takes over, this many uniformly sampled parameter sets per primitive
     #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none;
     #                          800 until 2026-12-24 (4000: +9 completion close to the walls, docs/learner.md)
+    stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
+    #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
+    #                          each pixel (the demonstrations' poses, with its spread), or half and half
     stuck_shifts_first: bool = spec(True)  # ours: in that search the sampled shifts go first and the sampled grasps
     #                                  only when no shift passes (14 % of its grasps held close to the walls);
     #                                  False: the critic orders both primitives

@@ -33,6 +33,7 @@ from picking.primitives import Action
 from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .model import ROW_BUCKET
+from .search import actor_draws, orientation_variants, search_grid
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
@@ -265,6 +266,8 @@ class HybridSACPolicy:
         for p in ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
             where = pixels[self.rng.integers(len(pixels), size=n)]
             params = self.rng.uniform(-1.0, 1.0, size=(n, A.ACTION_DIMS[p]))
+            if self.agent.config.stuck_draws != "uniform":  # after the uniform draws: "uniform" repeats them
+                params = actor_draws(maps[p], where, params, self.rng, self.agent.config.stuck_draws)
             fresh = ~self.memory.tried_mask(p, where[:, 0], where[:, 1])
             proposals[p] = (p, params[fresh], where[fresh], "sampled")
         if self.agent.config.stuck_shifts_first:  # the shifts alone first, the grasps only when none passes
@@ -392,7 +395,7 @@ class HybridSACPolicy:
             base = [actor[:, r, c] for r, c in pixels]
             params, where, origin = [], [], []
             for (r, c), a in zip(pixels, base):
-                for k, variant in enumerate(_orientation_variants(p, a)):
+                for k, variant in enumerate(orientation_variants(p, a)):
                     params.append(variant)
                     where.append((r, c))
                     origin.append("actor" if k == 0 else "grid")  # the actor's own, then fixed tilts and yaws
@@ -407,44 +410,3 @@ class HybridSACPolicy:
         candidates.sort(key=lambda item: -item[0])
         return self.validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source=src)
                                               for q_value, p, r, c, a, src in candidates[:EXACT_CHECKS]], heightmap)
-
-
-_GRIDS: dict[Primitive, np.ndarray] = {}
-
-
-def search_grid(primitive: Primitive) -> np.ndarray:
-    """Normalized parameter grid of the critic search. Grasp: 8 yaws x 5 pitches x 2 widths. Shift: 8 push
-    directions x hand yaw along / across the push x 5 pitches x 2 distances, no roll."""
-    primitive = Primitive(primitive)
-    if primitive not in _GRIDS:
-        rows = []
-        if primitive == Primitive.GRASP:
-            for yaw in np.linspace(-np.pi / 2, np.pi / 2, 8, endpoint=False):
-                for pitch in np.radians([0, 15, -15, 30, -30]):
-                    for width in (0.05, 0.08):
-                        rows.append([pitch, yaw, width])
-        else:
-            for direction in np.linspace(-np.pi, np.pi, 8, endpoint=False):
-                for turn in (0.0, np.pi / 2):
-                    for pitch_deg in (0, 20, -20, 30, -30):
-                        yaw, roll, pitch = A.wrap_yaw(direction + turn, 0.0, np.radians(pitch_deg))
-                        for distance in (0.05, 0.08):
-                            rows.append([roll, pitch, yaw, distance, direction])
-        _GRIDS[primitive] = np.array([A.normalize(primitive, np.array(r)) for r in rows])
-    return _GRIDS[primitive]
-
-
-def _orientation_variants(primitive: Primitive, normalized: np.ndarray) -> list[np.ndarray]:
-    """The actor's parameters with other tilts and yaws (normalized), the actor's own first."""
-    physical = A.denormalize(primitive, normalized)
-    yaw_i, (roll_i, pitch_i) = A.YAW_INDEX[primitive], A.ROLL_PITCH_INDEX[primitive]
-    out = [np.asarray(normalized, dtype=np.float64)]
-    for d_yaw in (0.0, np.pi / 4, -np.pi / 4, np.pi / 2):
-        for pitch in np.radians([0, 15, -15, 30, -30]):
-            v = physical.copy()
-            yaw, roll, pitch_w = A.wrap_yaw(v[yaw_i] + d_yaw, v[roll_i] if roll_i is not None else 0.0, pitch)
-            v[yaw_i], v[pitch_i] = yaw, pitch_w
-            if roll_i is not None:
-                v[roll_i] = roll
-            out.append(A.normalize(primitive, v))
-    return out
