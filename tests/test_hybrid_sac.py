@@ -1371,11 +1371,3 @@ def test_stuck_draws_come_from_the_actor_gaussian_at_each_pixel():
     wide = actor_draws({**maps, "log_std": torch.zeros(1, 3, 4, 5)}, where, uniform, rng, "actor")
     assert np.abs(wide).max() < 1.0 and not np.allclose(wide[0], np.tanh([0.5, -1.0, 2.0]), atol=1e-2)
 
-
-def test_files_saved_before_stuck_draws_keep_uniform_draws():
-    from picking.policies.hybrid_sac.configuration import HybridSACConfig
-
-    old = HybridSACConfig().to_dict()
-    old.pop("stuck_draws")
-    assert HybridSACConfig.from_dict(old).stuck_draws == "uniform"  # the cells measured on it stand
-    assert HybridSACConfig().stuck_draws == "mixed"  # new files

@@ -44,10 +44,10 @@ class DecisionConfig:
     #                          and no heuristic takes over, this many uniformly sampled parameter sets per primitive
     #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none;
     #                          800 until 2026-12-24 (4000: +9 completion close to the walls, docs/learner.md)
-    stuck_draws: str = spec("mixed", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
-    #                          sets uniform in [-1, 1] (as the wall census samples; files saved before
-    #                          2026-12-24), from the actor's Gaussian at each pixel (the demonstrations' poses,
-    #                          with its spread), or half and half (docs/decisions.md)
+    stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
+    #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
+    #                          each pixel (the demonstrations' poses, with its spread), or half and half; not
+    #                          kept: on two files the sign of the change differed (docs/decisions.md)
     stuck_shifts_first: bool = spec(True)  # ours: in that search the sampled shifts go first and the sampled grasps
     #                                  only when no shift passes (14 % of its grasps held close to the walls);
     #                                  False: the critic orders both primitives
@@ -219,14 +219,13 @@ PAPER: dict[str, Any] = {
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
-    "stuck_draws": "uniform", "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
+    "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
 # stuck, the grasp success floor, the sampled search when stuck), which need no retraining and apply to older
 # policies too. Files saved before 2026-12-23 keep the stuck decisions' older fallback and order
-# (search_after_samples, heuristic_after_samples), and files saved before 2026-12-24 its uniform draws
-# (stuck_draws), so the cells measured on them stand.
+# (search_after_samples, heuristic_after_samples), so the cells measured on them stand.
 DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
                   "grasp_success_floor", "unlikely_grasps_after", "stuck_samples",
                   "stuck_shifts_first")
