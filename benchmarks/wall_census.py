@@ -196,7 +196,6 @@ def run_case(name: str, args, primitives) -> dict:
     from picking import action_space as A
     from picking.env import PickingEnv
     from picking.primitives import Action
-    from picking.validation import _flip
 
     t0 = time.perf_counter()
     env = PickingEnv(str(REPO / "scenes" / f"{name}.yaml"), mode="train")
@@ -239,7 +238,7 @@ def run_case(name: str, args, primitives) -> dict:
             idx = [stage_of(b) for b in branch]
             stages[STAGES[max(idx)]] += 1
             found = set()
-            for plan, k in zip((val.plan, _flip(val.plan)), idx):
+            for plan, k in zip((val.plan, val.plan.half_turned()), idx):
                 if k <= 2:
                     found |= parts.hits(plan, k, heightmap)
             for h in found:

@@ -91,6 +91,12 @@ class Plan:
     def waypoints(self) -> list[RigidTransform]:
         return [self.pre, self.target, self.end, self.retreat]
 
+    def half_turned(self) -> Plan:
+        """The same gripper poses turned half a turn about the tool axis (the camera on the other side)."""
+        half = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
+        return dataclasses.replace(self, pre=self.pre @ half, target=self.target @ half, end=self.end @ half,
+                                   retreat=self.retreat @ half)
+
 
 def target_height(heightmap: np.ndarray, row: int, col: int, depth: float, floor: float = A.MIN_TCP_HEIGHT) -> float:
     """z of the TCP (above the table): the local top surface minus ``depth``, never below ``floor`` (the

@@ -23,8 +23,6 @@ from pydrake.all import (
     CollisionFilterDeclaration,
     DiagramBuilder,
     GeometrySet,
-    RigidTransform,
-    RotationMatrix,
 )
 
 from picking import action_space as A
@@ -38,6 +36,7 @@ from picking.validation_geometry import padded_height, rotations, shape_points, 
 WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
 HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
 DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
+COARSE_STEP, COARSE_MIN_CANDIDATES = 6, 64  # the batch check tests every 6th point first from 64 candidates on
 # m of clearance the reachability test keeps between the sixth link's points (1 cm apart) and the walls, per
 # primitive. Joint 7 is interpolated between the map's cells (ReachabilityMap._q7), a degree or two off. On held-out
 # candidates (benchmarks/reachability_rates.py), grasp false rejects / false accepts: 0 mm 2.2 % / 8.2 %, 1 mm 3.5 % /
@@ -209,7 +208,15 @@ class Validator:
                  margin: float = WALL_MARGIN) -> np.ndarray:
         """(N,) bool: does any of ``points`` ((P, 3), or (N, P, 3) per candidate; TCP frame), turned by ``R``
         (N, 3, 3) and moved by ``offsets`` (N, 3, TCP in the bin frame), hit what :meth:`_hits` tests?
-        float32 throughout and one coordinate at a time: the batch check's inner loop."""
+        float32 throughout and one coordinate at a time: the batch check's inner loop. Most of a search's
+        candidates hit something, which every COARSE_STEP-th point tells as well: those first, the rest only
+        for the candidates they leave clear (the same answer, 2-3x faster for shifts)."""
+        if len(R) >= COARSE_MIN_CANDIDATES and points.ndim == 2 and len(points) >= 4 * COARSE_STEP:
+            hit = self._any_hit(R, offsets, points[::COARSE_STEP], padded, margin)
+            clear = np.flatnonzero(~hit)
+            hit[clear] = self._any_hit(R[clear], offsets[clear], np.delete(points, np.s_[::COARSE_STEP], 0),
+                                       padded, margin)
+            return hit
         if len(R) == 0:
             return np.zeros(0, bool)
         turned = np.matmul(R, points.T if points.ndim == 2 else points.transpose(0, 2, 1))  # (N, 3, P)
@@ -360,7 +367,7 @@ class Validator:
         base = plan(action, heightmap, self.X_W_bin)
         reasons = []
         result = None
-        for candidate in (base, _flip(base)):
+        for candidate in (base, base.half_turned()):
             outcome = self._check_plan(candidate, heightmap)
             if isinstance(outcome, list):
                 result = Validation(True, "ok", candidate, outcome, 1e3 * (time.perf_counter() - start))
@@ -438,9 +445,3 @@ class Validator:
             return "pre: the robot would collide with the cell"
         return [path[name] for name in ("pre", "target", *legs)]
 
-
-def _flip(p: Plan) -> Plan:
-    """The same gripper pose turned half a turn about the tool axis (the camera on the other side)."""
-    half = RigidTransform(RotationMatrix.MakeZRotation(np.pi))
-    return dataclasses.replace(p, pre=p.pre @ half, target=p.target @ half, end=p.end @ half,
-                               retreat=p.retreat @ half)
