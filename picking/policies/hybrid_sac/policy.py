@@ -255,7 +255,7 @@ class HybridSACPolicy:
     def _sampled_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                         grasp_only: bool) -> Action | None:
         """Ours (``stuck_samples``): nothing on the objects passed the critic search (an object at a wall or
-        in a corner, where few tilts and rolls fit): uniformly sampled parameters at untried object pixels,
+        in a corner, where few tilts and rolls fit): sampled parameters (``stuck_draws``) at untried object pixels,
         the critic ranks those the batch check passes and the best go in turn through the exact check. The
         networks' own answer where ``heuristic_when_stuck`` hands the decision over; None when none passes."""
         n = self.agent.config.stuck_samples
