@@ -11,6 +11,8 @@ grasps by Phi_1's probability. Only grasps the policy chose (a source not from t
     .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 40 --seed 2000 \\
         --grasp-success-floor 0 --workers 2 --out docs/results/grasp_floor/critics_wall_2000.json
     .venv/bin/python benchmarks/grasp_critics.py --summarize docs/results/grasp_floor/critics_wall_2000.json
+    .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 25 --seed 7000 \\
+        --decisions networks --out docs/results/grasp_floor/critics_wall_networks_7000.json
 """
 
 from __future__ import annotations
@@ -72,12 +74,13 @@ class GraspLog:
         self.obs, reward, terminated, truncated, info = self.env.step(action)
         if values is not None:
             self.grasps.append({"seed": self.seed, "row": action.row, "col": action.col, "phi0": values[0],
-                                "phi1": values[1], "held": bool(info["success"]), "feasible": bool(info["feasible"])})
+                                "phi1": values[1], "held": bool(info["success"]), "feasible": bool(info["feasible"]),
+                                "source": action.source})
         return self.obs, reward, terminated, truncated, info
 
 
-def run_seeds(task: tuple[str, str, list[int], float | None]) -> list[dict]:
-    scene, policy_path, seeds, floor = task
+def run_seeds(task: tuple[str, str, list[int], float | None, str]) -> list[dict]:
+    scene, policy_path, seeds, floor, decisions = task
     import torch
 
     torch.set_num_threads(1)
@@ -86,7 +89,7 @@ def run_seeds(task: tuple[str, str, list[int], float | None]) -> list[dict]:
     from picking.policies import make_policy
 
     env = PickingEnv(scene, mode="train")
-    policy = make_policy(policy_path, env, seed=0, warm_up=True)
+    policy = make_policy(policy_path, env, seed=0, warm_up=True, decisions=decisions)
     if floor is not None:
         policy.agent.config.grasp_success_floor = float(floor)
     log = GraspLog(env, policy.agent)
@@ -104,8 +107,15 @@ def summarize(grasps: list[dict]) -> dict:
         inside = (phi1 >= lo) & ((phi1 < hi) if hi < 1.0 else (phi1 <= hi))
         bins.append({"phi1_from": lo, "phi1_to": hi, "grasps": int(inside.sum()),
                      "held": float(held[inside].mean()) if inside.any() else None})
+    by_source = {}  # who chose the grasp (records before 2026-12-24 have no source)
+    for source in sorted({g.get("source", "unknown") for g in grasps}):
+        mine = [g for g in grasps if g.get("source", "unknown") == source]
+        low = [g for g in mine if g["phi1"] < PROBABILITY_BINS[1]]
+        by_source[source] = {"grasps": len(mine), "held": sum(g["held"] for g in mine),
+                             "below_floor": len(low), "below_floor_held": sum(g["held"] for g in low)}
     return {"grasps": len(grasps), "held": float(held.mean()) if len(held) else None,
-            "auc_phi0": roc_auc(phi0, held), "auc_phi1": roc_auc(phi1, held), "by_phi1": bins}
+            "auc_phi0": roc_auc(phi0, held), "auc_phi1": roc_auc(phi1, held), "by_phi1": bins,
+            "by_source": by_source}
 
 
 def main() -> int:
@@ -116,6 +126,8 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=2000, help="first seed (the tables use 1000-1099)")
     p.add_argument("--grasp-success-floor", type=float, default=None,
                    help="override the policy file's grasp_success_floor (0: Phi_0 ranks alone, the paper)")
+    p.add_argument("--decisions", default="shipped", choices=("shipped", "networks", "paper"),
+                   help="how the policy file decides (as picking-cli eval's --decisions)")
     p.add_argument("--workers", type=positive_int, default=2)
     p.add_argument("--out", help="also write the JSON here")
     p.add_argument("--summarize", metavar="JSON", help="only summarize the records of an earlier --out file again")
@@ -127,7 +139,8 @@ def main() -> int:
         return 0
     seeds = list(range(args.seed, args.seed + args.episodes))
     workers = min(args.workers, len(seeds))
-    tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor) for k in range(workers)]
+    tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor, args.decisions)
+             for k in range(workers)]
     if workers == 1:
         grasps = run_seeds(tasks[0])
     else:
@@ -135,7 +148,8 @@ def main() -> int:
             grasps = [g for part in pool.map(run_seeds, tasks) for g in part]
     grasps.sort(key=lambda g: g["seed"])
     result = {"policy": args.policy, "scene": args.scene, "seeds": [seeds[0], seeds[-1]],
-              "grasp_success_floor": args.grasp_success_floor, **summarize(grasps), "records": grasps}
+              "grasp_success_floor": args.grasp_success_floor, "decisions": args.decisions, **summarize(grasps),
+              "records": grasps}
     text = json.dumps(result, indent=1)
     print(json.dumps({k: v for k, v in result.items() if k != "records"}, indent=1))
     if args.out:

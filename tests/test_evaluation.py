@@ -206,6 +206,10 @@ def test_grasp_critics_summary_ranks_and_bins_the_executed_grasps():
     bands = {(b["phi1_from"], b["phi1_to"]): (b["grasps"], b["held"]) for b in s["by_phi1"]}
     assert bands[(0.0, 0.25)] == (2, 0.0) and bands[(0.25, 0.5)] == (1, 1.0) and bands[(0.9, 1.0)] == (1, 1.0)
     assert bands[(0.5, 0.75)] == (0, None)
+    assert s["by_source"] == {"unknown": {"grasps": 4, "held": 2, "below_floor": 2, "below_floor_held": 0}}
+    grasps[0]["source"] = "sampled"  # who chose each grasp, and how many of those below the floor held
+    assert summarize(grasps)["by_source"]["sampled"] == {"grasps": 1, "held": 0, "below_floor": 1,
+                                                         "below_floor_held": 0}
 
 
 def test_actions_are_counted_by_source():
