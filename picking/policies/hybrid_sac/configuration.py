@@ -24,6 +24,7 @@ class DecisionConfig:
     act_on_objects: bool = spec(True)  # rank pixels of the change-detection mask first (the paper: exploration only)
     object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
     critic_search: bool = spec(True)  # greedy decisions also score a fixed grid of parameters with the critic
+    shift_grid_rolls: bool = spec(False)  # ours: the critic search's shift grid also rolls the hand (search.py)
     actor_proposals: bool = spec(True)  # the critic search scores the actor's own parameters beside the grid; False
     #                               (ours): the grid alone (networks-only cells: grasps at the actor's own held
     #                               17 % randomized / 3 % close to the walls, the grid's 81 % / 48 %)

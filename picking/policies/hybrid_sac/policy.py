@@ -300,7 +300,7 @@ class HybridSACPolicy:
         for p, pixels in pixels_by_primitive.items():
             parts = []  # (params, pixels, source) of each group of candidates
             if pixels:
-                actor, grid = maps[p]["action"][0].numpy(), search_grid(p)
+                actor, grid = maps[p]["action"][0].numpy(), search_grid(p, self.agent.config.shift_grid_rolls)
                 parts.append((np.concatenate([np.vstack([actor[:, r, c][None], grid]) for r, c in pixels]),
                               np.repeat(np.array(pixels), len(grid) + 1, axis=0),
                               np.array((["actor"] + ["grid"] * len(grid)) * len(pixels), dtype=object)))

@@ -8,14 +8,18 @@ import numpy as np
 from picking import action_space as A
 from picking.action_space import Primitive
 
-_GRIDS: dict[Primitive, np.ndarray] = {}
+_GRIDS: dict[tuple[Primitive, bool], np.ndarray] = {}
+SHIFT_GRID_ROLLS_DEG = (15, -15, 30, -30)  # shift_grid_rolls: rolls at +-25 degrees of pitch, 8 cm pushes
 
 
-def search_grid(primitive: Primitive) -> np.ndarray:
+def search_grid(primitive: Primitive, shift_rolls: bool = False) -> np.ndarray:
     """Normalized parameter grid of the critic search. Grasp: 8 yaws x 5 pitches x 2 widths. Shift: 8 push
-    directions x hand yaw along / across the push x 5 pitches x 2 distances, no roll."""
+    directions x hand yaw along / across the push x 5 pitches x 2 distances, no roll; with ``shift_rolls``
+    (ours) also rolled: the same directions and yaws x pitch +-25 x SHIFT_GRID_ROLLS_DEG, 8 cm (a rolled
+    housing reaches along a wall where an upright one meets it)."""
     primitive = Primitive(primitive)
-    if primitive not in _GRIDS:
+    shift_rolls = shift_rolls and primitive == Primitive.SHIFT
+    if (primitive, shift_rolls) not in _GRIDS:
         rows = []
         if primitive == Primitive.GRASP:
             for yaw in np.linspace(-np.pi / 2, np.pi / 2, 8, endpoint=False):
@@ -29,8 +33,12 @@ def search_grid(primitive: Primitive) -> np.ndarray:
                         yaw, roll, pitch = A.wrap_yaw(direction + turn, 0.0, np.radians(pitch_deg))
                         for distance in (0.05, 0.08):
                             rows.append([roll, pitch, yaw, distance, direction])
-        _GRIDS[primitive] = np.array([A.normalize(primitive, np.array(r)) for r in rows])
-    return _GRIDS[primitive]
+                    for pitch_deg in (25, -25) if shift_rolls else ():
+                        for roll_deg in SHIFT_GRID_ROLLS_DEG:
+                            yaw, roll, pitch = A.wrap_yaw(direction + turn, np.radians(roll_deg), np.radians(pitch_deg))
+                            rows.append([roll, pitch, yaw, 0.08, direction])
+        _GRIDS[primitive, shift_rolls] = np.array([A.normalize(primitive, np.array(r)) for r in rows])
+    return _GRIDS[primitive, shift_rolls]
 
 
 def actor_draws(maps: dict, where: np.ndarray, uniform: np.ndarray, rng, draws: str) -> np.ndarray:
