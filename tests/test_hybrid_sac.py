@@ -1371,3 +1371,15 @@ def test_stuck_draws_come_from_the_actor_gaussian_at_each_pixel():
     wide = actor_draws({**maps, "log_std": torch.zeros(1, 3, 4, 5)}, where, uniform, rng, "actor")
     assert np.abs(wide).max() < 1.0 and not np.allclose(wide[0], np.tanh([0.5, -1.0, 2.0]), atol=1e-2)
 
+
+
+def test_the_rolled_shift_grid_adds_rolls_and_keeps_the_upright_grid():
+    from picking import action_space as A
+
+    upright, rolled = search_grid(Primitive.SHIFT), search_grid(Primitive.SHIFT, shift_rolls=True)
+    assert len(upright) == 160 and len(rolled) == 160 + 8 * 2 * 2 * 4
+    rolls = np.degrees(np.abs([A.denormalize(Primitive.SHIFT, r)[0] for r in rolled]))
+    assert np.allclose(np.degrees([A.denormalize(Primitive.SHIFT, r)[0] for r in upright]), 0.0)
+    assert {round(x) for x in rolls} == {0, 15, 30}
+    assert {tuple(r) for r in upright} <= {tuple(r) for r in rolled}  # the upright grid stays in it
+    assert len(search_grid(Primitive.GRASP, shift_rolls=True)) == len(search_grid(Primitive.GRASP))
