@@ -27,3 +27,4 @@ policy:
   color_augmentation: false
   search_after_samples: true
   heuristic_after_samples: false
+  shift_grid_rolls: false

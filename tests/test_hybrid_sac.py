@@ -1383,3 +1383,12 @@ def test_the_rolled_shift_grid_adds_rolls_and_keeps_the_upright_grid():
     assert {round(x) for x in rolls} == {0, 15, 30}
     assert {tuple(r) for r in upright} <= {tuple(r) for r in rolled}  # the upright grid stays in it
     assert len(search_grid(Primitive.GRASP, shift_rolls=True)) == len(search_grid(Primitive.GRASP))
+
+
+def test_files_saved_before_the_rolled_shift_grid_keep_the_upright_one():
+    from picking.policies.hybrid_sac.configuration import HybridSACConfig
+
+    old = HybridSACConfig().to_dict()
+    old.pop("shift_grid_rolls")
+    assert HybridSACConfig.from_dict(old).shift_grid_rolls is False  # the cells measured on them stand
+    assert HybridSACConfig().shift_grid_rolls is True  # new files

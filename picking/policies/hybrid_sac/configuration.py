@@ -24,7 +24,8 @@ class DecisionConfig:
     act_on_objects: bool = spec(True)  # rank pixels of the change-detection mask first (the paper: exploration only)
     object_margin_cells: int = spec(1, low=0, high=20)  # cells the mask is grown by for that ranking
     critic_search: bool = spec(True)  # greedy decisions also score a fixed grid of parameters with the critic
-    shift_grid_rolls: bool = spec(False)  # ours: the critic search's shift grid also rolls the hand (search.py)
+    shift_grid_rolls: bool = spec(True)  # ours: the critic search's shift grid also rolls the hand (search.py;
+    #                                 False in files saved before 2026-12-24 and in PAPER; docs/decisions.md)
     actor_proposals: bool = spec(True)  # the critic search scores the actor's own parameters beside the grid; False
     #                               (ours): the grid alone (networks-only cells: grasps at the actor's own held
     #                               17 % randomized / 3 % close to the walls, the grid's 81 % / 48 %)
@@ -221,12 +222,14 @@ PAPER: dict[str, Any] = {
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
     "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
+    "shift_grid_rolls": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
 # stuck, the grasp success floor, the sampled search when stuck), which need no retraining and apply to older
 # policies too. Files saved before 2026-12-23 keep the stuck decisions' older fallback and order
-# (search_after_samples, heuristic_after_samples), so the cells measured on them stand.
+# (search_after_samples, heuristic_after_samples), and files saved before 2026-12-24 the upright shift grid
+# (shift_grid_rolls), so the cells measured on them stand.
 DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
                   "grasp_success_floor", "unlikely_grasps_after", "stuck_samples",
                   "stuck_shifts_first")
