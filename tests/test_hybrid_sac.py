@@ -997,10 +997,14 @@ def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
     mask = np.zeros(SMALL, bool)
     mask[8:13, 8:13] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
-    config = small_config(**{"use_bf16": False, **DECISION_MODES["networks"]})
+    # the upright grid: the rolled one (shift_grid_rolls) holds rolls of 30 degrees, 1.0 normalized
+    config = small_config(**{"use_bf16": False, **DECISION_MODES["networks"], "shift_grid_rolls": False})
     a = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3).act(obs)
     assert (a.primitive, a.source) == (Primitive.SHIFT, "sampled") and a.params[0] > 0.6
     assert 7 <= a.row <= 13 and 7 <= a.col <= 13  # on the object (its mask grown by object_margin_cells)
+    rolled = HybridSACPolicy(HybridSAC(small_config(**{**config.to_dict(), "shift_grid_rolls": True})),
+                             RolledShiftsOnly(0), seed=3).act(obs)
+    assert (rolled.source, rolled.primitive) == ("grid", Primitive.SHIFT) and rolled.params[0] > 0.6  # new files
     config.heuristic_when_stuck = True  # shipped: the heuristic only where the sampled search finds nothing
     policy = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3)
     scripted = Action(Primitive.SHIFT, 9, 9, np.zeros(5), source="heuristic")
