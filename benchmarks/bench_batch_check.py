@@ -15,42 +15,33 @@ import time
 
 import numpy as np
 import torch
+from bench_decisions import add_episode_arguments, env_and_policy, play  # its sibling in benchmarks/
 
 from picking import validation
-from picking.env import PickingEnv
-from picking.policies import make_policy
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--policy", default="models/policies/default.pt")
-    p.add_argument("--scene", default="scenes/random.yaml")
-    p.add_argument("--episodes", type=int, default=4)
-    p.add_argument("--seed", type=int, default=1000)
-    p.add_argument("--decisions", default="shipped", choices=("shipped", "networks", "paper"))
+    add_episode_arguments(p)
     p.add_argument("--repeats", type=int, default=3, help="replays of every call in each form")
     args = p.parse_args()
     torch.set_num_threads(1)
-    env = PickingEnv(args.scene, mode="train")
-    policy = make_policy(args.policy, env, seed=args.seed, warm_up=True, decisions=args.decisions)
-    validator, calls, decisions = env.validator, [], 0
+    env, policy = env_and_policy(args)
+    validator, calls, actions = env.validator, [], []
     check = validator.batch_feasible
 
     def recording(primitive, params, heightmap, pixels=None):
         calls.append((primitive, np.array(params), np.array(heightmap), None if pixels is None else np.array(pixels)))
         return check(primitive, params, heightmap, pixels)
 
+    def act(obs):
+        actions.append(policy.act(obs))
+        return actions[-1]
+
     validator.batch_feasible = recording
-    for seed in range(args.seed, args.seed + args.episodes):
-        obs, _ = env.reset(seed)
-        policy.reset(seed)
-        done = False
-        while not done:
-            action = policy.act(obs)
-            decisions += 1
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
+    play(env, policy, args, act)
     validator.batch_feasible = check
+    decisions = len(actions)
     seconds, same = {"coarse": 0.0, "one_pass": 0.0}, True
     threshold = validation.COARSE_MIN_CANDIDATES
     for _ in range(args.repeats):

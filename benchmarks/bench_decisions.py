@@ -22,21 +22,43 @@ from picking.env import PickingEnv
 from picking.policies import make_policy
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_episode_arguments(p: argparse.ArgumentParser) -> None:
+    """The policy file, how it decides, and the seeded episodes of a scene it decides in."""
     p.add_argument("--policy", default="models/policies/default.pt")
     p.add_argument("--scene", default="scenes/random.yaml")
     p.add_argument("--episodes", type=int, default=4)
     p.add_argument("--seed", type=int, default=1000)
+    add_decision_arguments(p)
+
+
+def env_and_policy(args) -> tuple[PickingEnv, object]:
+    """The env of ``--scene`` and the policy of ``--policy`` deciding as ``--decisions`` / ``--set`` say,
+    warmed up as a controller starts."""
+    env = PickingEnv(args.scene, mode="train")
+    return env, make_policy(args.policy, env, seed=args.seed, warm_up=True, decisions=args.decisions,
+                            overrides=decision_overrides(args.policy_set))
+
+
+def play(env, policy, args, decide) -> None:
+    """The ``--episodes`` seeded episodes from ``--seed``, each action ``decide(observation)``."""
+    for seed in range(args.seed, args.seed + args.episodes):
+        obs, _ = env.reset(seed)
+        policy.reset(seed)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(decide(obs))
+            done = terminated or truncated
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_episode_arguments(p)
     p.add_argument("--threads", type=int, default=2, help="torch threads")
     p.add_argument("--out", help="also write the JSON here")
-    add_decision_arguments(p)
     args = p.parse_args()
     overrides = decision_overrides(args.policy_set)
     torch.set_num_threads(args.threads)
-    env = PickingEnv(args.scene, mode="train")
-    policy = make_policy(args.policy, env, seed=args.seed, warm_up=True, decisions=args.decisions,
-                         overrides=overrides)  # as a controller starts
+    env, policy = env_and_policy(args)
     checks: list[bool] = []  # exact-check answers within the decision being timed
     deciding = [False]
 
@@ -47,21 +69,19 @@ def main() -> int:
     env.validator.listeners.append(listener)
     reachability = getattr(env.validator, "reachability", None)  # loaded, or built, before the clock runs
     times, per_decision, first_ok = [], [], []
-    for seed in range(args.seed, args.seed + args.episodes):
-        obs, _ = env.reset(seed)
-        policy.reset(seed)
-        done = False
-        while not done:
-            checks.clear()
-            deciding[0] = True
-            start = time.perf_counter()
-            action = policy.act(obs)
-            times.append(time.perf_counter() - start)
-            deciding[0] = False
-            per_decision.append(len(checks))
-            first_ok.append(bool(checks) and checks[0])
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
+
+    def timed(obs):
+        checks.clear()
+        deciding[0] = True
+        start = time.perf_counter()
+        action = policy.act(obs)
+        times.append(time.perf_counter() - start)
+        deciding[0] = False
+        per_decision.append(len(checks))
+        first_ok.append(bool(checks) and checks[0])
+        return action
+
+    play(env, policy, args, timed)
     t = np.array(times)
     result = {"policy": args.policy, "scene": args.scene, "seeds": [args.seed, args.seed + args.episodes - 1],
               "decision_rules": args.decisions, "policy_overrides": overrides, "threads": args.threads,

@@ -31,7 +31,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from benchmarks.critic_auc import roc_auc  # noqa: E402  (after the repo is on the path)
-from cli.arguments import positive_int  # noqa: E402
+from cli.arguments import add_decision_arguments, decision_overrides, positive_int  # noqa: E402
 from picking.primitives import FROM_HEURISTIC  # noqa: E402
 
 PROBABILITY_BINS = (0.0, 0.25, 0.5, 0.75, 0.9, 1.0)  # 0.25: the shipped grasp_success_floor
@@ -79,8 +79,8 @@ class GraspLog:
         return self.obs, reward, terminated, truncated, info
 
 
-def run_seeds(task: tuple[str, str, list[int], float | None, str]) -> list[dict]:
-    scene, policy_path, seeds, floor, decisions = task
+def run_seeds(task: tuple[str, str, list[int], float | None, str, dict]) -> list[dict]:
+    scene, policy_path, seeds, floor, decisions, overrides = task
     import torch
 
     torch.set_num_threads(1)
@@ -89,7 +89,7 @@ def run_seeds(task: tuple[str, str, list[int], float | None, str]) -> list[dict]
     from picking.policies import make_policy
 
     env = PickingEnv(scene, mode="train")
-    policy = make_policy(policy_path, env, seed=0, warm_up=True, decisions=decisions)
+    policy = make_policy(policy_path, env, seed=0, warm_up=True, decisions=decisions, overrides=overrides)
     if floor is not None:
         policy.agent.config.grasp_success_floor = float(floor)
     log = GraspLog(env, policy.agent)
@@ -126,8 +126,7 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=2000, help="first seed (the tables use 1000-1099)")
     p.add_argument("--grasp-success-floor", type=float, default=None,
                    help="override the policy file's grasp_success_floor (0: Phi_0 ranks alone, the paper)")
-    p.add_argument("--decisions", default="shipped", choices=("shipped", "networks", "paper"),
-                   help="how the policy file decides (as picking-cli eval's --decisions)")
+    add_decision_arguments(p)
     p.add_argument("--workers", type=positive_int, default=2)
     p.add_argument("--out", help="also write the JSON here")
     p.add_argument("--summarize", metavar="JSON", help="only summarize the records of an earlier --out file again")
@@ -139,7 +138,8 @@ def main() -> int:
         return 0
     seeds = list(range(args.seed, args.seed + args.episodes))
     workers = min(args.workers, len(seeds))
-    tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor, args.decisions)
+    overrides = decision_overrides(args.policy_set)
+    tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor, args.decisions, overrides)
              for k in range(workers)]
     if workers == 1:
         grasps = run_seeds(tasks[0])
@@ -148,7 +148,8 @@ def main() -> int:
             grasps = [g for part in pool.map(run_seeds, tasks) for g in part]
     grasps.sort(key=lambda g: g["seed"])
     result = {"policy": args.policy, "scene": args.scene, "seeds": [seeds[0], seeds[-1]],
-              "grasp_success_floor": args.grasp_success_floor, "decisions": args.decisions, **summarize(grasps),
+              "grasp_success_floor": args.grasp_success_floor, "decisions": args.decisions,
+              "policy_overrides": overrides, **summarize(grasps),
               "records": grasps}
     text = json.dumps(result, indent=1)
     print(json.dumps({k: v for k, v in result.items() if k != "records"}, indent=1))

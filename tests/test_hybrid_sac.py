@@ -1376,7 +1376,6 @@ def test_stuck_draws_come_from_the_actor_gaussian_at_each_pixel():
     assert np.abs(wide).max() < 1.0 and not np.allclose(wide[0], np.tanh([0.5, -1.0, 2.0]), atol=1e-2)
 
 
-
 def test_the_rolled_shift_grid_adds_rolls_and_keeps_the_upright_grid():
     from picking import action_space as A
 

@@ -148,7 +148,6 @@ def test_batch_check_agrees_with_the_exact_check_on_hand_collisions(make_env):
     assert full.shape == (60, 80) and 0.05 < full.mean() < 0.95
 
 
-
 def test_the_batch_checks_coarse_first_pass_gives_the_one_pass_answer(make_env, monkeypatch):
     """Every COARSE_STEP-th point first, the rest for the candidates left clear: the same answer as all the
     points at once, on uniformly sampled grasps and shifts over a bin of objects and along its walls."""
@@ -165,6 +164,7 @@ def test_the_batch_checks_coarse_first_pass_gives_the_one_pass_answer(make_env, 
         one_pass = env.validator.batch_feasible(primitive, params, obs.heightmap, pixels)
         monkeypatch.setattr(validation, "COARSE_MIN_CANDIDATES", 64)
         assert 20 < coarse.sum() < 2980 and np.array_equal(coarse, one_pass)
+
 
 def test_an_action_carries_its_check_while_it_and_the_heightmap_are_the_same(make_env):
     """The env runs a policy's checked action without checking it again; any change means a new check."""
