@@ -23,7 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import sys
 
-    from picking.collect import CollectConfig, Interrupted, collect
+    from picking.collect import CollectConfig, collect
+    from picking.interrupts import Terminated
     from picking.scenario import load_scenario
 
     load_scenario(args.scene)  # a bad scene fails here, in one line, before any worker starts
@@ -37,7 +38,7 @@ def main(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as e:
         print(f"picking-cli collect: interrupted; the workers stopped, {args.out} keeps the chunks they finished "
               "and the same command goes on after them", file=sys.stderr)
-        return 143 if isinstance(e, Interrupted) else 130
+        return 143 if isinstance(e, Terminated) else 130
     print(json.dumps(summary) if args.json else
           f"collected {summary['steps']} env steps ({summary['stored']} stored, {summary['rejected']} rejected) "
           f"in {summary['wall_s']} s: {summary['replay']}")

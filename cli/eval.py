@@ -39,6 +39,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from picking.evaluation import EvaluationError, evaluate
+    from picking.interrupts import Terminated
     from picking.reports import check_output_dir, format_table, report_paths, write_report
 
     if args.episodes < 1:
@@ -60,6 +61,11 @@ def main(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError, EvaluationError) as e:
         print(f"picking-cli eval: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: the workers have stopped
+        kept = (f"; {args.resume} keeps the finished episodes and the same command goes on after them"
+                if args.resume else "")
+        print(f"picking-cli eval: interrupted{kept}", file=sys.stderr)
+        return 143 if isinstance(e, Terminated) else 130
     # The results first: a report that cannot be written must not lose them.
     shown = {**result, "report": report_paths(args.report)} if args.report else result
     if args.json:

@@ -12,7 +12,7 @@ Every worker plays its own episode seeds (:func:`picking.episode.training_episod
 seed; the heuristic is reseeded with each) and writes its transitions in chunks of about ``CHUNK_STEPS`` env
 steps, each at an episode's end, atomically (``part-W-K.npz``, then ``part-W-K.json`` naming the arguments,
 the episodes and counts so far). The chunks are merged in worker and chunk order, so a dataset depends only on
-its arguments. An interrupted collection (Ctrl-C, SIGTERM: :class:`Interrupted`) stops its workers; its
+its arguments. An interrupted collection (Ctrl-C, SIGTERM: :class:`picking.interrupts.Terminated`) stops its workers; its
 finished chunks stay, and the same command goes on after them (each worker from its next episode), so a stop
 loses at most a chunk per worker. Chunks of other arguments are refused, not mixed in.
 """
@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 from picking import atomic
+from picking.interrupts import sigterm_as_interrupt
 
 PART = "part-{worker}-{chunk:04d}"  # + ".npz" (the transitions) and ".json" (written after it: the chunk is done)
 CHUNK_STEPS = 500  # env steps per worker between chunks
@@ -45,14 +46,6 @@ class CollectConfig:
     noise: float = 0.3  # the heuristic's exploration noise (training's heuristic_noise)
     random_yaw_share: float = 0.5  # share of grasps with a uniformly random yaw (ours)
     object_margin_cells: int = 1  # the next state's object mask is grown by this for the bootstrap mask
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGTERM, handled like Ctrl-C: the workers are stopped and nothing half-done stays on disk."""
-
-
-def _on_sigterm(signum, frame) -> None:
-    raise Interrupted()
 
 
 def _count_into(count) -> None:
@@ -190,9 +183,11 @@ def collect(config: CollectConfig, out: str | Path, show_progress: bool = False)
     jobs = [(config, w, n, str(out)) for w, n in enumerate(shares) if n > 0]
     _refuse_other_chunks(config, out, len(jobs))
     start = time.perf_counter()
-    previous = signal.getsignal(signal.SIGTERM)
-    with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
-        signal.signal(signal.SIGTERM, _on_sigterm)
+    with sigterm_as_interrupt():
+        return _collect(config, out, jobs, start, show_progress)
+
+
+def _collect(config: CollectConfig, out: Path, jobs: list, start: float, show_progress: bool) -> dict:
     bar = None
     if show_progress:
         from tqdm import tqdm
@@ -226,8 +221,6 @@ def collect(config: CollectConfig, out: str | Path, show_progress: bool = False)
     finally:
         if bar is not None:
             bar.close()
-        with contextlib.suppress(ValueError):
-            signal.signal(signal.SIGTERM, previous)
     for p in out.glob("part-*"):  # merged into replay.npz
         with contextlib.suppress(OSError):
             p.unlink()

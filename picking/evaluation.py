@@ -44,6 +44,7 @@ import numpy as np
 
 from picking import atomic
 from picking.episode import SOURCE_COUNTS, EpisodeTally
+from picking.interrupts import sigterm_as_interrupt
 from picking.provenance import code_version, policy_digest
 
 METRICS = ("clearance", "completion", "grasp_success", "action_efficiency")
@@ -374,19 +375,20 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
                         completion=f"{completion(records):.0f}%")
 
     try:
-        if ray_address:
-            _run_on_cluster(tasks, workers, ray_address, scene, policy_spec, seed, decisions, overrides, collect)
-        elif workers == 1:
-            from picking.env import PickingEnv
-            from picking.policies import make_policy
+        with sigterm_as_interrupt():  # kill: the workers stop with this process; resume keeps what finished
+            if ray_address:
+                _run_on_cluster(tasks, workers, ray_address, scene, policy_spec, seed, decisions, overrides, collect)
+            elif workers == 1:
+                from picking.env import PickingEnv
+                from picking.policies import make_policy
 
-            env = PickingEnv(scene, mode="train")
-            policy = make_policy(policy_spec, env, seed=seed, warm_up=True, decisions=decisions, overrides=overrides)
-            for s, g in tasks:
-                collect(run_episode(env, policy, s, g))
-        else:
-            threads = max(1, (os.cpu_count() or 1) // workers)
-            _run_in_workers(tasks, workers, (scene, policy_spec, seed, threads, decisions, overrides), collect)
+                env = PickingEnv(scene, mode="train")
+                policy = make_policy(policy_spec, env, seed=seed, warm_up=True, decisions=decisions, overrides=overrides)
+                for s, g in tasks:
+                    collect(run_episode(env, policy, s, g))
+            else:
+                threads = max(1, (os.cpu_count() or 1) // workers)
+                _run_in_workers(tasks, workers, (scene, policy_spec, seed, threads, decisions, overrides), collect)
     finally:
         bar.close()
     records.sort(key=lambda r: r.seed)

@@ -508,6 +508,35 @@ def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
     assert not list(out.glob("part-*")), sorted(p.name for p in out.iterdir())
 
 
+@pytest.mark.timeout(240)
+def test_sigterm_stops_eval_and_every_worker(tmp_path):
+    """SIGTERM to `picking-cli eval --workers 2` (kill, a scheduler's stop): it exits 143 with one line, its
+    workers end with it instead of playing on, and --resume keeps the episodes that finished."""
+    import psutil
+
+    resume = tmp_path / "partial.json"
+    process = subprocess.Popen([sys.executable, "-m", "cli.main", "eval", "--policy", "heuristic", "--scene", CUBE,
+                                "--episodes", "40", "--workers", "2", "--resume", str(resume)], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        parent = psutil.Process(process.pid)
+        deadline = time.monotonic() + 120
+        while len(parent.children(recursive=True)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.5)
+        children = parent.children(recursive=True)
+        assert len(children) >= 2, "the workers never started"
+        time.sleep(3)  # the workers are building their cells or playing
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 143, err[-3000:]
+    assert "interrupted" in err and "Traceback" not in err, err[-3000:]
+    _, alive = psutil.wait_procs(children, timeout=10)
+    assert not alive, f"still running after the command ended: {alive}"
+
+
 def test_view_refuses_a_recording_cut_after_its_header(tmp_path, capsys):
     """`rerun rrd verify` says "0 files verified without error" (exit 0) of a file cut after its first bytes;
     that is no recording."""
