@@ -7,10 +7,11 @@
 #    and the shifts that moved the objects (bc_weight, decaying over bc_updates), colours augmented;
 # 3. 2,500 online env steps of hybrid SAC with two workers, half of every batch still from the
 #    demonstrations (demo_share, RLPD style), epsilon-greedy with the heuristic 0.3 -> 0.1.
-# 30,500 env steps in all. Its run and cells: docs/learner.md, "The one command at 30,000 env steps".
-# The run of 2026-12-23 (12,000 + 3,000 updates + 1,500 online, on a host 4x slower) is demos-online.pt.
+# 30,500 env steps in all; its run of 2026-12-24 (30,544 steps in 87 minutes) is demos-online-30k.pt, whose
+# networks are the shipped default.pt (docs/learner.md, "The one command at 30,000 env steps"). The run
+# of 2026-12-23 (12,000 + 3,000 updates + 1,500 online, on a host about 3x slower) is demos-online.pt.
 # Networks of 32 x 128 channels (0.28x the paper's FLOPs per decision).
-# The paper's learner: configs/paper.yaml. The shipped run (online only): configs/final-online.yaml.
+# The paper's learner: configs/paper.yaml. The online-only run (online.pt): configs/final-online.yaml.
 scene: train_mix
 algo: hybrid_sac
 demo_steps: 28000
