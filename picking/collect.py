@@ -182,12 +182,12 @@ def collect(config: CollectConfig, out: str | Path, show_progress: bool = False)
     shares = [config.steps // config.workers + (w < config.steps % config.workers) for w in range(config.workers)]
     jobs = [(config, w, n, str(out)) for w, n in enumerate(shares) if n > 0]
     _refuse_other_chunks(config, out, len(jobs))
-    start = time.perf_counter()
     with sigterm_as_interrupt():
-        return _collect(config, out, jobs, start, show_progress)
+        return _collect(config, out, jobs, show_progress)
 
 
-def _collect(config: CollectConfig, out: Path, jobs: list, start: float, show_progress: bool) -> dict:
+def _collect(config: CollectConfig, out: Path, jobs: list, show_progress: bool) -> dict:
+    start = time.perf_counter()
     bar = None
     if show_progress:
         from tqdm import tqdm

@@ -473,20 +473,13 @@ def test_collect_refuses_an_out_that_is_a_file(tmp_path, capsys):
     assert "is a file" in _one_line(capsys.readouterr().err)
 
 
-@pytest.mark.timeout(240)
-@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
-    """SIGTERM or Ctrl-C to `picking-cli collect`: it exits with one line, no worker keeps playing, and no
-    chunk of the dataset appears after it has exited."""
+def _signal_once_workers_run(command: list[str], signum: int, **popen) -> tuple[int, str, list]:
+    """Starts `picking-cli COMMAND...`, waits for its two worker processes, sends ``signum`` a few seconds
+    later and returns its exit status, its stderr and the workers it had."""
     import psutil
 
-    out = tmp_path / "dataset"
-    # As from a shell: Ctrl-C's default disposition, whatever an earlier test left in this process (an
-    # ignored SIGINT is inherited across exec, and Python then never raises KeyboardInterrupt).
-    process = subprocess.Popen([sys.executable, "-m", "cli.main", "collect", "--out", str(out), "--scene", CUBE,
-                                "--steps", "400", "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True,
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    process = subprocess.Popen([sys.executable, "-m", "cli.main", *command], cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, **popen)
     try:
         parent = psutil.Process(process.pid)
         deadline = time.monotonic() + 120
@@ -500,7 +493,23 @@ def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == code, err[-3000:]
+    return process.returncode, err, children
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
+    """SIGTERM or Ctrl-C to `picking-cli collect`: it exits with one line, no worker keeps playing, and no
+    chunk of the dataset appears after it has exited."""
+    import psutil
+
+    out = tmp_path / "dataset"
+    # As from a shell: Ctrl-C's default disposition, whatever an earlier test left in this process (an
+    # ignored SIGINT is inherited across exec, and Python then never raises KeyboardInterrupt).
+    returncode, err, children = _signal_once_workers_run(
+        ["collect", "--out", str(out), "--scene", CUBE, "--steps", "400", "--workers", "2"], signum,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert returncode == code, err[-3000:]
     assert "interrupted" in err and "Traceback" not in err, err[-3000:]
     _, alive = psutil.wait_procs(children, timeout=10)
     assert not alive, f"still running after the command ended: {alive}"
@@ -510,28 +519,14 @@ def test_a_signal_stops_collect_and_every_worker(tmp_path, signum, code):
 
 @pytest.mark.timeout(240)
 def test_sigterm_stops_eval_and_every_worker(tmp_path):
-    """SIGTERM to `picking-cli eval --workers 2` (kill, a scheduler's stop): it exits 143 with one line, its
-    workers end with it instead of playing on, and --resume keeps the episodes that finished."""
+    """SIGTERM to `picking-cli eval --workers 2` (kill, a scheduler's stop): it exits 143 with one line, and its
+    workers end with it instead of playing on."""
     import psutil
 
-    resume = tmp_path / "partial.json"
-    process = subprocess.Popen([sys.executable, "-m", "cli.main", "eval", "--policy", "heuristic", "--scene", CUBE,
-                                "--episodes", "40", "--workers", "2", "--resume", str(resume)], cwd=ROOT,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        parent = psutil.Process(process.pid)
-        deadline = time.monotonic() + 120
-        while len(parent.children(recursive=True)) < 2 and time.monotonic() < deadline:
-            time.sleep(0.5)
-        children = parent.children(recursive=True)
-        assert len(children) >= 2, "the workers never started"
-        time.sleep(3)  # the workers are building their cells or playing
-        process.send_signal(signal.SIGTERM)
-        _, err = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            process.kill()
-    assert process.returncode == 143, err[-3000:]
+    returncode, err, children = _signal_once_workers_run(
+        ["eval", "--policy", "heuristic", "--scene", CUBE, "--episodes", "40", "--workers", "2",
+         "--resume", str(tmp_path / "partial.json")], signal.SIGTERM)
+    assert returncode == 143, err[-3000:]
     assert "interrupted" in err and "Traceback" not in err, err[-3000:]
     _, alive = psutil.wait_procs(children, timeout=10)
     assert not alive, f"still running after the command ended: {alive}"
