@@ -13,6 +13,11 @@ grasps by Phi_1's probability. Only grasps the policy chose (a source not from t
     .venv/bin/python benchmarks/grasp_critics.py --summarize docs/results/grasp_floor/critics_wall_2000.json
     .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 25 --seed 7000 \\
         --decisions networks --out docs/results/grasp_floor/critics_wall_networks_7000.json
+
+``--alternatives``: at each grasp below the floor (Phi_1 < 0.25), what else there was. The heuristic's shift
+on the same observation (its wall search, then its sampled one; both checks), Phi_0 of it against Phi_0 of
+the grasp, whether its pixel is an object pixel the search prefers and its rank there by the shift Q-map
+(the critic search looks at the best 8). Nothing of it reaches the policy: it only asks.
 """
 
 from __future__ import annotations
@@ -49,13 +54,36 @@ def grasp_values(agent, heightmap: np.ndarray, action) -> tuple[float, float]:
     return values[0], values[1]
 
 
+def heuristic_shift_there(agent, heuristic, obs, phi0_grasp: float) -> dict:
+    """``--alternatives``: the heuristic's shift on this observation, valued by Phi_0 (see the docstring)."""
+    from picking.action_space import Primitive
+    from picking.policies.hybrid_sac.policy import preferred_pixels
+
+    shift = heuristic.propose_shift(obs)
+    if shift is None:
+        return {"heuristic_shift": False}
+    where = np.array([[shift.row, shift.col]])
+    embedding = agent.embedding(obs.heightmap, Primitive.SHIFT, 0)
+    phi0 = float(agent.critic_values(embedding, Primitive.SHIFT, 0, where, np.asarray(shift.params)[None],
+                                     bf16=False)[0])
+    preferred = preferred_pixels(agent, obs)
+    on_object = preferred is not None and bool(preferred[shift.row, shift.col])
+    rank = None
+    if on_object:
+        q = agent.predict_maps(obs.heightmap, t=0)[Primitive.SHIFT]["q"][0].numpy()
+        rank = int((q[preferred] > q[shift.row, shift.col]).sum())
+    return {"heuristic_shift": True, "heuristic_shift_phi0": phi0, "phi0_prefers_shift": phi0 > phi0_grasp,
+            "heuristic_shift_preferred": on_object, "heuristic_shift_q_rank": rank}
+
+
 class GraspLog:
     """The env, logging each grasp the policy chose: both step networks' values on the observation it was
     chosen on, and whether it held. Episodes run through ``evaluation.run_episode`` (its loop and stopping
-    rules)."""
+    rules). ``heuristic``: also what it would have shifted at grasps below the floor (``--alternatives``)."""
 
-    def __init__(self, env, agent):
+    def __init__(self, env, agent, heuristic=None):
         self.env, self.agent, self.grasps, self.seed, self.obs = env, agent, [], None, None
+        self.heuristic = heuristic
 
     def __getattr__(self, name):  # scenario, validator, ... as the env's
         return getattr(self.env, name)
@@ -71,16 +99,19 @@ class GraspLog:
         values = None
         if action.primitive == Primitive.GRASP and action.source not in FROM_HEURISTIC:
             values = grasp_values(self.agent, self.obs.heightmap, action)
+        extra = {}
+        if values is not None and self.heuristic is not None and values[1] < PROBABILITY_BINS[1]:
+            extra = heuristic_shift_there(self.agent, self.heuristic, self.obs, values[0])
         self.obs, reward, terminated, truncated, info = self.env.step(action)
         if values is not None:
             self.grasps.append({"seed": self.seed, "row": action.row, "col": action.col, "phi0": values[0],
                                 "phi1": values[1], "held": bool(info["success"]), "feasible": bool(info["feasible"]),
-                                "source": action.source})
+                                "source": action.source, **extra})
         return self.obs, reward, terminated, truncated, info
 
 
 def run_seeds(task: tuple[str, str, list[int], float | None, str, dict]) -> list[dict]:
-    scene, policy_path, seeds, floor, decisions, overrides = task
+    scene, policy_path, seeds, floor, decisions, overrides, alternatives = task
     import torch
 
     torch.set_num_threads(1)
@@ -92,7 +123,12 @@ def run_seeds(task: tuple[str, str, list[int], float | None, str, dict]) -> list
     policy = make_policy(policy_path, env, seed=0, warm_up=True, decisions=decisions, overrides=overrides)
     if floor is not None:
         policy.agent.config.grasp_success_floor = float(floor)
-    log = GraspLog(env, policy.agent)
+    heuristic = None
+    if alternatives:
+        from picking.policies.heuristic import HeuristicPolicy
+
+        heuristic = HeuristicPolicy(env.validator, seed=0)
+    log = GraspLog(env, policy.agent, heuristic)
     for seed in seeds:
         run_episode(log, policy, seed)
     return log.grasps
@@ -113,9 +149,23 @@ def summarize(grasps: list[dict]) -> dict:
         low = [g for g in mine if g["phi1"] < PROBABILITY_BINS[1]]
         by_source[source] = {"grasps": len(mine), "held": sum(g["held"] for g in mine),
                              "below_floor": len(low), "below_floor_held": sum(g["held"] for g in low)}
-    return {"grasps": len(grasps), "held": float(held.mean()) if len(held) else None,
-            "auc_phi0": roc_auc(phi0, held), "auc_phi1": roc_auc(phi1, held), "by_phi1": bins,
-            "by_source": by_source}
+    out = {"grasps": len(grasps), "held": float(held.mean()) if len(held) else None,
+           "auc_phi0": roc_auc(phi0, held), "auc_phi1": roc_auc(phi1, held), "by_phi1": bins,
+           "by_source": by_source}
+    asked = [g for g in grasps if "heuristic_shift" in g]  # --alternatives
+    if asked:
+        shifts = [g for g in asked if g["heuristic_shift"]]
+        out["below_floor_alternatives"] = {
+            "grasps": len(asked), "held": sum(g["held"] for g in asked),
+            "heuristic_shift_feasible": len(shifts),
+            "phi0_prefers_heuristic_shift": sum(g["phi0_prefers_shift"] for g in shifts),
+            "heuristic_shift_on_preferred_pixel": sum(g["heuristic_shift_preferred"] for g in shifts),
+            "heuristic_shift_pixel_in_best_8": sum(g["heuristic_shift_q_rank"] is not None
+                                                    and g["heuristic_shift_q_rank"] < 8 for g in shifts),
+            "heuristic_shift_q_rank_median": float(np.median([g["heuristic_shift_q_rank"] for g in shifts
+                                                              if g["heuristic_shift_q_rank"] is not None]))
+            if any(g["heuristic_shift_q_rank"] is not None for g in shifts) else None}
+    return out
 
 
 def main() -> int:
@@ -127,6 +177,8 @@ def main() -> int:
     p.add_argument("--grasp-success-floor", type=float, default=None,
                    help="override the policy file's grasp_success_floor (0: Phi_0 ranks alone, the paper)")
     add_decision_arguments(p)
+    p.add_argument("--alternatives", action="store_true",
+                   help="at grasps below the floor, also ask the heuristic for its shift (module docstring)")
     p.add_argument("--workers", type=positive_int, default=2)
     p.add_argument("--out", help="also write the JSON here")
     p.add_argument("--summarize", metavar="JSON", help="only summarize the records of an earlier --out file again")
@@ -139,8 +191,8 @@ def main() -> int:
     seeds = list(range(args.seed, args.seed + args.episodes))
     workers = min(args.workers, len(seeds))
     overrides = decision_overrides(args.policy_set)
-    tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor, args.decisions, overrides)
-             for k in range(workers)]
+    tasks = [(args.scene, args.policy, seeds[k::workers], args.grasp_success_floor, args.decisions, overrides,
+              args.alternatives) for k in range(workers)]
     if workers == 1:
         grasps = run_seeds(tasks[0])
     else:
@@ -149,7 +201,7 @@ def main() -> int:
     grasps.sort(key=lambda g: g["seed"])
     result = {"policy": args.policy, "scene": args.scene, "seeds": [seeds[0], seeds[-1]],
               "grasp_success_floor": args.grasp_success_floor, "decisions": args.decisions,
-              "policy_overrides": overrides, **summarize(grasps),
+              "policy_overrides": overrides, "alternatives": args.alternatives, **summarize(grasps),
               "records": grasps}
     text = json.dumps(result, indent=1)
     print(json.dumps({k: v for k, v in result.items() if k != "records"}, indent=1))

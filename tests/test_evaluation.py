@@ -210,6 +210,14 @@ def test_grasp_critics_summary_ranks_and_bins_the_executed_grasps():
     grasps[0]["source"] = "sampled"  # who chose each grasp, and how many of those below the floor held
     assert summarize(grasps)["by_source"]["sampled"] == {"grasps": 1, "held": 0, "below_floor": 1,
                                                          "below_floor_held": 0}
+    assert "below_floor_alternatives" not in s  # only with --alternatives
+    grasps[0].update(heuristic_shift=False)  # --alternatives: nothing the heuristic could shift there
+    grasps[1].update(heuristic_shift=True, phi0_prefers_shift=False, heuristic_shift_preferred=True,
+                     heuristic_shift_q_rank=12)
+    assert summarize(grasps)["below_floor_alternatives"] == {
+        "grasps": 2, "held": 0, "heuristic_shift_feasible": 1, "phi0_prefers_heuristic_shift": 0,
+        "heuristic_shift_on_preferred_pixel": 1, "heuristic_shift_pixel_in_best_8": 0,
+        "heuristic_shift_q_rank_median": 12.0}
 
 
 def test_actions_are_counted_by_source():
