@@ -451,7 +451,7 @@ def test_train_set_checks_every_field_by_its_declared_range(tmp_path, capsys):
     from cli.main import main
 
     cases = {"policy.grasp_success_floor=2.0": "policy.grasp_success_floor': 2.0 is out of range; allowed [0.0, 1.0]",
-             "policy.unlikely_grasps_after=bogus": "choose one of heuristic, grasps, shifts",
+             "policy.unlikely_grasps_after=bogus": "choose one of heuristic, grasps, shifts, near_shifts",
              "policy.heuristic_after_failures=-1": "policy.heuristic_after_failures': -1 is out of range",
              "batch_size=-3": "'batch_size': -3 is out of range", "batch_size=0": "'batch_size': 0 is out of range",
              "steps_per_round=0": "'steps_per_round': 0 is out of range", "heuristic_noise=5": "'heuristic_noise'",

@@ -934,6 +934,48 @@ def test_unlikely_grasps_after_likelier_grasps_only(monkeypatch):
         small_config(unlikely_grasps_after="never")
 
 
+def test_near_shifts_move_the_object_an_unlikely_grasp_would_try(monkeypatch):
+    """unlikely_grasps_after="near_shifts" (ours): Phi_0 values every grasp above every shift here. When the
+    chosen grasp is below the floor, the networks' sampled shift at object pixels near it goes instead, once
+    (the next decision grasps); above the floor, the grasp."""
+    from picking.policies.hybrid_sac.policy import NEAR_SHIFT_CELLS, preferred_pixels
+
+    mask = np.zeros(SMALL, bool)
+    mask[1:15, 1:19] = True  # wider than the neighbourhood
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(10), SMALL), mask=mask)
+
+    def decide_twice(success):
+        agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=0.5,
+                                       unlikely_grasps_after="near_shifts", heuristic_when_stuck=False))
+        policy = HybridSACPolicy(agent, RejectRows(99))
+        monkeypatch.setattr(agent, "critic_values", floor_critic(success))
+        searched, sampled_where = [], []
+        critic_search, sampled_search = policy._critic_search, policy._sampled_search
+
+        def record_search(*args, **kwargs):
+            searched.append(critic_search(*args, **kwargs))
+            return searched[-1]
+
+        def record_samples(heightmap, t, where, *args, **kwargs):
+            sampled_where.append(where)
+            return sampled_search(heightmap, t, where, *args, **kwargs)
+
+        monkeypatch.setattr(policy, "_critic_search", record_search)
+        monkeypatch.setattr(policy, "_sampled_search", record_samples)
+        return policy.act(obs), policy.act(obs), searched, sampled_where, preferred_pixels(agent, obs)
+
+    first, second, _, sampled_where, _ = decide_twice(0.9)
+    assert first.primitive == Primitive.GRASP and second.primitive == Primitive.GRASP and not sampled_where
+    first, second, searched, sampled_where, preferred = decide_twice(0.1)
+    assert (first.primitive, first.source) == (Primitive.SHIFT, "sampled") and "p < 0.5" in first.why
+    assert second.primitive == Primitive.GRASP  # one shift at a time
+    replaced, near = searched[0][0], sampled_where[0]  # the unlikely grasp the critic search chose, and where
+    rows, cols = np.nonzero(near)  # the shift was looked for
+    assert replaced.primitive == Primitive.GRASP and near[first.row, first.col]
+    assert (np.abs(rows - replaced.row) + np.abs(cols - replaced.col)).max() <= NEAR_SHIFT_CELLS
+    assert near.sum() < preferred.sum() and not (near & ~preferred).any()
+
+
 def test_the_heuristic_decides_when_the_likeliest_grasp_is_unlikely(monkeypatch):
     """unlikely_grasps_after="heuristic": the critic search's choice stands when a grasp above the floor is
     feasible; when the chosen grasp is below it, the heuristic's action replaces it, unless that action fails

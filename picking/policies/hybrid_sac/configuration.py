@@ -65,8 +65,10 @@ class DecisionConfig:
     grasp_success_floor: float = spec(0.25, low=0.0, high=1.0)
     # ours, with grasp_success_floor: "heuristic": after likelier grasps, and when the chosen grasp is still
     # unlikely the heuristic decides, if its action passes the exact check; "grasps": after likelier grasps
-    # only, the primitive chosen by Phi_0 as before; "shifts": after every shift too, one shift at a time
-    unlikely_grasps_after: str = spec("heuristic", choices=("heuristic", "grasps", "shifts"))
+    # only, the primitive chosen by Phi_0 as before; "shifts": after every shift too, one shift at a time;
+    # "near_shifts": as "grasps", and when the chosen grasp is still unlikely the networks' sampled search
+    # (stuck_samples) for a shift at object pixels near it goes first, one shift at a time
+    unlikely_grasps_after: str = spec("heuristic", choices=("heuristic", "grasps", "shifts", "near_shifts"))
     # ours: after this many failed actions in a row (seen in the mask: a grasp that removed nothing, a shift
     # that moved nothing) every other decision is the heuristic's; 0: never (the paper, and the default)
     heuristic_after_failures: int = spec(0, low=0, high=1000)

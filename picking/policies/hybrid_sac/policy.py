@@ -40,6 +40,7 @@ EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in
 SEARCH_PIXELS = 8  # distinct best-ranked pixels per primitive for the critic and orientation searches
 SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
 SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
+NEAR_SHIFT_CELLS = 12  # cells (L1, 6 cm) around an unlikely grasp where near_shifts looks for a shift
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -175,7 +176,8 @@ class HybridSACPolicy:
             if searched is not None:
                 action, unlikely = searched
                 if unlikely:
-                    action = self.handoffs.for_unlikely_grasp(observation, grasp_only) or action
+                    action = (self.handoffs.for_unlikely_grasp(observation, grasp_only)
+                              or self._shift_near(heightmap, t, preferred, maps, action, grasp_only) or action)
                 return self.memory.remember(action)
             # nothing on the objects passed: the heuristic's wall and corner searches, the networks' sampled search
             stuck = [lambda: self.handoffs.when_stuck(observation, grasp_only, preferred),
@@ -252,18 +254,35 @@ class HybridSACPolicy:
             out[p] = pixels
         return out
 
+    def _shift_near(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
+                    grasp: Action, grasp_only: bool) -> Action | None:
+        """``unlikely_grasps_after: near_shifts`` (ours): in place of a grasp still unlikely to hold, the sampled
+        search's best feasible shift at object pixels within NEAR_SHIFT_CELLS of it (the object it cannot
+        take: close to the walls a move off the wall exists about half the time, and the step-0 critic rarely
+        prefers it to the grasp). The next decision does not defer (one shift at a time); None: the grasp."""
+        if self.agent.config.unlikely_grasps_after != "near_shifts" or grasp_only or preferred is None:
+            return None
+        rows, cols = np.indices(preferred.shape)
+        near = preferred & (np.abs(rows - grasp.row) + np.abs(cols - grasp.col) <= NEAR_SHIFT_CELLS)
+        shift = self._sampled_search(heightmap, t, near, maps, grasp_only, primitives=(Primitive.SHIFT,))
+        self._deferred = shift is not None
+        if shift is not None:
+            shift.why = f"the likeliest feasible grasp holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
+        return shift
+
     def _sampled_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
-                        grasp_only: bool) -> Action | None:
+                        grasp_only: bool, primitives: tuple[Primitive, ...] | None = None) -> Action | None:
         """Ours (``stuck_samples``): nothing on the objects passed the critic search (an object at a wall or
         in a corner, where few tilts and rolls fit): sampled parameters (``stuck_draws``) at untried object pixels,
         the critic ranks those the batch check passes and the best go in turn through the exact check. The
-        networks' own answer where ``heuristic_when_stuck`` hands the decision over; None when none passes."""
+        networks' own answer where ``heuristic_when_stuck`` hands the decision over; None when none passes.
+        ``primitives``: only these are drawn (:meth:`_shift_near`); None: both (grasps only when grasp_only)."""
         n = self.agent.config.stuck_samples
         if not n or preferred is None or not preferred.any():
             return None
         pixels = np.argwhere(preferred)
         proposals = {}  # drawn grasps first, then shifts (the draws' order fixes the samples of a seed)
-        for p in ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
+        for p in primitives or ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
             where = pixels[self.rng.integers(len(pixels), size=n)]
             params = self.rng.uniform(-1.0, 1.0, size=(n, A.ACTION_DIMS[p]))
             if self.agent.config.stuck_draws != "uniform":  # after the uniform draws: "uniform" repeats them
