@@ -242,11 +242,13 @@ LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FI
 DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(DecisionConfig))
 # ``--decisions``: "shipped" is the file's own; "networks" takes nothing from the heuristic (no handoff, no
 # heuristic pose) and keeps the rules that do not consult it (object ranking, critic search, tabu, failed-pose
-# memory, the floor's ordering); "paper" is the paper's inference: argmax over the Q-maps of the pixels that
-# pass the feasibility check, the actor's parameters there (paper, Inference).
+# memory, the floor's ordering, and in place of the heuristic for an unlikely grasp the networks' own shift
+# near it: "near_shifts", since 2026-12-24; "grasps" before, docs/decisions.md); "paper" is the paper's
+# inference: argmax over the Q-maps of the pixels that pass the feasibility check, the actor's parameters
+# there (paper, Inference).
 DECISION_MODES: dict[str, dict[str, Any]] = {
     "shipped": {},
-    "networks": {"heuristic_when_stuck": False, "unlikely_grasps_after": "grasps", "heuristic_candidates": False,
+    "networks": {"heuristic_when_stuck": False, "unlikely_grasps_after": "near_shifts", "heuristic_candidates": False,
                  "heuristic_after_failures": 0},
     "paper": {**{k: PAPER[k] for k in DECISION_FIELDS if k in PAPER}, "act_on_objects": False, "critic_search": False,
               "heuristic_after_failures": 0, "unlikely_grasps_after": "grasps"},
