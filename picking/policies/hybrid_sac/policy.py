@@ -267,7 +267,7 @@ class HybridSACPolicy:
         shift = self._sampled_search(heightmap, t, near, maps, grasp_only, primitives=(Primitive.SHIFT,))
         self._deferred = shift is not None
         if shift is not None:
-            shift.why = f"the likeliest feasible grasp holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
+            shift.why = f"in place of a grasp that holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
         return shift
 
     def _sampled_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
