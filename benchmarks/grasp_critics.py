@@ -65,16 +65,16 @@ def heuristic_shift_there(agent, heuristic, obs, phi0_grasp: float) -> dict:
     shift = heuristic.propose_shift(obs)
     if shift is None:
         return {"heuristic_shift": False}
-    where = np.array([[shift.row, shift.col]])
-    embedding = agent.embedding(obs.heightmap, Primitive.SHIFT, 0)
-    phi0 = float(agent.critic_values(embedding, Primitive.SHIFT, 0, where, np.asarray(shift.params)[None],
-                                     bf16=False)[0])
     preferred = preferred_pixels(agent, obs)
     on_object = preferred is not None and bool(preferred[shift.row, shift.col])
-    rank = None
-    if on_object:
-        q = agent.predict_maps(obs.heightmap, t=0)[Primitive.SHIFT]["q"][0].numpy()
+    if on_object:  # one encoder pass: the shift Q-map at the object pixels, and the embedding Phi_0 reads
+        maps = agent.predict_maps(obs.heightmap, t=0, keep_embedding=True, pixels=np.argwhere(preferred))
+        embedding, q = maps[Primitive.SHIFT]["embedding"], maps[Primitive.SHIFT]["q"][0].numpy()
         rank = int((q[preferred] > q[shift.row, shift.col]).sum())
+    else:
+        embedding, rank = agent.embedding(obs.heightmap, Primitive.SHIFT, 0), None
+    phi0 = float(agent.critic_values(embedding, Primitive.SHIFT, 0, np.array([[shift.row, shift.col]]),
+                                     np.asarray(shift.params)[None], bf16=False)[0])
     return {"heuristic_shift": True, "heuristic_shift_phi0": phi0, "phi0_prefers_shift": phi0 > phi0_grasp,
             "heuristic_shift_preferred": on_object, "heuristic_shift_q_rank": rank}
 
@@ -158,16 +158,14 @@ def summarize(grasps: list[dict]) -> dict:
     asked = [g for g in grasps if "heuristic_shift" in g]  # --alternatives
     if asked:
         shifts = [g for g in asked if g["heuristic_shift"]]
+        ranks = [g["heuristic_shift_q_rank"] for g in shifts if g["heuristic_shift_q_rank"] is not None]
         out["below_floor_alternatives"] = {
             "grasps": len(asked), "held": sum(g["held"] for g in asked),
             "heuristic_shift_feasible": len(shifts),
             "phi0_prefers_heuristic_shift": sum(g["phi0_prefers_shift"] for g in shifts),
             "heuristic_shift_on_preferred_pixel": sum(g["heuristic_shift_preferred"] for g in shifts),
-            "heuristic_shift_pixel_in_best_8": sum(g["heuristic_shift_q_rank"] is not None
-                                                    and g["heuristic_shift_q_rank"] < 8 for g in shifts),
-            "heuristic_shift_q_rank_median": float(np.median([g["heuristic_shift_q_rank"] for g in shifts
-                                                              if g["heuristic_shift_q_rank"] is not None]))
-            if any(g["heuristic_shift_q_rank"] is not None for g in shifts) else None}
+            "heuristic_shift_pixel_in_best_8": sum(r < 8 for r in ranks),
+            "heuristic_shift_q_rank_median": float(np.median(ranks)) if ranks else None}
     return out
 
 
