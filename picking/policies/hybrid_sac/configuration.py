@@ -58,6 +58,10 @@ class DecisionConfig:
     #                                   feasible of 777 in two 100-episode networks-only cells, at 40-50 % of
     #                                   the decision time; files saved before 2026-12-23); ours, False: the
     #                                   actor's action there, unchecked (the env refuses it; policy.py)
+    stuck_grasp_floor: float = spec(0.0, low=0.0, high=1.0)  # ours: the stuck search runs a sampled grasp only if Phi_1
+    #                          gives it at least this; below it the decision goes on as if none passed (close to
+    #                          the walls 2 of 75 grasps below 0.1 held, seeds 7000-7024); 0: any (the default;
+    #                          the networks mode: 0.1, docs/decisions.md)
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
@@ -249,7 +253,7 @@ DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(DecisionConfig))
 DECISION_MODES: dict[str, dict[str, Any]] = {
     "shipped": {},
     "networks": {"heuristic_when_stuck": False, "unlikely_grasps_after": "near_shifts", "heuristic_candidates": False,
-                 "heuristic_after_failures": 0},
+                 "heuristic_after_failures": 0, "stuck_grasp_floor": 0.1},
     "paper": {**{k: PAPER[k] for k in DECISION_FIELDS if k in PAPER}, "act_on_objects": False, "critic_search": False,
               "heuristic_after_failures": 0, "unlikely_grasps_after": "grasps"},
 }

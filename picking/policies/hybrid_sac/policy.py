@@ -296,9 +296,20 @@ class HybridSACPolicy:
         for group in groups:
             searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in group},
                                            grasp_only=grasp_only, proposals=group)
-            if searched is not None:
+            if searched is not None and not self._hopeless(heightmap, searched[0]):
                 return searched[0]
         return None
+
+    def _hopeless(self, heightmap: np.ndarray, action: Action) -> bool:
+        """A grasp whose success probability by Phi_1 is below ``stuck_grasp_floor`` (ours)."""
+        floor, last = self.agent.config.stuck_grasp_floor, self.agent.horizon - 1
+        if action.primitive != Primitive.GRASP or floor <= 0.0:
+            return False
+        if self._last_embedding is None:
+            self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
+        success = self.agent.critic_values(self._last_embedding, Primitive.GRASP, last,
+                                           np.array([[action.row, action.col]]), action.params[None], bf16=False)
+        return bool(success[0] < floor)
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
