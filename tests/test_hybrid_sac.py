@@ -1059,6 +1059,39 @@ def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
     assert not RolledShiftsOnly(0).check(b, obs.heightmap).feasible
 
 
+def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
+    """stuck_grasp_floor (ours; the networks mode: 0.1): only grasps of a yaw neither the grid nor the actor
+    holds pass here, and no shift. The sampled search finds one; it runs when Phi_1 gives it at least the
+    floor, and below it the decision goes on as if nothing passed (the unchecked action, which the env
+    refuses). At 0 (the default) it runs whatever Phi_1 says."""
+    from picking.policies.hybrid_sac.configuration import DECISION_MODES
+
+    class OddYawGraspsOnly(RejectRows):
+        def batch_feasible(self, primitive, params, heightmap, pixels):
+            return (primitive == Primitive.GRASP) & (np.abs(np.asarray(params)[:, 1] - 0.1) < 0.05)
+
+        def check(self, action, heightmap):
+            ok = action.primitive == Primitive.GRASP and abs(float(action.params[1]) - 0.1) < 0.05
+            return types.SimpleNamespace(feasible=ok, reason="")
+
+    mask = np.zeros(SMALL, bool)
+    mask[8:13, 8:13] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+    assert DECISION_MODES["networks"]["stuck_grasp_floor"] == 0.1
+
+    def decide(success, floor):
+        agent = HybridSAC(small_config(**{"use_bf16": False, **DECISION_MODES["networks"], "stuck_grasp_floor": floor}))
+        monkeypatch.setattr(agent, "critic_values", floor_critic(success))
+        return HybridSACPolicy(agent, OddYawGraspsOnly(0), seed=3).act(obs)
+
+    likely = decide(0.3, 0.1)
+    assert (likely.primitive, likely.source) == (Primitive.GRASP, "sampled")
+    assert OddYawGraspsOnly(0).check(likely, obs.heightmap).feasible
+    hopeless = decide(0.05, 0.1)
+    assert hopeless.source == "actor" and not OddYawGraspsOnly(0).check(hopeless, obs.heightmap).feasible
+    assert decide(0.05, 0.0).source == "sampled"
+
+
 def test_heuristic_takes_turns_after_failures_seen_in_the_mask(monkeypatch):
     """heuristic_after_failures=2 (ours): two actions that changed nothing in the mask, then the heuristic and
     the policy take turns; a grasp that takes an object out of the mask ends the run of failures."""
