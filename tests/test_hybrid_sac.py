@@ -1063,7 +1063,7 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
     """stuck_grasp_floor (ours, 0.1 for every file): only grasps of a yaw neither the grid nor the actor
     holds pass here, and no shift. The sampled search finds one; it runs when Phi_1 gives it at least the
     floor, and below it the decision goes on as if nothing passed (the unchecked action, which the env
-    refuses). At 0 (the paper; all code before 2026-12-24) it runs whatever Phi_1 says."""
+    refuses). At 0 (the paper; all code before 2026-12-24), and with grasps only, it runs whatever Phi_1 says."""
     from picking.policies.hybrid_sac.configuration import DECISION_MODES, PAPER, HybridSACConfig
 
     class OddYawGraspsOnly(RejectRows):
@@ -1090,6 +1090,12 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
     hopeless = decide(0.05, 0.1)
     assert hopeless.source == "actor" and not OddYawGraspsOnly(0).check(hopeless, obs.heightmap).feasible
     assert decide(0.05, 0.0).source == "sampled"
+    agent = HybridSAC(small_config(**{"use_bf16": False, **DECISION_MODES["networks"]}))
+    monkeypatch.setattr(agent, "critic_values", floor_critic(0.05))
+    policy = HybridSACPolicy(agent, OddYawGraspsOnly(0), seed=3)
+    policy._last_embedding = None
+    assert policy._hopeless(obs.heightmap, likely, grasp_only=False)
+    assert not policy._hopeless(obs.heightmap, likely, grasp_only=True)  # with grasps only, no floor
 
 
 def test_heuristic_takes_turns_after_failures_seen_in_the_mask(monkeypatch):

@@ -296,14 +296,16 @@ class HybridSACPolicy:
         for group in groups:
             searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in group},
                                            grasp_only=grasp_only, proposals=group)
-            if searched is not None and not self._hopeless(heightmap, searched[0]):
+            if searched is not None and not self._hopeless(heightmap, searched[0], grasp_only):
                 return searched[0]
         return None
 
-    def _hopeless(self, heightmap: np.ndarray, action: Action) -> bool:
-        """A grasp whose success probability by Phi_1 is below ``stuck_grasp_floor`` (ours)."""
+    def _hopeless(self, heightmap: np.ndarray, action: Action, grasp_only: bool) -> bool:
+        """A grasp whose success probability by Phi_1 is below ``stuck_grasp_floor`` (ours). Never with grasps
+        only: there a failed grasp is the one way to nudge an object off a wall (close to the walls the floor
+        cost 8 points of completion, -14 to -2), and the refused answer counts as a failed grasp."""
         floor, last = self.agent.config.stuck_grasp_floor, self.agent.horizon - 1
-        if action.primitive != Primitive.GRASP or floor <= 0.0:
+        if action.primitive != Primitive.GRASP or floor <= 0.0 or grasp_only:
             return False
         if self._last_embedding is None:
             self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
