@@ -1060,11 +1060,11 @@ def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
 
 
 def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
-    """stuck_grasp_floor (ours, 0.1 for every file): only grasps of a yaw neither the grid nor the actor
+    """stuck_grasp_floor (ours; the networks mode: 0.1): only grasps of a yaw neither the grid nor the actor
     holds pass here, and no shift. The sampled search finds one; it runs when Phi_1 gives it at least the
     floor, and below it the decision goes on as if nothing passed (the unchecked action, which the env
-    refuses). At 0 (the paper; all code before 2026-12-24), and with grasps only, it runs whatever Phi_1 says."""
-    from picking.policies.hybrid_sac.configuration import DECISION_MODES, PAPER, HybridSACConfig
+    refuses). At 0 (the default) and with grasps only it runs whatever Phi_1 says."""
+    from picking.policies.hybrid_sac.configuration import DECISION_MODES, HybridSACConfig
 
     class OddYawGraspsOnly(RejectRows):
         def batch_feasible(self, primitive, params, heightmap, pixels):
@@ -1077,7 +1077,7 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
     mask = np.zeros(SMALL, bool)
     mask[8:13, 8:13] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
-    assert HybridSACConfig().stuck_grasp_floor == 0.1 and PAPER["stuck_grasp_floor"] == 0.0
+    assert DECISION_MODES["networks"]["stuck_grasp_floor"] == 0.1 and HybridSACConfig().stuck_grasp_floor == 0.0
 
     def decide(success, floor):
         agent = HybridSAC(small_config(**{"use_bf16": False, **DECISION_MODES["networks"], "stuck_grasp_floor": floor}))

@@ -58,10 +58,11 @@ class DecisionConfig:
     #                                   feasible of 777 in two 100-episode networks-only cells, at 40-50 % of
     #                                   the decision time; files saved before 2026-12-23); ours, False: the
     #                                   actor's action there, unchecked (the env refuses it; policy.py)
-    stuck_grasp_floor: float = spec(0.1, low=0.0, high=1.0)  # ours: the stuck search runs a sampled grasp only if Phi_1
-    #                          gives it at least this; below it the decision goes on as if none passed (close to
-    #                          the walls 2 of 75 grasps below 0.1 held, seeds 7000-7024; docs/decisions.md); 0: any
-    #                          (the paper, and all code before 2026-12-24)
+    stuck_grasp_floor: float = spec(0.0, low=0.0, high=1.0)  # ours: the stuck search runs a sampled grasp only if Phi_1
+    #                          gives it at least this (not with grasps only); below it the decision goes on as if none
+    #                          passed (close to the walls 2 of 75 grasps below 0.1 held, seeds 7000-7024); 0: any
+    #                          (the paper; the shipped file: with the heuristic after it, -4 completion randomized);
+    #                          the networks mode sets 0.1 (docs/decisions.md)
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
@@ -239,7 +240,7 @@ PAPER: dict[str, Any] = {
 # (shift_grid_rolls), so the cells measured on them stand.
 DECISION_FIXES = ("search_fp32", "tabu", "heuristic_candidates", "failed_pose_memory", "heuristic_when_stuck",
                   "grasp_success_floor", "unlikely_grasps_after", "stuck_samples",
-                  "stuck_shifts_first", "stuck_grasp_floor")
+                  "stuck_shifts_first")
 LEGACY: dict[str, Any] = {k: v for k, v in PAPER.items() if k not in DECISION_FIXES}
 
 # The fields that shape a greedy decision (DecisionConfig's): ``picking-cli eval`` and ``run`` may set them
@@ -254,7 +255,7 @@ DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(DecisionConfig))
 DECISION_MODES: dict[str, dict[str, Any]] = {
     "shipped": {},
     "networks": {"heuristic_when_stuck": False, "unlikely_grasps_after": "near_shifts", "heuristic_candidates": False,
-                 "heuristic_after_failures": 0},
+                 "heuristic_after_failures": 0, "stuck_grasp_floor": 0.1},
     "paper": {**{k: PAPER[k] for k in DECISION_FIELDS if k in PAPER}, "act_on_objects": False, "critic_search": False,
               "heuristic_after_failures": 0, "unlikely_grasps_after": "grasps"},
 }
