@@ -14,8 +14,8 @@ grasps by Phi_1's probability. Only grasps the policy chose (a source not from t
     .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 25 --seed 7000 \\
         --decisions networks --out docs/results/grasp_floor/critics_wall_networks_7000.json
     .venv/bin/python benchmarks/grasp_critics.py --scene close_to_wall --episodes 25 --seed 7000 \\
-        --decisions networks --set policy.unlikely_grasps_after=grasps --alternatives \\
-        --out docs/results/grasp_floor/critics_wall_networks_7000_final30k_alternatives.json
+        --decisions networks --set policy.unlikely_grasps_after=grasps --set policy.stuck_grasp_floor=0 \\
+        --alternatives --out docs/results/grasp_floor/critics_wall_networks_7000_final30k_alternatives.json
 
 ``--alternatives``: at each grasp below the floor (Phi_1 < 0.25), what else there was. The heuristic's shift
 on the same observation (its wall search, then its sampled one; both checks), Phi_0 of it against Phi_0 of
