@@ -1089,11 +1089,11 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
     assert OddYawGraspsOnly(0).check(likely, obs.heightmap).feasible
     hopeless = decide(0.05, 0.1)
     assert hopeless.source == "actor" and not OddYawGraspsOnly(0).check(hopeless, obs.heightmap).feasible
+    assert "p < 0.1 by Phi_1" in hopeless.why and not likely.why  # the session says why nothing ran
     assert decide(0.05, 0.0).source == "sampled"
     agent = HybridSAC(small_config(**{"use_bf16": False, **DECISION_MODES["networks"]}))
     monkeypatch.setattr(agent, "critic_values", floor_critic(0.05))
     policy = HybridSACPolicy(agent, OddYawGraspsOnly(0), seed=3)
-    policy._last_embedding = None
     assert policy._hopeless(obs.heightmap, likely, grasp_only=False)
     assert not policy._hopeless(obs.heightmap, likely, grasp_only=True)  # with grasps only, no floor
 

@@ -133,7 +133,8 @@ class HybridSACPolicy:
         self.rng = np.random.default_rng(int(seed))  # breaks ties between equal critic values
         self.memory = EpisodeMemory(tabu=self.agent.config.tabu, failed_poses=self.agent.config.failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
-        self._last_embedding = None  # Phi_1's grasp embedding of the heightmap being decided (_unlikely_grasps)
+        # Phi_1's grasp embedding of the heightmap being decided (_unlikely_grasps), whether _hopeless left a grasp
+        self._last_embedding, self._left_hopeless = None, False
         self.handoffs.reset(seed)
 
     @property
@@ -161,7 +162,7 @@ class HybridSACPolicy:
         heightmap = observation.heightmap
         preferred = preferred_pixels(self.agent, observation)
         self.memory.note_scene(heightmap)
-        self._last_embedding = None
+        self._last_embedding, self._left_hopeless = None, False
         # One encoder pass per primitive and decision; the heads at the preferred pixels only while the
         # critic search's rankings stay among them (module docstring), else at every pixel.
         sparse = self.agent.config.critic_search and preferred is not None and not self.full_maps
@@ -225,7 +226,9 @@ class HybridSACPolicy:
             best[p] = (float(q[r, c]), r, c)
         p = Primitive.SHIFT if Primitive.SHIFT in best and self.agent.config.stuck_shifts_first else max(best, key=best.get)
         (q_value, r, c), actions = best[p], maps[p]["action"][0]
-        return Action(p, r, c, actions[:, r, c].numpy().astype(np.float64), q_value=q_value, source="actor")
+        why = (f"nothing passed the checks but grasps that hold with p < {self.agent.config.stuck_grasp_floor:g} by "
+               "Phi_1" if self._left_hopeless else "")
+        return Action(p, r, c, actions[:, r, c].numpy().astype(np.float64), q_value=q_value, source="actor", why=why)
 
     def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
         """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
@@ -311,6 +314,7 @@ class HybridSACPolicy:
             self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
         success = self.agent.critic_values(self._last_embedding, Primitive.GRASP, last,
                                            np.array([[action.row, action.col]]), action.params[None], bf16=False)
+        self._left_hopeless |= bool(success[0] < floor)
         return bool(success[0] < floor)
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
