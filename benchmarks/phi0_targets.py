@@ -59,9 +59,11 @@ def main() -> int:
             chosen = rng.choice(pool, min(args.states, len(pool)), replace=False)
             values, targets = [], []
             for part in np.array_split(chosen, max(1, len(chosen) // 16)):
-                batch = agent._to_torch(memory.batch(part))
-                target = batch["reward"] + agent.config.gamma * (1.0 - batch["done"].float()) * agent.max_next_q(
-                    batch["next_heightmap"], 1, batch["next_mask"], prior)
+                batch = memory.batch(part)
+                reward, done = (torch.as_tensor(batch[k], dtype=torch.float32) for k in ("reward", "done"))
+                mask = None if batch.get("next_mask") is None else torch.as_tensor(batch["next_mask"], dtype=torch.bool)
+                target = reward + agent.config.gamma * (1.0 - done) * agent.max_next_q(
+                    batch["next_heightmap"], 1, mask, prior)
                 targets += target.tolist()
                 for i, j in enumerate(part):
                     embedding = agent.embedding(batch["heightmap"][i:i + 1], primitive, 0, bf16=False)
