@@ -307,15 +307,13 @@ class HybridSACPolicy:
         """A grasp whose success probability by Phi_1 is below ``stuck_grasp_floor`` (ours). Never with grasps
         only: there a failed grasp is the one way to nudge an object off a wall (close to the walls the floor
         cost 8 points of completion, -14 to -2), and the refused answer counts as a failed grasp."""
-        floor, last = self.agent.config.stuck_grasp_floor, self.agent.horizon - 1
+        floor = self.agent.config.stuck_grasp_floor
         if action.primitive != Primitive.GRASP or floor <= 0.0 or grasp_only:
             return False
-        if self._last_embedding is None:
-            self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
-        success = self.agent.critic_values(self._last_embedding, Primitive.GRASP, last,
-                                           np.array([[action.row, action.col]]), action.params[None], bf16=False)
-        self._left_hopeless |= bool(success[0] < floor)
-        return bool(success[0] < floor)
+        hopeless = bool(self._grasp_success(heightmap, np.array([[action.row, action.col]]), action.params[None])[0]
+                        < floor)
+        self._left_hopeless |= hopeless
+        return hopeless
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
@@ -400,7 +398,7 @@ class HybridSACPolicy:
         "shifts" after the shifts too. Phi_0, which ranks the search, values a grasp and what may follow it;
         Phi_1 is trained (BCE) on whether a grasp held alone, and close to the walls it tells the policy's
         executed grasps apart far better (docs/decisions.md, grasp_success_floor).
-        Its encoder runs only here, for the grasps.
+        Its encoder runs once per decision (_grasp_success).
 
         ``rested``: the last decision shifted while grasps were deferred, so none are now (a grasp is deferred
         for one shift at a time). Phi_1 has not seen every object: on unseen ones (cans, balls) it puts most
@@ -410,11 +408,15 @@ class HybridSACPolicy:
         last = self.agent.horizon - 1
         if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params) or rested:
             return np.zeros(len(params), bool)
-        if self._last_embedding is None:  # once per decision (the stuck search scores grasps a second time)
+        return self._grasp_success(heightmap, where, params) < floor
+
+    def _grasp_success(self, heightmap: np.ndarray, where: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """(N,) success probability by Phi_1 of grasps ``params`` at ``where``, in fp32; its encoder runs once
+        per decision (the critic search, the stuck search and the stuck floor all ask it)."""
+        last = self.agent.horizon - 1
+        if self._last_embedding is None:
             self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
-        embedding = self._last_embedding
-        success = self.agent.critic_values(embedding, Primitive.GRASP, last, where, params, bf16=False)
-        return success < floor
+        return self.agent.critic_values(self._last_embedding, Primitive.GRASP, last, where, params, bf16=False)
 
     def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool,
                             maps: dict) -> Action | None:
