@@ -61,8 +61,13 @@ class DecisionConfig:
     stuck_grasp_floor: float = spec(0.0, low=0.0, high=1.0)  # ours: the stuck search runs a sampled grasp only if Phi_1
     #                          gives it at least this (not with grasps only); below it the decision goes on as if none
     #                          passed (close to the walls 2 of 75 grasps below 0.1 held, seeds 7000-7024); 0: any
-    #                          (the paper; the shipped file: with the heuristic after it, -4 completion randomized);
-    #                          the networks mode sets 0.1 (docs/decisions.md)
+    #                          (the paper); the networks mode and default.pt since 2026-12-24 (third sitting) set 0.1
+    #                          (docs/decisions.md)
+    shift_lookahead: float = spec(0.0, low=0.0, high=1.0)  # ours, not kept: the sampled search ranks its shifts by how
+    #                          much Phi_1's best grasp on the object a shift moves rises on the heightmap it is
+    #                          predicted to leave (lookahead.py), and near_shifts runs only those that raise it by
+    #                          at least this; 0: Phi_0 ranks them (the lookahead cost the networks 5-7 completions
+    #                          close to the walls, docs/decisions.md)
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
@@ -228,7 +233,7 @@ PAPER: dict[str, Any] = {
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
-    "stuck_grasp_floor": 0.0,
+    "stuck_grasp_floor": 0.0, "shift_lookahead": 0.0,
     "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
     "shift_grid_rolls": False,
 }

@@ -32,14 +32,12 @@ from picking.primitives import Action
 
 from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
+from .lookahead import lookahead_gains
 from .model import ROW_BUCKET
-from .search import actor_draws, orientation_variants, search_grid
+from .search import EXACT_CHECKS, SEARCH_PIXELS, SEARCH_SPACING, actor_draws, orientation_search, search_grid
 
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
-EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
-SEARCH_PIXELS = 8  # distinct best-ranked pixels per primitive for the critic and orientation searches
 SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
-SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
 NEAR_SHIFT_CELLS = 12  # cells (L1, 6 cm) around an unlikely grasp where near_shifts looks for a shift
 
 
@@ -178,11 +176,11 @@ class HybridSACPolicy:
                 action, unlikely = searched
                 if unlikely:
                     action = (self.handoffs.for_unlikely_grasp(observation, grasp_only)
-                              or self._shift_near(heightmap, t, preferred, maps, action, grasp_only) or action)
+                              or self._shift_near(observation, t, preferred, maps, action, grasp_only) or action)
                 return self.memory.remember(action)
             # nothing on the objects passed: the heuristic's wall and corner searches, the networks' sampled search
             stuck = [lambda: self.handoffs.when_stuck(observation, grasp_only, preferred),
-                     lambda: self._sampled_search(heightmap, t, preferred, maps, grasp_only)]
+                     lambda: self._sampled_search(observation, t, preferred, maps, grasp_only)]
             for answer in stuck[::-1] if self.agent.config.heuristic_after_samples else stuck:
                 if (action := answer()) is not None:
                     return self.memory.remember(action)
@@ -213,7 +211,8 @@ class HybridSACPolicy:
         # None of the actor's own poses is reachable there: search orientations at the best pixels (paper,
         # Exploration Heuristics: "searching feasible orientations for a given translation") and take the
         # feasible one the critic values most.
-        return self.memory.remember(self._orientation_search(heightmap, t, ranked, grasp_only, maps) or first)
+        return self.memory.remember(orientation_search(self.agent, self.validator, heightmap, t, ranked, grasp_only,
+                                                       maps) or first)
 
     def _best_unchecked(self, maps: dict, preferred: np.ndarray | None, grasp_only: bool) -> Action:
         """The actor's action at the best-ranked pixel, unchecked, when neither search found a feasible one
@@ -257,30 +256,36 @@ class HybridSACPolicy:
             out[p] = pixels
         return out
 
-    def _shift_near(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
-                    grasp: Action, grasp_only: bool) -> Action | None:
+    def _shift_near(self, observation, t: int, preferred: np.ndarray | None, maps: dict, grasp: Action,
+                    grasp_only: bool) -> Action | None:
         """``unlikely_grasps_after: near_shifts`` (ours): in place of a grasp still unlikely to hold, the sampled
         search's best feasible shift at object pixels within NEAR_SHIFT_CELLS of it (the object it cannot
         take: close to the walls a move off the wall exists about half the time, and the step-0 critic rarely
-        prefers it to the grasp). The next decision does not defer (one shift at a time); None: the grasp."""
+        prefers it to the grasp). The next decision does not defer (one shift at a time); None: the grasp.
+        With ``shift_lookahead`` only shifts whose predicted outcome raises Phi_1's best grasp on the object
+        they move by at least that much, the most first (lookahead.py)."""
         if self.agent.config.unlikely_grasps_after != "near_shifts" or grasp_only or preferred is None:
             return None
         rows, cols = np.indices(preferred.shape)
         near = preferred & (np.abs(rows - grasp.row) + np.abs(cols - grasp.col) <= NEAR_SHIFT_CELLS)
-        shift = self._sampled_search(heightmap, t, near, maps, grasp_only, primitives=(Primitive.SHIFT,))
+        shift = self._sampled_search(observation, t, near, maps, grasp_only, primitives=(Primitive.SHIFT,),
+                                     least_gain=self.agent.config.shift_lookahead or None)
         self._deferred = shift is not None
         if shift is not None:
             shift.why = f"in place of a grasp that holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
         return shift
 
-    def _sampled_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
-                        grasp_only: bool, primitives: tuple[Primitive, ...] | None = None) -> Action | None:
+    def _sampled_search(self, observation, t: int, preferred: np.ndarray | None, maps: dict, grasp_only: bool,
+                        primitives: tuple[Primitive, ...] | None = None, least_gain: float | None = None) -> Action | None:
         """Ours (``stuck_samples``): nothing on the objects passed the critic search (an object at a wall or
         in a corner, where few tilts and rolls fit): sampled parameters (``stuck_draws``) at untried object pixels,
         the critic ranks those the batch check passes and the best go in turn through the exact check. The
         networks' own answer where ``heuristic_when_stuck`` hands the decision over; None when none passes.
-        ``primitives``: only these are drawn (:meth:`_shift_near`); None: both (grasps only when grasp_only)."""
-        n = self.agent.config.stuck_samples
+        ``primitives``: only these are drawn (:meth:`_shift_near`); None: both (grasps only when grasp_only).
+        ``least_gain``: see :meth:`_critic_search`; None: -inf with ``shift_lookahead`` (the shifts ranked by it)."""
+        n, heightmap = self.agent.config.stuck_samples, observation.heightmap
+        if least_gain is None and self.agent.config.shift_lookahead:
+            least_gain = -np.inf
         if not n or preferred is None or not preferred.any():
             return None
         pixels = np.argwhere(preferred)
@@ -297,8 +302,8 @@ class HybridSACPolicy:
         else:
             groups = [list(proposals.values())]
         for group in groups:
-            searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in group},
-                                           grasp_only=grasp_only, proposals=group)
+            searched = self._critic_search(heightmap, t, preferred, maps, {p: [] for p, *_ in group}, observation,
+                                           grasp_only, proposals=group, least_gain=least_gain)
             if searched is not None and not self._hopeless(heightmap, searched[0], grasp_only):
                 return searched[0]
         return None
@@ -306,7 +311,9 @@ class HybridSACPolicy:
     def _hopeless(self, heightmap: np.ndarray, action: Action, grasp_only: bool) -> bool:
         """A grasp whose success probability by Phi_1 is below ``stuck_grasp_floor`` (ours). Never with grasps
         only: there a failed grasp is the one way to nudge an object off a wall (close to the walls the floor
-        cost 8 points of completion, -14 to -2), and the refused answer counts as a failed grasp."""
+        cost 8 points of completion, -14 to -2), and the refused answer counts as a failed grasp. Only the
+        grasp the search chose: dropping every candidate below the floor before the exact check measured no
+        better (docs/decisions.md)."""
         floor = self.agent.config.stuck_grasp_floor
         if action.primitive != Primitive.GRASP or floor <= 0.0 or grasp_only:
             return False
@@ -317,7 +324,8 @@ class HybridSACPolicy:
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
-                       grasp_only: bool = False, proposals: list | None = None) -> tuple[Action, bool] | None:
+                       grasp_only: bool = False, proposals: list | None = None,
+                       least_gain: float | None = None) -> tuple[Action, bool] | None:
         """Maximizes Q over parameters more thoroughly than the actor alone: at the pixels of
         :meth:`_search_pixels`, the actor's parameters and a fixed grid (:func:`search_grid`), and with
         ``heuristic_candidates`` the heuristic's candidate poses at untried pixels, are batch checked and
@@ -325,7 +333,8 @@ class HybridSACPolicy:
         whether it is a grasp unlikely to hold (:meth:`_unlikely_grasps`), None when none passes. Poses like
         a failed action's go last, then unlikely grasps, then pixels off the objects; Phi_0 ranks within
         each group. ``proposals``: (primitive, params, pixels, source) scored beside the grid; None: the
-        heuristic's candidate poses (``heuristic_candidates``)."""
+        heuristic's candidate poses (``heuristic_candidates``). ``least_gain`` (``shift_lookahead``): shifts
+        go by the gain their predicted outcome gives Phi_1 (lookahead.py) before Phi_0, those below it dropped."""
         found = []  # (sort key, q, primitive, row, col, params, source)
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
         if proposals is None:
@@ -352,12 +361,22 @@ class HybridSACPolicy:
             # fp32 (ours): in bf16 a median 12 of 16 yaws tied, and the sort then kept the grid's first.
             values = self.agent.critic_values(maps[p]["embedding"], p, t, where, params,
                                               bf16=False if self.agent.config.search_fp32 else None)
+            gains = np.zeros(len(values))
+            if least_gain is not None and p == Primitive.SHIFT and getattr(observation, "mask", None) is not None:
+                gains = np.nan_to_num(lookahead_gains(self.agent, self.validator, heightmap, observation.mask, where,
+                                                      params, values, self._phi1_embedding(heightmap)), nan=-np.inf)
+                keep = gains >= least_gain
+                values, where, params, origin, gains = values[keep], where[keep], params[keep], origin[keep], gains[keep]
+                if not keep.any():
+                    continue
             ties = self.rng.random(len(values))
             like_failed = self.memory.like_failed(p, params, where)  # last, whatever the critic says (ours)
             unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested)  # after likelier grasps (ours)
-            for v, (r, c), a, tie, again, weak, src in zip(values, where, params, ties, like_failed, unlikely, origin):
+            for v, (r, c), a, tie, again, weak, src, gain in zip(values, where, params, ties, like_failed, unlikely,
+                                                                 origin, gains):
                 first = preferred is None or bool(preferred[r, c])
-                found.append(((bool(again), bool(weak), not first, -float(v), tie), float(v), p, int(r), int(c), a, src))
+                found.append(((bool(again), bool(weak), not first, -gain, -float(v), tie), float(v), p, int(r), int(c),
+                              a, src))
         found.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each
@@ -413,38 +432,11 @@ class HybridSACPolicy:
     def _grasp_success(self, heightmap: np.ndarray, where: np.ndarray, params: np.ndarray) -> np.ndarray:
         """(N,) success probability by Phi_1 of grasps ``params`` at ``where``, in fp32; its encoder runs once
         per decision (the critic search, the stuck search and the stuck floor all ask it)."""
-        last = self.agent.horizon - 1
-        if self._last_embedding is None:
-            self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, last)
-        return self.agent.critic_values(self._last_embedding, Primitive.GRASP, last, where, params, bf16=False)
+        return self.agent.critic_values(self._phi1_embedding(heightmap), Primitive.GRASP, self.agent.horizon - 1,
+                                        where, params, bf16=False)
 
-    def _orientation_search(self, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool,
-                            maps: dict) -> Action | None:
-        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]] = {}
-        for _, p, r, c in ranked:
-            chosen = pixels_by_primitive.setdefault(p, [])
-            if len(chosen) < SEARCH_PIXELS and all(abs(r - r2) + abs(c - c2) > SEARCH_SPACING for r2, c2 in chosen):
-                chosen.append((r, c))
-        candidates = []  # (q, primitive, row, col, params)
-        for p, pixels in pixels_by_primitive.items():
-            if grasp_only and p == Primitive.SHIFT:
-                continue
-            actor = maps[p]["action"][0].numpy()
-            base = [actor[:, r, c] for r, c in pixels]
-            params, where, origin = [], [], []
-            for (r, c), a in zip(pixels, base):
-                for k, variant in enumerate(orientation_variants(p, a)):
-                    params.append(variant)
-                    where.append((r, c))
-                    origin.append("actor" if k == 0 else "grid")  # the actor's own, then fixed tilts and yaws
-            params, where, origin = np.array(params), np.array(where), np.array(origin, object)
-            ok = self.validator.batch_feasible(p, params, heightmap, where)
-            if not ok.any():
-                continue
-            params, where, origin = params[ok], where[ok], origin[ok]
-            q = self.agent.critic_values(maps[p]["embedding"], p, t, where, params)
-            candidates += [(float(v), p, int(rc[0]), int(rc[1]), a, str(src))
-                           for v, rc, a, src in zip(q, where, params, origin)]
-        candidates.sort(key=lambda item: -item[0])
-        return self.validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source=src)
-                                              for q_value, p, r, c, a, src in candidates[:EXACT_CHECKS]], heightmap)
+    def _phi1_embedding(self, heightmap: np.ndarray):
+        """Phi_1's grasp embedding of the heightmap being decided, computed once per decision."""
+        if self._last_embedding is None:
+            self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, self.agent.horizon - 1)
+        return self._last_embedding

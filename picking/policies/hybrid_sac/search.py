@@ -1,5 +1,5 @@
 """The parameter sets the greedy decision's searches score with the critic (``HybridSACPolicy``): the critic
-search's fixed grid, the orientation search's variants of the actor's pose, and the sampled search's draws."""
+search's fixed grid, the orientation search (the actor's pose in other tilts and yaws), the sampled search's draws."""
 
 from __future__ import annotations
 
@@ -7,8 +7,12 @@ import numpy as np
 
 from picking import action_space as A
 from picking.action_space import Primitive
+from picking.primitives import Action
 
 _GRIDS: dict[tuple[Primitive, bool], np.ndarray] = {}
+EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
+SEARCH_PIXELS = 8  # distinct best-ranked pixels per primitive for the critic and orientation searches
+SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
 SHIFT_GRID_ROLLS_DEG = (15, -15, 30, -30)  # shift_grid_rolls: rolls at +-25 degrees of pitch, 8 cm pushes
 
 
@@ -64,3 +68,37 @@ def orientation_variants(primitive: Primitive, normalized: np.ndarray) -> list[n
                 v[roll_i] = roll
             out.append(A.normalize(primitive, v))
     return out
+
+
+def orientation_search(agent, validator, heightmap: np.ndarray, t: int, ranked: list, grasp_only: bool,
+                       maps: dict) -> Action | None:
+    """The actor's pose with other tilts and yaws (:func:`orientation_variants`) at the SEARCH_PIXELS best of
+    ``ranked`` ((q, primitive, row, col)), the feasible one the critic values most; None when none passes."""
+    pixels_by_primitive: dict[Primitive, list[tuple[int, int]]] = {}
+    for _, p, r, c in ranked:
+        chosen = pixels_by_primitive.setdefault(p, [])
+        if len(chosen) < SEARCH_PIXELS and all(abs(r - r2) + abs(c - c2) > SEARCH_SPACING for r2, c2 in chosen):
+            chosen.append((r, c))
+    candidates = []  # (q, primitive, row, col, params)
+    for p, pixels in pixels_by_primitive.items():
+        if grasp_only and p == Primitive.SHIFT:
+            continue
+        actor = maps[p]["action"][0].numpy()
+        base = [actor[:, r, c] for r, c in pixels]
+        params, where, origin = [], [], []
+        for (r, c), a in zip(pixels, base):
+            for k, variant in enumerate(orientation_variants(p, a)):
+                params.append(variant)
+                where.append((r, c))
+                origin.append("actor" if k == 0 else "grid")  # the actor's own, then fixed tilts and yaws
+        params, where, origin = np.array(params), np.array(where), np.array(origin, object)
+        ok = validator.batch_feasible(p, params, heightmap, where)
+        if not ok.any():
+            continue
+        params, where, origin = params[ok], where[ok], origin[ok]
+        q = agent.critic_values(maps[p]["embedding"], p, t, where, params)
+        candidates += [(float(v), p, int(rc[0]), int(rc[1]), a, str(src))
+                       for v, rc, a, src in zip(q, where, params, origin)]
+    candidates.sort(key=lambda item: -item[0])
+    return validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source=src)
+                                     for q_value, p, r, c, a, src in candidates[:EXACT_CHECKS]], heightmap)
