@@ -1098,6 +1098,28 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
     assert not policy._hopeless(obs.heightmap, likely, grasp_only=True)  # with grasps only, no floor
 
 
+def test_the_heuristic_grasp_when_stuck_meets_the_same_floor(monkeypatch):
+    """heuristic_grasp_floor (ours; default.pt since 2026-12-24, fifth sitting): nothing on the object passes
+    (rows >= 3 rejected, the object at rows 8-12), so the heuristic's wall and corner searches answer, here
+    with a grasp. With the flag it runs only if Phi_1 gives it at least stuck_grasp_floor, else the
+    unchecked action (the env refuses it); without the flag, or above the floor, the heuristic's grasp."""
+    mask = np.zeros(SMALL, bool)
+    mask[8:13, 8:13] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+    scripted = Action(Primitive.GRASP, 9, 9, np.zeros(3), source="heuristic")
+
+    def decide(success, flag):
+        agent = HybridSAC(small_config(use_bf16=False, stuck_grasp_floor=0.1, heuristic_grasp_floor=flag))
+        monkeypatch.setattr(agent, "critic_values", floor_critic(success))
+        policy = HybridSACPolicy(agent, RejectRows(3))
+        monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False: scripted)
+        return policy.act(obs)
+
+    assert decide(0.3, True) is scripted and decide(0.05, False) is scripted
+    left = decide(0.05, True)
+    assert left.source == "actor" and left.row >= 3 and "p < 0.1 by Phi_1" in left.why
+
+
 def test_heuristic_takes_turns_after_failures_seen_in_the_mask(monkeypatch):
     """heuristic_after_failures=2 (ours): two actions that changed nothing in the mask, then the heuristic and
     the policy take turns; a grasp that takes an object out of the mask ends the run of failures."""

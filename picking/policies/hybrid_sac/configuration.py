@@ -63,6 +63,9 @@ class DecisionConfig:
     #                          passed (close to the walls 2 of 75 grasps below 0.1 held, seeds 7000-7024); 0: any
     #                          (the paper); the networks mode and default.pt since 2026-12-24 (third sitting) set 0.1
     #                          (docs/decisions.md)
+    heuristic_grasp_floor: bool = spec(False)  # ours: with heuristic_when_stuck, stuck_grasp_floor also holds for the
+    #                          heuristic's grasp when stuck (it runs only if Phi_1 gives it at least the floor);
+    #                          False: the heuristic's answer runs as it is
     shift_lookahead: float = spec(0.0, low=0.0, high=1.0)  # ours, not kept: the sampled search ranks its shifts by how
     #                          much Phi_1's best grasp on the object a shift moves rises on the heightmap it is
     #                          predicted to leave (lookahead.py), and near_shifts runs only those that raise it by
@@ -233,7 +236,7 @@ PAPER: dict[str, Any] = {
     "own_states_only": False, "orientation_features": False,
     "steered_critic": False, "heuristic_candidates": False, "failed_pose_memory": False,
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
-    "stuck_grasp_floor": 0.0, "shift_lookahead": 0.0,
+    "stuck_grasp_floor": 0.0, "heuristic_grasp_floor": False, "shift_lookahead": 0.0,
     "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
     "shift_grid_rolls": False,
 }

@@ -182,7 +182,7 @@ class HybridSACPolicy:
             stuck = [lambda: self.handoffs.when_stuck(observation, grasp_only, preferred),
                      lambda: self._sampled_search(observation, t, preferred, maps, grasp_only)]
             for answer in stuck[::-1] if self.agent.config.heuristic_after_samples else stuck:
-                if (action := answer()) is not None:
+                if (action := answer()) is not None and not self._hopeless_heuristic(heightmap, action, grasp_only):
                     return self.memory.remember(action)
             if self.agent.config.stuck_samples and not self.agent.config.search_after_samples:
                 return self.memory.remember(self._best_unchecked(maps, preferred, grasp_only))
@@ -321,6 +321,11 @@ class HybridSACPolicy:
                         < floor)
         self._left_hopeless |= hopeless
         return hopeless
+
+    def _hopeless_heuristic(self, heightmap: np.ndarray, action: Action, grasp_only: bool) -> bool:
+        """``heuristic_grasp_floor`` (ours): the heuristic's grasp when stuck, below ``stuck_grasp_floor``."""
+        return action.source == "heuristic" and self.agent.config.heuristic_grasp_floor and \
+            self._hopeless(heightmap, action, grasp_only)
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
