@@ -1099,7 +1099,7 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
 
 
 def test_the_heuristic_grasp_when_stuck_meets_the_same_floor(monkeypatch):
-    """heuristic_grasp_floor (ours; default.pt since 2026-12-24, fifth sitting): nothing on the object passes
+    """heuristic_grasp_floor (ours; default.pt since 2026-12-24, sixth sitting): nothing on the object passes
     (rows >= 3 rejected, the object at rows 8-12), so the heuristic's wall and corner searches answer, here
     with a grasp. With the flag it runs only if Phi_1 gives it at least stuck_grasp_floor, else the
     unchecked action (the env refuses it); without the flag, or above the floor, the heuristic's grasp."""

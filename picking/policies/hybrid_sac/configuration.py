@@ -61,11 +61,12 @@ class DecisionConfig:
     stuck_grasp_floor: float = spec(0.0, low=0.0, high=1.0)  # ours: the stuck search runs a sampled grasp only if Phi_1
     #                          gives it at least this (not with grasps only); below it the decision goes on as if none
     #                          passed (close to the walls 2 of 75 grasps below 0.1 held, seeds 7000-7024); 0: any
-    #                          (the paper); the networks mode and default.pt since 2026-12-24 (third sitting) set 0.1
-    #                          (docs/decisions.md)
+    #                          (the paper); the networks mode (since 2026-12-24, fourth sitting) and default.pt (its
+    #                          fifth) set 0.1 (docs/decisions.md)
     heuristic_grasp_floor: bool = spec(False)  # ours: with heuristic_when_stuck, stuck_grasp_floor also holds for the
-    #                          heuristic's grasp when stuck (it runs only if Phi_1 gives it at least the floor);
-    #                          False: the heuristic's answer runs as it is
+    #                          heuristic's grasp when stuck (it runs only if Phi_1 gives it at least the floor; such
+    #                          grasps held 0 of 36 in four shipped cells); False: the heuristic's answer runs as it
+    #                          is; default.pt sets it since 2026-12-24, sixth sitting (docs/decisions.md)
     shift_lookahead: float = spec(0.0, low=0.0, high=1.0)  # ours, not kept: the sampled search ranks its shifts by how
     #                          much Phi_1's best grasp on the object a shift moves rises on the heightmap it is
     #                          predicted to leave (lookahead.py), and near_shifts runs only those that raise it by
