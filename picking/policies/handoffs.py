@@ -5,7 +5,8 @@ A learned policy's greedy decision (:class:`DecisionHandoffs`, hybrid SAC's deci
 * ``heuristic_after_failures``: after that many failed actions in a row, every other decision;
 * ``heuristic_candidates``: the heuristic's candidate poses, for the critic to rank (source
   ``heuristic_pose`` when one is chosen: the critic decided, the heuristic proposed);
-* ``heuristic_when_stuck``: when nothing on the objects passes the checks;
+* ``heuristic_when_stuck``: when nothing on the objects passes the checks (with ``heuristic_grasp_floor``
+  the policy leaves its grasp if Phi_1 gives it less than ``stuck_grasp_floor``);
 * ``unlikely_grasps_after: heuristic``: when the chosen grasp is still unlikely to hold.
 
 Training (:class:`TrainingHandoffs`, ``TrainConfig``): the epsilon-greedy exploration steps (paper,

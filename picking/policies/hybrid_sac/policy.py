@@ -324,8 +324,8 @@ class HybridSACPolicy:
 
     def _hopeless_heuristic(self, heightmap: np.ndarray, action: Action, grasp_only: bool) -> bool:
         """``heuristic_grasp_floor`` (ours): the heuristic's grasp when stuck, below ``stuck_grasp_floor``."""
-        return action.source == "heuristic" and self.agent.config.heuristic_grasp_floor and \
-            self._hopeless(heightmap, action, grasp_only)
+        return (action.source == "heuristic" and self.agent.config.heuristic_grasp_floor
+                and self._hopeless(heightmap, action, grasp_only))
 
     def _critic_search(self, heightmap: np.ndarray, t: int, preferred: np.ndarray | None, maps: dict,
                        pixels_by_primitive: dict[Primitive, list[tuple[int, int]]], observation=None,
