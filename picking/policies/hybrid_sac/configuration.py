@@ -65,7 +65,7 @@ class DecisionConfig:
     #                          fifth) set 0.1 (docs/decisions.md)
     heuristic_grasp_floor: bool = spec(False)  # ours: with heuristic_when_stuck, stuck_grasp_floor also holds for the
     #                          heuristic's grasp when stuck (it runs only if Phi_1 gives it at least the floor; such
-    #                          grasps held 0 of 36 in four shipped cells); False: the heuristic's answer runs as it
+    #                          grasps held 0 of 27 in four table cells); False: the heuristic's answer runs as it
     #                          is; default.pt sets it since 2026-12-24, sixth sitting (docs/decisions.md)
     shift_lookahead: float = spec(0.0, low=0.0, high=1.0)  # ours, not kept: the sampled search ranks its shifts by how
     #                          much Phi_1's best grasp on the object a shift moves rises on the heightmap it is
