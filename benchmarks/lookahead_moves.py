@@ -62,7 +62,8 @@ def gains(data, policy_file: str, count: int) -> dict:
             continue
 
         def best(hm, cells):
-            return lookahead.best_grasp(agent, validator, hm, agent.embedding(hm, Primitive.GRASP, 1, bf16=False), cells)
+            embedding = agent.embedding(hm, Primitive.GRASP, agent.horizon - 1, bf16=False)
+            return lookahead.best_grasp(agent, validator, hm, embedding, cells)
 
         predicted_map = lookahead.moved_heightmap(now_map, labels, int(label[0]), move[0])
         moved = np.clip(np.argwhere(region) + np.rint(move[0]).astype(int), 0, np.array(labels.shape) - 1)
@@ -87,8 +88,6 @@ def main() -> None:
     with np.load(args.replay) as stored:  # each array read once (an npz entry is read whole on every access)
         data = {k: stored[k] for k in ("primitive", "pixel", "params", "rgb", "height", "next_rgb", "next_height")}
     index = np.nonzero(np.asarray(data["primitive"]) == int(Primitive.SHIFT))[0][: args.shifts]
-    shares = lookahead.DRAG_SHARE, lookahead.PUSH_SHARE
-    lookahead.DRAG_SHARE = lookahead.PUSH_SHARE = 1.0  # the move at full share; the gains below use the shipped ones
     cases: dict[str, list[tuple[float, float, float]]] = {"landed_on_it": [], "from_beside": []}
     for i in index:
         before = np.asarray(data["height"][i], np.float32) > HEIGHT_CELL
@@ -99,7 +98,7 @@ def main() -> None:
         pixel, params = np.asarray(data["pixel"][i])[None], np.asarray(data["params"][i], np.float64)[None]
         direction = A.denormalize(Primitive.SHIFT, params)[0, 4]
         unit = np.array([np.cos(direction), np.sin(direction)])
-        label, move = lookahead.predicted_moves(labels, pixel, params)
+        label, move = lookahead.predicted_moves(labels, pixel, params, drag_share=1.0, push_share=1.0)  # full share
         if label[0] == 0:
             continue
         actual = float((np.argwhere(after).mean(0) - np.argwhere(before).mean(0)) @ unit)
@@ -116,8 +115,7 @@ def main() -> None:
                         "median_ratio": round(float(np.median(moved / np.maximum(predicted, 1e-6))), 3)
                         if len(rows) else None,
                         "share_moving_over_1_cell": round(float(np.mean(moved > 1.0)), 3) if len(rows) else None}
-    lookahead.DRAG_SHARE, lookahead.PUSH_SHARE = shares
-    result["shares"] = {"drag": shares[0], "push": shares[1]}
+    result["shares"] = {"drag": lookahead.DRAG_SHARE, "push": lookahead.PUSH_SHARE}
     if args.policy:
         result["gains"] = gains(data, args.policy, args.gains)
     write_text(args.out, json.dumps(result, indent=2) + "\n")

@@ -33,11 +33,12 @@ LOOKAHEAD_OUTCOMES = 8  # outcomes scored per decision (one encoder batch of 8 h
 SCORE_PIXELS = 12  # cells of a moved object (a 2-cell lattice, nearest its centre) where Phi_1's grasp grid runs
 
 
-def predicted_moves(labels: np.ndarray, pixels: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def predicted_moves(labels: np.ndarray, pixels: np.ndarray, params: np.ndarray, drag_share: float = DRAG_SHARE,
+                    push_share: float = PUSH_SHARE) -> tuple[np.ndarray, np.ndarray]:
     """Per candidate shift (normalized ``params`` (N, 5) at ``pixels`` (N, 2)): the object it moves (its label
     in ``labels``, 0: none) and the move (N, 2) in cells (rows, cols), clipped so the object stays in the bin.
-    A hand that lands on an object drags it DRAG_SHARE of the push; one that lands beside it pushes it
-    PUSH_SHARE of the rest of the push after the fingers reach it."""
+    A hand that lands on an object drags it ``drag_share`` of the push; one that lands beside it pushes it
+    ``push_share`` of the rest of the push after the fingers reach it."""
     shape = np.array(labels.shape)
     physical = A.denormalize(Primitive.SHIFT, params)
     cells, direction = physical[:, 3] / A.RESOLUTION, physical[:, 4]
@@ -52,7 +53,7 @@ def predicted_moves(labels: np.ndarray, pixels: np.ndarray, params: np.ndarray) 
     first = np.argmax(touched > 0, axis=1)
     landed = labels[pixels[:, 0], pixels[:, 1]]
     label = np.where(landed > 0, landed, touched[np.arange(len(first)), first])
-    travel = np.where(landed > 0, DRAG_SHARE * cells, np.where(label > 0, PUSH_SHARE * (cells - first), 0.0))
+    travel = np.where(landed > 0, drag_share * cells, np.where(label > 0, push_share * (cells - first), 0.0))
     move = travel[:, None] * unit
     for k in np.unique(label[label > 0]):  # an object stops at the walls, sliding along them
         rows, cols = np.nonzero(labels == k)
