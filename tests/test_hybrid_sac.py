@@ -1098,6 +1098,32 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
     assert not policy._hopeless(obs.heightmap, likely, grasp_only=True)  # with grasps only, no floor
 
 
+def test_the_stuck_search_draws_again_before_it_gives_up(monkeypatch):
+    """stuck_rounds (ours): nothing on the object passes the critic search (rows >= 3 rejected, the object at
+    rows 8-12); a round of the sampled search that finds nothing is followed by another with fresh draws, up
+    to stuck_rounds, and only then the unchecked action (which the env refuses, one action lost). With
+    heuristic_after_samples the heuristic comes after every round."""
+    mask = np.zeros(SMALL, bool)
+    mask[8:13, 8:13] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+    found = Action(Primitive.SHIFT, 9, 9, np.zeros(5), source="sampled")
+
+    def decide(rounds, answers, **fields):
+        policy = HybridSACPolicy(HybridSAC(small_config(use_bf16=False, stuck_rounds=rounds, **fields)), RejectRows(3))
+        calls = []
+        monkeypatch.setattr(policy, "_sampled_search", lambda *a, **k: calls.append("sampled") or answers[len(calls) - 1])
+        if policy.heuristic is not None:
+            monkeypatch.setattr(policy.heuristic, "act", lambda *a, **k: calls.append("heuristic") or found)
+        return policy.act(obs), calls
+
+    networks = {"heuristic_when_stuck": False}
+    assert decide(3, [None, found, None], **networks) == (found, ["sampled", "sampled"])
+    left, calls = decide(2, [None, None, found], **networks)
+    assert calls == ["sampled", "sampled"] and left.source == "actor" and left.row >= 3
+    assert decide(1, [None, found], **networks)[0].source == "actor"  # one round: the files before
+    assert decide(2, [None, None], heuristic_when_stuck=True)[1] == ["sampled", "sampled", "heuristic"]
+
+
 def test_the_heuristic_grasp_when_stuck_meets_the_same_floor(monkeypatch):
     """heuristic_grasp_floor (ours; default.pt since 2026-12-24, sixth sitting): nothing on the object passes
     (rows >= 3 rejected, the object at rows 8-12), so the heuristic's wall and corner searches answer, here

@@ -46,6 +46,10 @@ class DecisionConfig:
     #                          and no heuristic takes over, this many uniformly sampled parameter sets per primitive
     #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none;
     #                          800 until 2026-12-24 (4000: +9 completion close to the walls, docs/learner.md)
+    stuck_rounds: int = spec(1, low=1, high=20)  # ours, measured, not set anywhere: rounds of that search, each
+    #                          with fresh draws, before the unchecked answer; 4 gave +1 to +3 completion on held-out
+    #                          seeds but a refused decision takes 4x as long, and refused decisions are ~40 % of
+    #                          the benchmark's (p90 past 150 ms; docs/decisions.md); 1: one round
     stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
     #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
     #                          each pixel (the demonstrations' poses, with its spread), or half and half; not
@@ -239,7 +243,7 @@ PAPER: dict[str, Any] = {
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
     "stuck_grasp_floor": 0.0, "heuristic_grasp_floor": False, "shift_lookahead": 0.0,
     "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
-    "shift_grid_rolls": False,
+    "shift_grid_rolls": False, "stuck_rounds": 1,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when

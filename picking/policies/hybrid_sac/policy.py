@@ -178,10 +178,12 @@ class HybridSACPolicy:
                     action = (self.handoffs.for_unlikely_grasp(observation, grasp_only)
                               or self._shift_near(observation, t, preferred, maps, action, grasp_only) or action)
                 return self.memory.remember(action)
-            # nothing on the objects passed: the heuristic's wall and corner searches, the networks' sampled search
-            stuck = [lambda: self.handoffs.when_stuck(observation, grasp_only, preferred),
-                     lambda: self._sampled_search(observation, t, preferred, maps, grasp_only)]
-            for answer in stuck[::-1] if self.agent.config.heuristic_after_samples else stuck:
+            # nothing on the objects passed: the heuristic's wall and corner searches, the networks' sampled
+            # search (stuck_rounds rounds, each with fresh draws)
+            heuristic = [lambda: self.handoffs.when_stuck(observation, grasp_only, preferred)]
+            rounds = [lambda: self._sampled_search(observation, t, preferred, maps, grasp_only)]
+            rounds *= self.agent.config.stuck_rounds
+            for answer in rounds + heuristic if self.agent.config.heuristic_after_samples else heuristic + rounds:
                 if (action := answer()) is not None and not self._hopeless_heuristic(heightmap, action, grasp_only):
                     return self.memory.remember(action)
             if self.agent.config.stuck_samples and not self.agent.config.search_after_samples:
