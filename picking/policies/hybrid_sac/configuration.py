@@ -46,10 +46,10 @@ class DecisionConfig:
     #                          and no heuristic takes over, this many uniformly sampled parameter sets per primitive
     #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none;
     #                          800 until 2026-12-24 (4000: +9 completion close to the walls, docs/learner.md)
-    stuck_rounds: int = spec(1, low=1, high=20)  # ours: rounds of that search, each with fresh draws, before the
-    #                          unchecked answer (which the env refuses: an action and a failure lost); 1: one round
-    #                          (files saved before 2026-12-24, seventh sitting); the networks mode and default.pt
-    #                          set 4 (held-out seeds: +2 to +3 completion, p90 decision 123 ms; docs/decisions.md)
+    stuck_rounds: int = spec(1, low=1, high=20)  # ours, measured, not kept: rounds of that search, each with fresh
+    #                          draws, before the unchecked answer (which the env refuses); 4 gave clearance and
+    #                          completion in every table cell (close to the walls, shipped: +7 completions) but
+    #                          decisions past the 60 ms median on this CPU (docs/decisions.md); 1: one round
     stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
     #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
     #                          each pixel (the demonstrations' poses, with its spread), or half and half; not
@@ -262,14 +262,13 @@ DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(DecisionConfig))
 # ``--decisions``: "shipped" is the file's own; "networks" takes nothing from the heuristic (no handoff, no
 # heuristic pose) and keeps the rules that do not consult it (object ranking, critic search, tabu, failed-pose
 # memory, the floor's ordering, and in place of the heuristic for an unlikely grasp the networks' own shift
-# near it: "near_shifts", since 2026-12-24; "grasps" before, docs/decisions.md; four rounds of the sampled search
-# when stuck since its seventh sitting); "paper" is the paper's
+# near it: "near_shifts", since 2026-12-24; "grasps" before, docs/decisions.md); "paper" is the paper's
 # inference: argmax over the Q-maps of the pixels that pass the feasibility check, the actor's parameters
 # there (paper, Inference).
 DECISION_MODES: dict[str, dict[str, Any]] = {
     "shipped": {},
     "networks": {"heuristic_when_stuck": False, "unlikely_grasps_after": "near_shifts", "heuristic_candidates": False,
-                 "heuristic_after_failures": 0, "stuck_grasp_floor": 0.1, "stuck_rounds": 4},
+                 "heuristic_after_failures": 0, "stuck_grasp_floor": 0.1},
     "paper": {**{k: PAPER[k] for k in DECISION_FIELDS if k in PAPER}, "act_on_objects": False, "critic_search": False,
               "heuristic_after_failures": 0, "unlikely_grasps_after": "grasps"},
 }
