@@ -47,8 +47,8 @@ class DecisionConfig:
     #                          at object pixels, ranked by the critic (the networks' own corner search); 0: none;
     #                          800 until 2026-12-24 (4000: +9 completion close to the walls, docs/learner.md)
     stuck_rounds: int = spec(1, low=1, high=20)  # ours, measured, not kept: rounds of that search, each with fresh
-    #                          draws, before the unchecked answer (which the env refuses); 4 gave clearance and
-    #                          completion in every table cell (close to the walls, shipped: +7 completions) but
+    #                          draws, before the unchecked answer (which the env refuses); 4 raised clearance and
+    #                          completion in 11 of 12 table cells (close to the walls, shipped: +7 completions) but
     #                          decisions past the 60 ms median on this CPU (docs/decisions.md); 1: one round
     stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
     #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
