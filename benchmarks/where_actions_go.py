@@ -19,6 +19,7 @@ import numpy as np
 from cli.arguments import add_decision_arguments, decision_overrides
 from picking import atomic
 from picking.action_space import Primitive
+from picking.policies.hybrid_sac.policy import NEAR_SHIFT_WHY
 
 P1_BINS = (0.25, 0.6)  # Phi_1's success probability: below the grasp floor, between, likely
 
@@ -32,7 +33,7 @@ def kind(action, info: dict, p1: float | None) -> str:
             return "grasp held"
         low, high = P1_BINS
         return "grasp failed, " + (f"p1 < {low}" if p1 < low else f"p1 {low}-{high}" if p1 < high else f"p1 >= {high}")
-    chooser = "near shift" if action.why.startswith("in place of a grasp") else action.source
+    chooser = "near shift" if action.why.startswith(NEAR_SHIFT_WHY) else action.source
     return f"shift ({chooser})" + ("" if info["effective"] else ", moved nothing")
 
 

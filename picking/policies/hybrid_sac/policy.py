@@ -39,6 +39,7 @@ from .search import EXACT_CHECKS, SEARCH_PIXELS, SEARCH_SPACING, actor_draws, or
 CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
 NEAR_SHIFT_CELLS = 12  # cells (L1, 6 cm) around an unlikely grasp where near_shifts looks for a shift
+NEAR_SHIFT_WHY = "in place of a grasp"  # how a near shift's ``why`` begins (benchmarks tell near shifts by it)
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -274,7 +275,7 @@ class HybridSACPolicy:
                                      least_gain=self.agent.config.shift_lookahead or None)
         self._deferred = shift is not None
         if shift is not None:
-            shift.why = f"in place of a grasp that holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
+            shift.why = f"{NEAR_SHIFT_WHY} that holds with p < {self.agent.config.grasp_success_floor:g} by Phi_1"
         return shift
 
     def _sampled_search(self, observation, t: int, preferred: np.ndarray | None, maps: dict, grasp_only: bool,
