@@ -6,7 +6,7 @@ each decision makes and how often the first candidate given to the exact check p
 
 ``PICKING_REACHABILITY=off`` in the environment gives the same without the reachability map. On a CPU
 with bf16 kernels the networks' passes run on a bf16 copy of the weights (the critic search stays fp32);
-``--fp32`` times them in fp32 there too, and the JSON's ``bf16`` says which ran.
+``PICKING_BF16=off`` times them in fp32 there too, and the JSON's ``bf16`` says which ran.
 """
 
 from __future__ import annotations
@@ -56,16 +56,12 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_episode_arguments(p)
     p.add_argument("--threads", type=int, default=2, help="torch threads")
-    p.add_argument("--fp32", action="store_true",
-                   help="the networks in fp32 even where this CPU has bf16 kernels (the issue's targets are fp32)")
     p.add_argument("--out", help="also write the JSON here")
     args = p.parse_args()
     overrides = decision_overrides(args.policy_set)
     torch.set_num_threads(args.threads)
     env, policy = env_and_policy(args)
     agent = getattr(policy, "agent", None)  # the hybrid SAC policy's networks; the heuristic has none
-    if args.fp32 and agent is not None:
-        agent.use_bf16 = False  # inference_networks then gives the fp32 networks themselves
     checks: list[bool] = []  # exact-check answers within the decision being timed
     deciding = [False]
 

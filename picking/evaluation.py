@@ -334,7 +334,8 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
     ``policy_sha256`` (of the policy file; None for a built-in policy), ``decisions`` and
     ``policy_overrides`` (how the file decided, :func:`picking.policies.make_policy`), ``seed``, ``grasp_only``,
-    ``workers``, ``wall_s``, ``code`` (:func:`code_version`), ``summary`` (counts,
+    ``workers``, ``wall_s``, ``code`` (:func:`code_version`), ``bf16`` (the networks ran on a bf16 copy of
+    their weights here, :func:`~picking.policies.numerics.bf16_supported`), ``summary`` (counts,
     see :func:`metrics`) and ``records`` (per-episode dicts,
     ordered by seed). ``workers > 1`` runs that many "spawn" processes, each building its own env and
     policy once; ``workers=1`` runs in this process. With ``ray_address`` the workers are actors of that Ray
@@ -345,6 +346,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     from tqdm import tqdm
 
     from picking.policies import check_policy
+    from picking.policies.numerics import bf16_supported
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -407,6 +409,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "workers": workers, "ray_address": ray_address,
         "wall_s": wall_before + time.perf_counter() - start, "resumed_episodes": len(done),
         "code": code,
+        "bf16": bf16_supported(),  # the networks' precision on this machine (PICKING_BF16); fp32 can change episodes
         "summary": summary,
         "records": [r.to_dict() for r in records],
     }

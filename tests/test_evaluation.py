@@ -102,6 +102,15 @@ def test_a_shipped_policy_is_found_by_name(tmp_path, monkeypatch):
     assert str(resolve_policy_file("nothing_shipped")) == "nothing_shipped"  # not shipped: the path as given
 
 
+def test_picking_bf16_off_means_fp32_on_any_cpu(monkeypatch):
+    from picking.policies.hybrid_sac import HybridSACConfig
+    from picking.policies.numerics import bf16_supported
+
+    monkeypatch.setenv("PICKING_BF16", "off")
+    assert bf16_supported() is False and HybridSACConfig().resolved_bf16() is False
+    assert HybridSACConfig(use_bf16=True).resolved_bf16() is True  # a config that says so still wins
+
+
 def test_metrics_edge_cases():
     assert action_efficiency([record_from_steps(0, 1, [G_FAIL] * 10)]) == 0.0  # nothing completed
     assert grasp_success([record_from_steps(0, 1, [S_NOTHING] * 10)]) == 0.0
@@ -144,6 +153,7 @@ def test_cli_eval_heuristic_cube(heuristic_cube):
     assert [r["seed"] for r in result["records"]] == [3, 4]
     assert result["scene"] == "cube_center" and result["policy"] == "heuristic" and result["seed"] == 3
     assert result["policy_sha256"] is None  # a built-in policy has no file
+    assert isinstance(result["bf16"], bool)  # which precision the networks ran in on this machine
     for key in ("clearance", "completion", "grasp_success", "action_efficiency"):
         assert 0.0 <= result[key] <= 100.0
     for r in result["records"]:

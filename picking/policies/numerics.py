@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from typing import Any
 
 
 def bf16_supported() -> bool:
-    """True when this CPU runs bf16 matmuls/convs natively (AMX or AVX512-BF16), so autocast pays off."""
+    """True when this CPU runs bf16 matmuls/convs natively (AMX or AVX512-BF16), so autocast pays off.
+    ``PICKING_BF16=off`` in the environment says False anywhere: fp32 as on a CPU without them (the networks
+    issue's speed targets are fp32; the same seeds then can give other episodes, README)."""
     import torch
 
+    if os.environ.get("PICKING_BF16", "").lower() in ("off", "0", "false"):
+        return False
     try:
         if torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported():
             return bool(torch.backends.mkldnn.is_available())
