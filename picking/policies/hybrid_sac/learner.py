@@ -15,8 +15,9 @@ from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .files import save_policy
 from .model import squashed_gaussian
-from .policy import CANDIDATES, HybridSACPolicy, feasibility_masks, preferred_pixels, ranked_feasible
+from .policy import HybridSACPolicy, preferred_pixels
 from .replay import ReplayMemory
+from .search import CANDIDATES, feasibility_masks, ranked_feasible
 
 
 class HybridSACLearner:

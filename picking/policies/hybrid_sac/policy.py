@@ -34,9 +34,18 @@ from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .lookahead import lookahead_gains
 from .model import ROW_BUCKET
-from .search import EXACT_CHECKS, SEARCH_PIXELS, SEARCH_SPACING, actor_draws, orientation_search, search_grid
+from .search import (
+    EXACT_CHECKS,
+    SEARCH_PIXELS,
+    SEARCH_SPACING,
+    actor_draws,
+    feasibility_masks,
+    orientation_search,
+    pixel_ranking,
+    ranked_feasible,
+    search_grid,
+)
 
-CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
 NEAR_SHIFT_CELLS = 12  # cells (L1, 6 cm) around an unlikely grasp where near_shifts looks for a shift
 NEAR_SHIFT_WHY = "in place of a grasp"  # how a near shift's ``why`` begins (benchmarks tell near shifts by it)
@@ -47,45 +56,6 @@ def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
     if not agent.config.act_on_objects:
         return None
     return object_pixels(getattr(observation, "mask", None), agent.config.object_margin_cells)
-
-
-def _ranking(q: np.ndarray, preferred: np.ndarray | None) -> np.ndarray:
-    """Flat pixel indices, preferred pixels first, each group by descending Q."""
-    if preferred is None:
-        return np.argsort(-q.ravel(), kind="stable")
-    return np.lexsort((-q.ravel(), ~preferred.ravel()))
-
-
-def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int,
-                      grasp_only: bool = False, candidates: int = CANDIDATES,
-                      preferred: np.ndarray | None = None, maps: dict | None = None) -> tuple[dict, dict]:
-    """Greedy maps of step network ``t`` and {Primitive: (H, W) bool} masks: True where one of the
-    ``candidates`` best-ranked pixels (``preferred`` ones first, then by Q) passes the batch check with
-    its own parameters (everything else False)."""
-    maps = agent.predict_maps(heightmap, t=t) if maps is None else maps
-    masks = {}
-    for p in (Primitive.GRASP, Primitive.SHIFT):
-        q = maps[p]["q"][0].numpy()
-        mask = np.zeros(q.shape, bool)
-        if not (grasp_only and p == Primitive.SHIFT):
-            flat = _ranking(q, preferred)[:candidates]
-            pixels = np.stack(np.unravel_index(flat, q.shape), 1)
-            params = maps[p]["action"][0].numpy()[:, pixels[:, 0], pixels[:, 1]].T
-            ok = validator.batch_feasible(p, params, heightmap, pixels)
-            mask[pixels[ok, 0], pixels[ok, 1]] = True
-        masks[p] = mask
-    return maps, masks
-
-
-def ranked_feasible(maps: dict, masks: dict, preferred: np.ndarray | None) -> list[tuple[float, Primitive, int, int]]:
-    """(q, primitive, row, col) of every pixel its mask passes, preferred (object) pixels of either primitive
-    first, then by descending Q: the one ranking of the greedy fallback and the learner's exploration."""
-    ranked = []
-    for p, mask in masks.items():
-        q = maps[p]["q"][0].numpy()
-        ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
-    ranked.sort(key=lambda item: (preferred is not None and not preferred[item[2], item[3]], -item[0]))
-    return ranked
 
 
 class HybridSACPolicy:
@@ -224,7 +194,7 @@ class HybridSACPolicy:
         best = {}  # {primitive: (Q, row, col)} at its best-ranked pixel
         for p in ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
             q = maps[p]["q"][0].numpy()
-            r, c = divmod(int(_ranking(np.nan_to_num(q, nan=-np.inf), preferred)[0]), q.shape[1])
+            r, c = divmod(int(pixel_ranking(np.nan_to_num(q, nan=-np.inf), preferred)[0]), q.shape[1])
             best[p] = (float(q[r, c]), r, c)
         p = Primitive.SHIFT if Primitive.SHIFT in best and self.agent.config.stuck_shifts_first else max(best, key=best.get)
         (q_value, r, c), actions = best[p], maps[p]["action"][0]
@@ -247,7 +217,7 @@ class HybridSACPolicy:
                 continue
             q = maps[p]["q"][0].numpy()
             pixels: list[tuple[int, int]] = []
-            for flat in _ranking(q, preferred):
+            for flat in pixel_ranking(q, preferred):
                 r, c = divmod(int(flat), q.shape[1])
                 if np.isnan(q[r, c]):
                     return None

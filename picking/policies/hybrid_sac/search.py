@@ -1,7 +1,10 @@
 """The parameter sets the greedy decision's searches score with the critic (``HybridSACPolicy``): the critic
-search's fixed grid, the orientation search (the actor's pose in other tilts and yaws), the sampled search's draws."""
+search's fixed grid, the orientation search (the actor's pose in other tilts and yaws), the sampled search's draws;
+and the pixel rankings and feasibility masks of the greedy fallback, which the learner's exploration shares."""
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -9,7 +12,11 @@ from picking import action_space as A
 from picking.action_space import Primitive
 from picking.primitives import Action
 
+if TYPE_CHECKING:
+    from .algorithm import HybridSAC
+
 _GRIDS: dict[tuple[Primitive, bool], np.ndarray] = {}
+CANDIDATES = 48  # top-Q pixels per primitive given to the batch feasibility check
 EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in order of Q
 SEARCH_PIXELS = 8  # distinct best-ranked pixels per primitive for the critic and orientation searches
 SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
@@ -102,3 +109,42 @@ def orientation_search(agent, validator, heightmap: np.ndarray, t: int, ranked: 
     candidates.sort(key=lambda item: -item[0])
     return validator.first_feasible([Action(p, r, c, a.astype(np.float64), q_value=q_value, source=src)
                                      for q_value, p, r, c, a, src in candidates[:EXACT_CHECKS]], heightmap)
+
+
+def pixel_ranking(q: np.ndarray, preferred: np.ndarray | None) -> np.ndarray:
+    """Flat pixel indices, preferred pixels first, each group by descending Q."""
+    if preferred is None:
+        return np.argsort(-q.ravel(), kind="stable")
+    return np.lexsort((-q.ravel(), ~preferred.ravel()))
+
+
+def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int,
+                      grasp_only: bool = False, candidates: int = CANDIDATES,
+                      preferred: np.ndarray | None = None, maps: dict | None = None) -> tuple[dict, dict]:
+    """Greedy maps of step network ``t`` and {Primitive: (H, W) bool} masks: True where one of the
+    ``candidates`` best-ranked pixels (``preferred`` ones first, then by Q) passes the batch check with
+    its own parameters (everything else False)."""
+    maps = agent.predict_maps(heightmap, t=t) if maps is None else maps
+    masks = {}
+    for p in (Primitive.GRASP, Primitive.SHIFT):
+        q = maps[p]["q"][0].numpy()
+        mask = np.zeros(q.shape, bool)
+        if not (grasp_only and p == Primitive.SHIFT):
+            flat = pixel_ranking(q, preferred)[:candidates]
+            pixels = np.stack(np.unravel_index(flat, q.shape), 1)
+            params = maps[p]["action"][0].numpy()[:, pixels[:, 0], pixels[:, 1]].T
+            ok = validator.batch_feasible(p, params, heightmap, pixels)
+            mask[pixels[ok, 0], pixels[ok, 1]] = True
+        masks[p] = mask
+    return maps, masks
+
+
+def ranked_feasible(maps: dict, masks: dict, preferred: np.ndarray | None) -> list[tuple[float, Primitive, int, int]]:
+    """(q, primitive, row, col) of every pixel its mask passes, preferred (object) pixels of either primitive
+    first, then by descending Q: the one ranking of the greedy fallback and the learner's exploration."""
+    ranked = []
+    for p, mask in masks.items():
+        q = maps[p]["q"][0].numpy()
+        ranked += [(float(q[r, c]), p, int(r), int(c)) for r, c in np.argwhere(mask)]
+    ranked.sort(key=lambda item: (preferred is not None and not preferred[item[2], item[3]], -item[0]))
+    return ranked
