@@ -81,6 +81,11 @@ class DecisionConfig:
     # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
     # How the floor was chosen: docs/learner.md.
     grasp_success_floor: float = spec(0.25, low=0.0, high=1.0)
+    # ours: what ranks the grasp candidates within each of those groups. "phi1": Phi_1's success probability
+    # (it tells grasps that hold from those that do not far better than Phi_0, docs/decisions.md); Phi_0 still
+    # chooses between grasping and shifting. "phi0": Phi_0 ranks (the paper). Files saved before 2026-12-24
+    # (eighth sitting) hold "phi0"; the networks mode sets "phi1" since then.
+    grasp_ranking: str = spec("phi1", choices=("phi0", "phi1"))
     # ours, with grasp_success_floor: "heuristic": after likelier grasps, and when the chosen grasp is still
     # unlikely the heuristic decides, if its action passes the exact check; "grasps": after likelier grasps
     # only, the primitive chosen by Phi_0 as before; "shifts": after every shift too, one shift at a time;
@@ -243,7 +248,7 @@ PAPER: dict[str, Any] = {
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
     "stuck_grasp_floor": 0.0, "heuristic_grasp_floor": False, "shift_lookahead": 0.0,
     "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
-    "shift_grid_rolls": False, "stuck_rounds": 1,
+    "shift_grid_rolls": False, "stuck_rounds": 1, "grasp_ranking": "phi0",
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when
@@ -268,7 +273,7 @@ DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(DecisionConfig))
 DECISION_MODES: dict[str, dict[str, Any]] = {
     "shipped": {},
     "networks": {"heuristic_when_stuck": False, "unlikely_grasps_after": "near_shifts", "heuristic_candidates": False,
-                 "heuristic_after_failures": 0, "stuck_grasp_floor": 0.1},
+                 "heuristic_after_failures": 0, "stuck_grasp_floor": 0.1, "grasp_ranking": "phi1"},
     "paper": {**{k: PAPER[k] for k in DECISION_FIELDS if k in PAPER}, "act_on_objects": False, "critic_search": False,
               "heuristic_after_failures": 0, "unlikely_grasps_after": "grasps"},
 }

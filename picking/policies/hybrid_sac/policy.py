@@ -349,12 +349,15 @@ class HybridSACPolicy:
                     continue
             ties = self.rng.random(len(values))
             like_failed = self.memory.like_failed(p, params, where)  # last, whatever the critic says (ours)
-            unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested)  # after likelier grasps (ours)
-            for v, (r, c), a, tie, again, weak, src, gain in zip(values, where, params, ties, like_failed, unlikely,
-                                                                 origin, gains):
+            ranks, success = values, None  # within the groups: Phi_0, or for grasps with grasp_ranking "phi1" Phi_1
+            if p == Primitive.GRASP and self.agent.config.grasp_ranking == "phi1" and t != self.agent.horizon - 1:
+                ranks = success = self._grasp_success(heightmap, where, params)
+            unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested, success)  # after likelier ones
+            for v, (r, c), a, tie, again, weak, src, gain, rank in zip(values, where, params, ties, like_failed,
+                                                                       unlikely, origin, gains, ranks):
                 first = preferred is None or bool(preferred[r, c])
-                found.append(((bool(again), bool(weak), not first, -gain, -float(v), tie), float(v), p, int(r), int(c),
-                              a, src))
+                found.append(((bool(again), bool(weak), not first, -gain, -float(rank), tie), float(v), p, int(r),
+                              int(c), a, src))
         found.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each
@@ -365,10 +368,10 @@ class HybridSACPolicy:
             by_primitive.setdefault(item[2], []).append(item)
         after_shifts = self.agent.config.unlikely_grasps_after == "shifts"
 
-        def order(p):  # the primitive with the best candidate first; "grasps": as if no grasp were unlikely
+        def order(p):  # the primitive with the best candidate by Phi_0 first; "grasps": as if no grasp were unlikely
             if after_shifts:
                 return by_primitive[p][0][0]
-            return min(item[0][:1] + item[0][2:] for item in by_primitive[p])
+            return min(item[0][:1] + item[0][2:4] + (-item[1],) + item[0][5:] for item in by_primitive[p])
 
         for p in sorted(by_primitive, key=order):
             per_pixel: dict[tuple[int, int], int] = {}
@@ -389,7 +392,7 @@ class HybridSACPolicy:
         return None
 
     def _unlikely_grasps(self, heightmap: np.ndarray, primitive: Primitive, t: int, where: np.ndarray,
-                         params: np.ndarray, rested: bool) -> np.ndarray:
+                         params: np.ndarray, rested: bool, success: np.ndarray | None = None) -> np.ndarray:
         """(N,) bool: grasp candidates whose success probability by the last step network (Phi_1) is below
         ``grasp_success_floor`` (ours); they go after likelier grasps, and with ``unlikely_grasps_after``
         "shifts" after the shifts too. Phi_0, which ranks the search, values a grasp and what may follow it;
@@ -400,12 +403,12 @@ class HybridSACPolicy:
         ``rested``: the last decision shifted while grasps were deferred, so none are now (a grasp is deferred
         for one shift at a time). Phi_1 has not seen every object: on unseen ones (cans, balls) it puts most
         grasps below the floor, and deferring them after the shifts, every time or one shift at a time, cost
-        completion there (README)."""
+        completion there (README). ``success``: Phi_1's probabilities of these candidates, if already known."""
         floor = self.agent.config.grasp_success_floor
         last = self.agent.horizon - 1
         if primitive != Primitive.GRASP or floor <= 0.0 or t == last or not len(params) or rested:
             return np.zeros(len(params), bool)
-        return self._grasp_success(heightmap, where, params) < floor
+        return (self._grasp_success(heightmap, where, params) if success is None else success) < floor
 
     def _grasp_success(self, heightmap: np.ndarray, where: np.ndarray, params: np.ndarray) -> np.ndarray:
         """(N,) success probability by Phi_1 of grasps ``params`` at ``where``, in fp32; its encoder runs once
