@@ -934,6 +934,35 @@ def test_unlikely_grasps_after_likelier_grasps_only(monkeypatch):
         small_config(unlikely_grasps_after="never")
 
 
+def test_phi1_ranks_the_grasps_and_phi0_the_primitives(monkeypatch):
+    """grasp_ranking (ours): Phi_0 prefers grasps at high columns, Phi_1 (every grasp likely, above the floor)
+    those at low columns. "phi1" takes Phi_1's likeliest grasp, "phi0" (the paper) Phi_0's best; Phi_0 still
+    chooses the primitive: valued above every grasp, a shift is taken with either ranking."""
+    mask = np.zeros(SMALL, bool)
+    mask[4:9, 4:12] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(11), SMALL), mask=mask)
+
+    def critic(shift_value):
+        def values(embedding, primitive, t, where, params, bf16=None):
+            if t == 1:
+                return 0.95 - 0.02 * where[:, 1]
+            return (10.0 + where[:, 1]) if primitive == Primitive.GRASP else np.full(len(params), shift_value)
+        return values
+
+    def decide(ranking, shift_value=1.0):
+        agent = HybridSAC(small_config(use_bf16=False, heuristic_candidates=False, grasp_success_floor=0.25,
+                                       unlikely_grasps_after="grasps", grasp_ranking=ranking))
+        monkeypatch.setattr(agent, "critic_values", critic(shift_value))
+        return HybridSACPolicy(agent, RejectRows(99)).act(obs)
+
+    by_phi1, by_phi0 = decide("phi1"), decide("phi0")
+    assert by_phi1.primitive == by_phi0.primitive == Primitive.GRASP
+    assert by_phi1.col < 6 and by_phi0.col > 9  # the object spans columns 4-11 (the grown mask a little more)
+    assert decide("phi1", shift_value=100.0).primitive == decide("phi0", shift_value=100.0).primitive == Primitive.SHIFT
+    with pytest.raises(ValueError, match="grasp_ranking"):
+        small_config(grasp_ranking="phi2")
+
+
 def test_near_shifts_move_the_object_an_unlikely_grasp_would_try(monkeypatch):
     """unlikely_grasps_after="near_shifts" (ours): Phi_0 values every grasp above every shift here. When the
     chosen grasp is below the floor, the networks' sampled shift at object pixels near it goes instead, once

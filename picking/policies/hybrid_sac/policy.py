@@ -369,9 +369,8 @@ class HybridSACPolicy:
         after_shifts = self.agent.config.unlikely_grasps_after == "shifts"
 
         def order(p):  # the primitive with the best candidate by Phi_0 first; "grasps": as if no grasp were unlikely
-            if after_shifts:
-                return by_primitive[p][0][0]
-            return min(item[0][:1] + item[0][2:4] + (-item[1],) + item[0][5:] for item in by_primitive[p])
+            keys = [item[0][:4] + (-item[1],) + item[0][5:] for item in by_primitive[p]]  # Phi_0 in place of the rank
+            return min(keys if after_shifts else [key[:1] + key[2:] for key in keys])
 
         for p in sorted(by_primitive, key=order):
             per_pixel: dict[tuple[int, int], int] = {}
