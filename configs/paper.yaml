@@ -28,3 +28,4 @@ policy:
   search_after_samples: true
   heuristic_after_samples: false
   shift_grid_rolls: false
+  grasp_ranking: phi0

@@ -267,7 +267,8 @@ DECISION_FIELDS = tuple(f.name for f in dataclasses.fields(DecisionConfig))
 # ``--decisions``: "shipped" is the file's own; "networks" takes nothing from the heuristic (no handoff, no
 # heuristic pose) and keeps the rules that do not consult it (object ranking, critic search, tabu, failed-pose
 # memory, the floor's ordering, and in place of the heuristic for an unlikely grasp the networks' own shift
-# near it: "near_shifts", since 2026-12-24; "grasps" before, docs/decisions.md); "paper" is the paper's
+# near it: "near_shifts", since 2026-12-24; "grasps" before, docs/decisions.md; Phi_1's grasp ranking since its
+# eighth sitting); "paper" is the paper's
 # inference: argmax over the Q-maps of the pixels that pass the feasibility check, the actor's parameters
 # there (paper, Inference).
 DECISION_MODES: dict[str, dict[str, Any]] = {
