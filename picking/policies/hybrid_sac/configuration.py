@@ -78,7 +78,7 @@ class DecisionConfig:
     #                          close to the walls, docs/decisions.md)
     # ours: in the critic search, grasps whose success probability by the last step network (Phi_1, BCE-trained
     # on whether a grasp held) is below this go after likelier grasps (and after shifts with
-    # unlikely_grasps_after "shifts"); Phi_0 still ranks within each group. 0: Phi_0 alone ranks (the paper).
+    # unlikely_grasps_after "shifts"); Phi_0 (or grasp_ranking's critic) ranks within each group. 0: no groups (the paper).
     # How the floor was chosen: docs/learner.md.
     grasp_success_floor: float = spec(0.25, low=0.0, high=1.0)
     # ours: what ranks the grasp candidates within each of those groups. "phi1": Phi_1's success probability

@@ -310,9 +310,10 @@ class HybridSACPolicy:
         scored by the critic; the best in turn through the exact check. Returns the first that passes and
         whether it is a grasp unlikely to hold (:meth:`_unlikely_grasps`), None when none passes. Poses like
         a failed action's go last, then unlikely grasps, then pixels off the objects; Phi_0 ranks within
-        each group. ``proposals``: (primitive, params, pixels, source) scored beside the grid; None: the
-        heuristic's candidate poses (``heuristic_candidates``). ``least_gain`` (``shift_lookahead``): shifts
-        go by the gain their predicted outcome gives Phi_1 (lookahead.py) before Phi_0, those below it dropped."""
+        each group, and Phi_1 the grasps with ``grasp_ranking`` "phi1". ``proposals``: (primitive, params,
+        pixels, source) scored beside the grid; None: the heuristic's candidate poses (``heuristic_candidates``).
+        ``least_gain`` (``shift_lookahead``): shifts go by the gain their predicted outcome gives Phi_1
+        (lookahead.py) before Phi_0, those below it dropped."""
         found = []  # (sort key, q, primitive, row, col, params, source)
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
         if proposals is None:
