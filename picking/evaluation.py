@@ -334,9 +334,9 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
     Returns a dict with the four metrics (percent), ``episodes``, ``scene``, ``scene_name``, ``policy``,
     ``policy_sha256`` (of the policy file; None for a built-in policy), ``decisions`` and
     ``policy_overrides`` (how the file decided, :func:`picking.policies.make_policy`), ``seed``, ``grasp_only``,
-    ``workers``, ``wall_s``, ``code`` (:func:`code_version`), ``bf16`` (the networks ran on a bf16 copy of
-    their weights here, :func:`~picking.policies.numerics.bf16_supported`), ``summary`` (counts,
-    see :func:`metrics`) and ``records`` (per-episode dicts,
+    ``workers``, ``wall_s``, ``code`` (:func:`code_version`), ``bf16`` (networks run on a bf16 copy of their
+    weights on this machine, :func:`~picking.policies.numerics.bf16_supported`; a policy without networks too),
+    ``summary`` (counts, see :func:`metrics`) and ``records`` (per-episode dicts,
     ordered by seed). ``workers > 1`` runs that many "spawn" processes, each building its own env and
     policy once; ``workers=1`` runs in this process. With ``ray_address`` the workers are actors of that Ray
     cluster instead (:mod:`picking.cluster`; the same records for the same seeds). With ``resume`` (a path)
@@ -409,7 +409,7 @@ def evaluate(scene: str, policy_spec: str, episodes: int = 10, seed: int = 0, gr
         "workers": workers, "ray_address": ray_address,
         "wall_s": wall_before + time.perf_counter() - start, "resumed_episodes": len(done),
         "code": code,
-        "bf16": bf16_supported(),  # the networks' precision on this machine (PICKING_BF16); fp32 can change episodes
+        "bf16": bf16_supported(),  # the machine's precision for networks (PICKING_BF16); fp32 can change episodes
         "summary": summary,
         "records": [r.to_dict() for r in records],
     }
