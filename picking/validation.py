@@ -262,17 +262,17 @@ class Validator:
         padded = None if heightmap is None else padded_height(heightmap)
         t_bin = self.X_W_bin.translation()
         R32 = R.astype(np.float32)
-        # Fingers depend on the width; group candidates by rounded width to share point sets.
-        for w in np.unique(np.round(widths, 2)):
-            group = np.nonzero(np.round(widths, 2) == w)[0]
-            body = self.gripper_points(float(w), with_fingers=False).astype(np.float32)
+        # The target (hand and camera, whatever the opening) first, all candidates at once; the pre-pose (all
+        # parts) only where the target is clear, grouped by rounded width to share the fingers' point sets.
+        body = self.gripper_points(0.0, with_fingers=False).astype(np.float32)
+        target_clear = ~self._any_hit(R32, p_target - t_bin, body, padded)
+        rounded = np.round(widths, 2)
+        for w in np.unique(rounded[target_clear]):
+            clear = np.flatnonzero(target_clear & (rounded == w))
             full = np.vstack([body, self.finger_points(float(w)).astype(np.float32)])
-            # The target (hand and camera) first; the pre-pose (all parts) only where the target is clear.
-            clear = group[~self._any_hit(R32[group], p_target[group] - t_bin, body, padded)]
             pre = p_target[clear] + approach_offsets(R[clear])
-            clear = clear[~self._any_hit(R32[clear], pre - t_bin, full, padded)]
-            feasible[group] = False
-            feasible[clear] = True
+            feasible[clear[self._any_hit(R32[clear], pre - t_bin, full, padded)]] = False
+        feasible &= target_clear
         for listener in self.listeners:
             listener("batch", primitive=prim, params=params, pixels=pixels, feasible=feasible, whole_map=whole_map)
         return feasible

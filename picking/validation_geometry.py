@@ -47,14 +47,19 @@ def transform(X: RigidTransform, pts: np.ndarray) -> np.ndarray:
 
 
 def rotations(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Vectorized :func:`picking.action_space.gripper_rotation`."""
+    """Vectorized :func:`picking.action_space.gripper_rotation`: Rz(yaw) Ry(pitch) Rx(roll) diag(1, -1, -1).
+    Rz Ry is written out (each entry one product, so exactly what the matrix product gives) and only the
+    product with Rx, whose entries are sums, stays a matmul: the same numbers, about twice as fast."""
     cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
     n = len(roll)
-    one, zero = np.ones(n), np.zeros(n)
-    rz = np.stack([np.stack([cy, -sy, zero], -1), np.stack([sy, cy, zero], -1), np.stack([zero, zero, one], -1)], 1)
-    ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], 1)
-    rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1), np.stack([zero, sr, cr], -1)], 1)
-    return rz @ ry @ rx @ np.diag([1.0, -1.0, -1.0])
+    rz_ry, rx = np.empty((n, 3, 3)), np.zeros((n, 3, 3))
+    rz_ry[:, 0, 0], rz_ry[:, 0, 1], rz_ry[:, 0, 2] = cy * cp, -sy, cy * sp
+    rz_ry[:, 1, 0], rz_ry[:, 1, 1], rz_ry[:, 1, 2] = sy * cp, cy, sy * sp
+    rz_ry[:, 2, 0], rz_ry[:, 2, 1], rz_ry[:, 2, 2] = -sp, 0.0, cp
+    rx[:, 0, 0], rx[:, 1, 1], rx[:, 1, 2], rx[:, 2, 1], rx[:, 2, 2] = 1.0, cr, -sr, sr, cr
+    R = rz_ry @ rx
+    R[:, :, 1:] *= -1.0  # @ diag(1, -1, -1)
+    return R
 
 
 def padded_height(heightmap: np.ndarray) -> np.ndarray:

@@ -166,6 +166,37 @@ def test_the_batch_checks_coarse_first_pass_gives_the_one_pass_answer(make_env, 
         assert 20 < coarse.sum() < 2980 and np.array_equal(coarse, one_pass)
 
 
+def test_the_batch_checks_answer_for_a_candidate_does_not_depend_on_the_others(make_env):
+    """Grasps of every opening checked together give, candidate by candidate, the answer each gets alone
+    (the target is checked for all at once, the pre-pose per opening)."""
+    env = make_env("scenes/random.yaml")
+    obs, _ = env.reset(3)
+    rng = np.random.default_rng(1)
+    params = rng.uniform(-1, 1, size=(200, A.ACTION_DIMS[Primitive.GRASP]))
+    pixels = np.stack([rng.integers(0, 60, 200), rng.integers(0, 80, 200)], 1)
+    together = env.validator.batch_feasible(Primitive.GRASP, params, obs.heightmap, pixels)
+    alone = [bool(env.validator.batch_feasible(Primitive.GRASP, a[None], obs.heightmap, w[None])[0])
+             for a, w in zip(params, pixels)]
+    assert 10 < together.sum() < 190 and list(together) == alone
+
+
+def test_the_vectorized_rotations_are_the_matrix_products_number_for_number():
+    """rotations() writes Rz Ry out: the same float64 numbers as the product of the four matrices, and the
+    scalar gripper_rotation's rotation."""
+    from picking.validation_geometry import rotations
+
+    rng = np.random.default_rng(0)
+    roll, pitch, yaw = (np.concatenate([rng.uniform(-np.pi, np.pi, 500), [0.0, np.pi / 2, -np.pi / 4]]) for _ in range(3))
+    one, zero = np.ones_like(roll), np.zeros_like(roll)
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    rz = np.stack([np.stack([cy, -sy, zero], -1), np.stack([sy, cy, zero], -1), np.stack([zero, zero, one], -1)], 1)
+    ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], 1)
+    rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cr, -sr], -1), np.stack([zero, sr, cr], -1)], 1)
+    R = rotations(roll, pitch, yaw)
+    assert np.array_equal(R, rz @ ry @ rx @ np.diag([1.0, -1.0, -1.0]))
+    assert np.allclose(R[7], A.gripper_rotation(roll[7], pitch[7], yaw[7]), atol=1e-15)
+
+
 def test_an_action_carries_its_check_while_it_and_the_heightmap_are_the_same(make_env):
     """The env runs a policy's checked action without checking it again; any change means a new check."""
     env = make_env("scenes/cube_center.yaml")
