@@ -1145,12 +1145,41 @@ def test_the_stuck_search_draws_again_before_it_gives_up(monkeypatch):
             monkeypatch.setattr(policy.heuristic, "act", lambda *a, **k: calls.append("heuristic") or found)
         return policy.act(obs), calls
 
-    networks = {"heuristic_when_stuck": False}
+    networks = {"heuristic_when_stuck": False, "stuck_rounds_need_feasible": False}
     assert decide(3, [None, found, None], **networks) == (found, ["sampled", "sampled"])
     left, calls = decide(2, [None, None, found], **networks)
     assert calls == ["sampled", "sampled"] and left.source == "actor" and left.row >= 3
     assert decide(1, [None, found], **networks)[0].source == "actor"  # one round: the files before
-    assert decide(2, [None, None], heuristic_when_stuck=True)[1] == ["sampled", "sampled", "heuristic"]
+    assert decide(2, [None, None], heuristic_when_stuck=True,
+                  stuck_rounds_need_feasible=False)[1] == ["sampled", "sampled", "heuristic"]
+
+
+class BatchPassesExactRejects(RejectRows):
+    """A stand-in validator: every candidate passes the batch check, those in rows >= ``row`` fail the exact one."""
+
+    def batch_feasible(self, primitive, params, heightmap, pixels):
+        return np.ones(len(pixels), bool)
+
+
+def test_a_stuck_round_whose_draws_fit_nowhere_is_the_last(monkeypatch):
+    """stuck_rounds_need_feasible (ours): where the batch check passes none of a round's draws (rows >= 3
+    rejected, the object at rows 8-12), no further round; where draws pass it but the exact check refuses them,
+    every round runs; without the flag every round runs anyway."""
+    mask = np.zeros(SMALL, bool)
+    mask[8:13, 8:13] = True
+    obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+
+    def rounds(validator, need_feasible):
+        policy = HybridSACPolicy(HybridSAC(small_config(use_bf16=False, stuck_rounds=3, heuristic_when_stuck=False,
+                                                        stuck_rounds_need_feasible=need_feasible)), validator)
+        search, calls = policy._sampled_search, []
+        monkeypatch.setattr(policy, "_sampled_search", lambda *a, **k: calls.append(1) or search(*a, **k))
+        assert policy.act(obs).source == "actor"  # nothing passed: the unchecked answer
+        return len(calls)
+
+    assert rounds(RejectRows(3), True) == 1
+    assert rounds(RejectRows(3), False) == 3
+    assert rounds(BatchPassesExactRejects(3), True) == 3
 
 
 def test_the_heuristic_grasp_when_stuck_meets_the_same_floor(monkeypatch):

@@ -50,6 +50,9 @@ class DecisionConfig:
     #                          draws, before the unchecked answer (which the env refuses); 4 raised clearance and
     #                          completion in 11 of 12 table cells (close to the walls, shipped: +7 completions) but
     #                          decisions past the 60 ms median on this CPU (docs/decisions.md); 1: one round
+    stuck_rounds_need_feasible: bool = spec(True)  # ours: a later round runs only if the last one's draws passed
+    #                          the batch check somewhere (where none of 8,000 fit, fresh draws rarely do, and the
+    #                          rounds cost their draws' checks); False: every round runs
     stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
     #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
     #                          each pixel (the demonstrations' poses, with its spread), or half and half; not
@@ -249,6 +252,7 @@ PAPER: dict[str, Any] = {
     "stuck_grasp_floor": 0.0, "heuristic_grasp_floor": False, "shift_lookahead": 0.0,
     "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
     "shift_grid_rolls": False, "stuck_rounds": 1, "grasp_ranking": "phi0",
+    "stuck_rounds_need_feasible": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except
 # the decision rule's fixes (fp32 search, tabu, heuristic candidates, failed-pose memory, the heuristic when

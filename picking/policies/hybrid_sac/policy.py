@@ -102,8 +102,9 @@ class HybridSACPolicy:
         self.rng = np.random.default_rng(int(seed))  # breaks ties between equal critic values
         self.memory = EpisodeMemory(tabu=self.agent.config.tabu, failed_poses=self.agent.config.failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
-        # Phi_1's grasp embedding of the heightmap being decided (_unlikely_grasps), whether _hopeless left a grasp
-        self._last_embedding, self._left_hopeless = None, False
+        # Phi_1's grasp embedding of the heightmap being decided (_unlikely_grasps), whether _hopeless left a grasp,
+        # whether the stuck search's next round runs (_stuck_round) and the critic search's batch check passed any
+        self._last_embedding, self._left_hopeless, self._draws_fit, self._batch_passed = None, False, True, False
         self.handoffs.reset(seed)
 
     @property
@@ -131,7 +132,7 @@ class HybridSACPolicy:
         heightmap = observation.heightmap
         preferred = preferred_pixels(self.agent, observation)
         self.memory.note_scene(heightmap)
-        self._last_embedding, self._left_hopeless = None, False
+        self._last_embedding, self._left_hopeless, self._draws_fit = None, False, True
         # One encoder pass per primitive and decision; the heads at the preferred pixels only while the
         # critic search's rankings stay among them (module docstring), else at every pixel.
         sparse = self.agent.config.critic_search and preferred is not None and not self.full_maps
@@ -152,7 +153,7 @@ class HybridSACPolicy:
             # nothing on the objects passed: the heuristic's wall and corner searches, the networks' sampled
             # search (stuck_rounds rounds, each with fresh draws)
             heuristic = [lambda: self.handoffs.when_stuck(observation, grasp_only, preferred)]
-            rounds = [lambda: self._sampled_search(observation, t, preferred, maps, grasp_only)]
+            rounds = [lambda: self._stuck_round(observation, t, preferred, maps, grasp_only)]
             rounds *= self.agent.config.stuck_rounds
             for answer in rounds + heuristic if self.agent.config.heuristic_after_samples else heuristic + rounds:
                 if (action := answer()) is not None and not self._hopeless_heuristic(heightmap, action, grasp_only):
@@ -281,6 +282,17 @@ class HybridSACPolicy:
                 return searched[0]
         return None
 
+    def _stuck_round(self, observation, t: int, preferred: np.ndarray | None, maps: dict,
+                     grasp_only: bool) -> Action | None:
+        """One round of the sampled search when stuck (``stuck_rounds``); with ``stuck_rounds_need_feasible``
+        none after a round whose draws the batch check passed nowhere."""
+        if not self._draws_fit:
+            return None
+        self._batch_passed = False  # set by the critic search when its batch check passes a candidate
+        action = self._sampled_search(observation, t, preferred, maps, grasp_only)
+        self._draws_fit = self._batch_passed or not self.agent.config.stuck_rounds_need_feasible
+        return action
+
     def _hopeless(self, heightmap: np.ndarray, action: Action, grasp_only: bool) -> bool:
         """A grasp whose success probability by Phi_1 is below ``stuck_grasp_floor`` (ours). Never with grasps
         only: there a failed grasp is the one way to nudge an object off a wall (close to the walls the floor
@@ -336,6 +348,7 @@ class HybridSACPolicy:
             ok = np.asarray(self.validator.batch_feasible(p, params, heightmap, where), bool)
             if not ok.any():
                 continue
+            self._batch_passed = True
             params, where, origin = params[ok], where[ok], origin[ok]
             # fp32 (ours): in bf16 a median 12 of 16 yaws tied, and the sort then kept the grid's first.
             values = self.agent.critic_values(maps[p]["embedding"], p, t, where, params,
