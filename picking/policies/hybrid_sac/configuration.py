@@ -50,9 +50,10 @@ class DecisionConfig:
     #                          draws, before the unchecked answer (which the env refuses); 4 raised clearance and
     #                          completion in 11 of 12 table cells (close to the walls, shipped: +7 completions) but
     #                          decisions past the 60 ms median on this CPU (docs/decisions.md); 1: one round
-    stuck_rounds_need_feasible: bool = spec(True)  # ours: a later round runs only if the last one's draws passed
-    #                          the batch check somewhere (where none of 8,000 fit, fresh draws rarely do, and the
-    #                          rounds cost their draws' checks); False: every round runs
+    stuck_rounds_need_feasible: bool = spec(False)  # ours, measured, not kept: a later round runs only if the last
+    #                          one's draws passed the batch check somewhere (cheaper where none fit, but close to
+    #                          the walls it lost half of four rounds' clearance gain: fresh draws there do fit
+    #                          often enough, docs/decisions.md); False: every round runs
     stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
     #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
     #                          each pixel (the demonstrations' poses, with its spread), or half and half; not
