@@ -18,7 +18,7 @@ sets it when it records); without it ``last_q_maps`` is NaN where the heads did 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -49,6 +49,17 @@ from .search import (
 SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
 NEAR_SHIFT_CELLS = 12  # cells (L1, 6 cm) around an unlikely grasp where near_shifts looks for a shift
 NEAR_SHIFT_WHY = "in place of a grasp"  # how a near shift's ``why`` begins (benchmarks tell near shifts by it)
+
+
+class SearchKey(NamedTuple):
+    """A critic search candidate's place in the order, compared field by field (smallest first)."""
+
+    like_failed: bool  # a pose like one that failed this episode: last, whatever the critic says
+    unlikely: bool  # a grasp below grasp_success_floor by Phi_1
+    off_objects: bool  # a pixel off the preferred (object) pixels
+    neg_gain: float  # -(Phi_1 gain its predicted outcome gives) for shifts with shift_lookahead, else 0
+    neg_rank: float  # -(Phi_0, or Phi_1 for grasps with grasp_ranking "phi1")
+    tie: float  # a random tie-break
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -370,8 +381,8 @@ class HybridSACPolicy:
             for v, (r, c), a, tie, again, weak, src, gain, rank in zip(values, where, params, ties, like_failed,
                                                                        unlikely, origin, gains, ranks):
                 first = preferred is None or bool(preferred[r, c])
-                found.append(((bool(again), bool(weak), not first, -gain, -float(rank), tie), float(v), p, int(r),
-                              int(c), a, src))
+                found.append((SearchKey(bool(again), bool(weak), not first, -gain, -float(rank), tie), float(v), p,
+                              int(r), int(c), a, src))
         found.sort(key=lambda item: item[0])
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each
@@ -383,8 +394,8 @@ class HybridSACPolicy:
         after_shifts = self.agent.config.unlikely_grasps_after == "shifts"
 
         def order(p):  # the primitive with the best candidate by Phi_0 first; "grasps": as if no grasp were unlikely
-            keys = [item[0][:4] + (-item[1],) + item[0][5:] for item in by_primitive[p]]  # Phi_0 in place of the rank
-            return min(keys if after_shifts else [key[:1] + key[2:] for key in keys])
+            keys = [item[0]._replace(neg_rank=-item[1]) for item in by_primitive[p]]
+            return min(keys if after_shifts else [key._replace(unlikely=False) for key in keys])
 
         for p in sorted(by_primitive, key=order):
             per_pixel: dict[tuple[int, int], int] = {}
@@ -394,13 +405,13 @@ class HybridSACPolicy:
                     continue
                 per_pixel[(r, c)] = per_pixel.get((r, c), 0) + 1
                 attempts.append(Action(p, r, c, a.astype(np.float64), q_value=q_value, source=str(src)))
-                weak.append(key[1])
+                weak.append(key.unlikely)
                 if len(attempts) == SEARCH_EXACT_CHECKS:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
             if chosen is not None:
                 self._deferred = (after_shifts and chosen.primitive == Primitive.SHIFT
-                                  and any(item[0][1] for item in found))
+                                  and any(item[0].unlikely for item in found))
                 return chosen, next((w for a, w in zip(attempts, weak) if a is chosen), False)
         return None
 
