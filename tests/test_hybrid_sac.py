@@ -1131,7 +1131,7 @@ def test_the_stuck_search_draws_again_before_it_gives_up(monkeypatch):
     """stuck_rounds (ours): nothing on the object passes the critic search (rows >= 3 rejected, the object at
     rows 8-12); a round of the sampled search that finds nothing is followed by another with fresh draws, up
     to stuck_rounds, and only then the unchecked action (which the env refuses, one action lost). With
-    heuristic_after_samples the heuristic comes after every round."""
+    heuristic_after_samples the heuristic comes after the last round."""
     mask = np.zeros(SMALL, bool)
     mask[8:13, 8:13] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
