@@ -264,7 +264,7 @@ class Validator:
         R32 = R.astype(np.float32)
         # The target (hand and camera, whatever the opening) first, all candidates at once; the pre-pose (all
         # parts) only where the target is clear, grouped by rounded width to share the fingers' point sets.
-        body = self.gripper_points(0.0, with_fingers=False).astype(np.float32)
+        body = self._body_points.astype(np.float32)
         target_clear = ~self._any_hit(R32, p_target - t_bin, body, padded)
         rounded = np.round(widths, 2)
         for w in np.unique(rounded[target_clear]):
