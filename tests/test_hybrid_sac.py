@@ -1315,7 +1315,8 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
     no grasp passes, its ranking past them (an object too small for SEARCH_PIXELS spaced pixels), no objects,
     grasp-only, objects off, and the fallback to the feasibility masks or to the actor's action unchecked
     (nothing near the objects feasible).
-    One encoder pass per primitive and decision either way. In bf16 (where the CPU has it) and fp32."""
+    One encoder pass per primitive and decision either way, none on a second decision of the same heightmap
+    (``SceneNetworks``). In bf16 (where the CPU has it) and fp32."""
     from picking.policies import DEFAULT_POLICY
     from picking.policies.hybrid_sac.model import FCN, HybridPolicyNetworks
 
@@ -1375,21 +1376,56 @@ def test_sparse_heads_choose_as_the_whole_maps(monkeypatch, bf16):
         agent.config.search_after_samples = k == len(cases) - 2
         for policy in (sparse, whole):
             policy.reset(k)
-        for _ in range(2):  # the second decision with the first one's neighbourhood tabu
+        for again in (False, True):  # the second decision with the first one's neighbourhood tabu
             a = whole.act(obs, grasp_only=grasp_only)
             runs.clear()
             embeds.clear()
             success_embeds.clear()
             b = sparse.act(obs, grasp_only=grasp_only)
-            assert ", ".join(runs) == expected, k
-            assert len(embeds) - len(success_embeds) == 2, k  # both primitives' encoders, once
-            assert len(success_embeds) <= (0 if grasp_only else 1), k
+            if again:  # the same heightmap (a refused action): no encoder runs, heads only where none ran yet
+                assert not embeds and not success_embeds, k
+                assert set(runs) <= set(expected.split(", ")) and "sparse" not in runs, k
+            else:
+                assert ", ".join(runs) == expected, k
+                assert len(embeds) - len(success_embeds) == 2, k  # both primitives' encoders, once
+                assert len(success_embeds) <= (0 if grasp_only else 1), k
             assert (b.primitive, b.row, b.col, b.q_value, b.source) == (a.primitive, a.row, a.col, a.q_value, a.source), k
             np.testing.assert_array_equal(b.params, a.params)
             for p, q in sparse.last_q_maps.items():  # NaN only where the heads did not run
                 ran = ~np.isnan(q)
                 assert np.array_equal(q[ran], whole.last_q_maps[p][ran]), k
                 assert expected != "sparse" or np.array_equal(ran, object_pixels(obs.mask)), k
+
+
+def test_a_decision_on_the_same_heightmap_chooses_as_with_the_networks_run_again(monkeypatch):
+    """``SceneNetworks``: decisions on an unchanged heightmap (the env refused the last action) keep the
+    networks' outputs, and choose exactly what they choose when the networks run again each time; one
+    changed height value runs them anew."""
+    from picking.policies import DEFAULT_POLICY
+
+    agent = load_policy(DEFAULT_POLICY, use_bf16=False)
+    validator = PlaceValidator()
+    kept, rerun = HybridSACPolicy(agent, validator), HybridSACPolicy(agent, validator)
+    rng = np.random.default_rng(23)
+    for k, obs in enumerate([_bin_scene(rng, n) for n in (1, 3, 6)]):
+        validator.forbidden = object_pixels(obs.mask, 2) if k == 2 else None  # k == 2: the stuck search
+        kept.reset(k), rerun.reset(k)
+        for _ in range(3):
+            rerun.networks.clear()
+            a, b = kept.act(obs), rerun.act(obs)
+            assert (a.primitive, a.row, a.col, a.q_value, a.source) == (b.primitive, b.row, b.col, b.q_value, b.source), k
+            np.testing.assert_array_equal(a.params, b.params)
+    networks = kept.networks
+    first = networks.maps(obs.heightmap, 0)
+    assert networks.maps(obs.heightmap.copy(), 0) is first
+    moved = obs.heightmap.copy()
+    moved[3, 10, 10] += 1e-6
+    again = networks.maps(moved, 0)
+    assert again is not first and networks.maps(obs.heightmap, 0) is not first
+    fresh = agent.predict_maps(obs.heightmap, t=0)
+    for p in fresh:
+        for name in ("q", "action"):
+            assert torch.equal(first[p][name], fresh[p][name])
 
 
 def test_exploration_with_sparse_heads_samples_as_the_whole_maps():

@@ -34,6 +34,7 @@ from .algorithm import HybridSAC
 from .configuration import HybridSACConfig
 from .lookahead import lookahead_gains
 from .model import ROW_BUCKET
+from .scene_networks import SceneNetworks
 from .search import (
     EXACT_CHECKS,
     SEARCH_PIXELS,
@@ -81,6 +82,7 @@ class HybridSACPolicy:
         self.full_maps = full_maps  # heads at every pixel every time (whole Q-maps for a viewer); same choices
         self.last_q_maps: dict[Primitive, np.ndarray] = {}
         self.handoffs = DecisionHandoffs(agent.config, validator, seed)  # every handoff to the heuristic
+        self.networks = SceneNetworks(agent)  # kept while the heightmap stays the same (a refused action)
         self.reset(seed)
 
     @classmethod
@@ -113,9 +115,10 @@ class HybridSACPolicy:
         self.rng = np.random.default_rng(int(seed))  # breaks ties between equal critic values
         self.memory = EpisodeMemory(tabu=self.agent.config.tabu, failed_poses=self.agent.config.failed_pose_memory)
         self._deferred = False  # the last decision shifted while the floor deferred grasps (grasp_success_floor)
-        # Phi_1's grasp embedding of the heightmap being decided (_unlikely_grasps), whether _hopeless left a grasp,
-        # whether the stuck search's next round runs (_stuck_round) and the critic search's batch check passed any
-        self._last_embedding, self._left_hopeless, self._draws_fit, self._batch_passed = None, False, True, False
+        # whether _hopeless left a grasp, whether the stuck search's next round runs (_stuck_round) and the
+        # critic search's batch check passed any
+        self._left_hopeless, self._draws_fit, self._batch_passed = False, True, False
+        self.networks.clear()
         self.handoffs.reset(seed)
 
     @property
@@ -143,12 +146,11 @@ class HybridSACPolicy:
         heightmap = observation.heightmap
         preferred = preferred_pixels(self.agent, observation)
         self.memory.note_scene(heightmap)
-        self._last_embedding, self._left_hopeless, self._draws_fit = None, False, True
+        self._left_hopeless, self._draws_fit = False, True
         # One encoder pass per primitive and decision; the heads at the preferred pixels only while the
         # critic search's rankings stay among them (module docstring), else at every pixel.
         sparse = self.agent.config.critic_search and preferred is not None and not self.full_maps
-        maps = self.agent.predict_maps(heightmap, t=t, keep_embedding=True,
-                                       pixels=np.argwhere(preferred) if sparse else None)
+        maps = self.networks.maps(heightmap, t, pixels=np.argwhere(preferred) if sparse else None)
         if self.agent.config.critic_search:
             pixels = self._search_pixels(maps, preferred, grasp_only)
             if pixels is None:
@@ -216,8 +218,7 @@ class HybridSACPolicy:
 
     def _whole_maps(self, heightmap: np.ndarray, t: int, maps: dict) -> dict:
         """The heads at every pixel, on the encoder output of ``maps`` (no second encoder pass)."""
-        return self.agent.predict_maps(heightmap, t=t, keep_embedding=True,
-                                       embeddings={p: m["embedding"] for p, m in maps.items()})
+        return self.networks.maps(heightmap, t, embeddings={p: m["embedding"] for p, m in maps.items()})
 
     def _search_pixels(self, maps: dict, preferred: np.ndarray | None,
                        grasp_only: bool) -> dict[Primitive, list[tuple[int, int]]] | None:
@@ -367,7 +368,8 @@ class HybridSACPolicy:
             gains = np.zeros(len(values))
             if least_gain is not None and p == Primitive.SHIFT and getattr(observation, "mask", None) is not None:
                 gains = np.nan_to_num(lookahead_gains(self.agent, self.validator, heightmap, observation.mask, where,
-                                                      params, values, self._phi1_embedding(heightmap)), nan=-np.inf)
+                                                      params, values, self.networks.phi1_embedding(heightmap)),
+                                      nan=-np.inf)
                 keep = gains >= least_gain
                 values, where, params, origin, gains = values[keep], where[keep], params[keep], origin[keep], gains[keep]
                 if not keep.any():
@@ -436,12 +438,6 @@ class HybridSACPolicy:
 
     def _grasp_success(self, heightmap: np.ndarray, where: np.ndarray, params: np.ndarray) -> np.ndarray:
         """(N,) success probability by Phi_1 of grasps ``params`` at ``where``, in fp32; its encoder runs once
-        per decision (the critic search, the stuck search and the stuck floor all ask it)."""
-        return self.agent.critic_values(self._phi1_embedding(heightmap), Primitive.GRASP, self.agent.horizon - 1,
-                                        where, params, bf16=False)
-
-    def _phi1_embedding(self, heightmap: np.ndarray):
-        """Phi_1's grasp embedding of the heightmap being decided, computed once per decision."""
-        if self._last_embedding is None:
-            self._last_embedding = self.agent.embedding(heightmap, Primitive.GRASP, self.agent.horizon - 1)
-        return self._last_embedding
+        per heightmap (the critic search, the stuck search and the stuck floor all ask it)."""
+        return self.agent.critic_values(self.networks.phi1_embedding(heightmap), Primitive.GRASP,
+                                        self.agent.horizon - 1, where, params, bf16=False)
