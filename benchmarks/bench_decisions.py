@@ -1,6 +1,8 @@
 """Wall time of whole decisions in the cell (network, batch checks, exact checks): ``policy.act`` timed
 over seeded episodes of a scene, with the env stepping between decisions. Also counts the exact checks
-each decision makes and how often the first candidate given to the exact check passes it.
+each decision makes, how often the first candidate given to the exact check passes it, and how many
+decisions saw the heightmap of the decision before unchanged (the env refused that action; the policy keeps
+its networks' outputs there).
 
     .venv/bin/python benchmarks/bench_decisions.py --policy models/policies/default.pt --episodes 4 [--decisions networks]
 
@@ -71,9 +73,12 @@ def main() -> int:
 
     env.validator.listeners.append(listener)
     reachability = getattr(env.validator, "reachability", None)  # loaded, or built, before the clock runs
-    times, per_decision, first_ok = [], [], []
+    times, per_decision, first_ok, unchanged = [], [], [], []
+    last = [None]  # the heightmap of the decision before
 
     def timed(obs):
+        unchanged.append(last[0] is not None and np.array_equal(last[0], obs.heightmap))  # the env refused
+        last[0] = np.array(obs.heightmap, copy=True)
         checks.clear()
         deciding[0] = True
         start = time.perf_counter()
@@ -94,6 +99,8 @@ def main() -> int:
               "p90_s": float(np.percentile(t, 90)), "max_s": float(t.max()),
               "exact_checks_per_decision": float(np.mean(per_decision)),
               "first_exact_check_accepted": float(np.mean(first_ok)),
+              "unchanged_heightmap_decisions": int(np.sum(unchanged)),
+              "unchanged_heightmap_median_s": float(np.median(t[unchanged])) if any(unchanged) else None,
               "times_s": [round(float(x), 4) for x in t]}
     text = json.dumps(result, indent=1)
     print(text)
