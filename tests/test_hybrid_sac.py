@@ -1599,6 +1599,40 @@ def test_stuck_draws_come_from_the_actor_gaussian_at_each_pixel():
     assert np.abs(wide).max() < 1.0 and not np.allclose(wide[0], np.tanh([0.5, -1.0, 2.0]), atol=1e-2)
 
 
+@pytest.mark.parametrize("primitive", [Primitive.GRASP, Primitive.SHIFT])
+def test_leaning_draws_near_a_wall_hold_the_hand_along_it_and_tilted_away(primitive):
+    """``stuck_draws: leaning``: in the second half, a draw beside a wall has the closing axis (tool y) along
+    the wall and the hand leaning (up its tool axis) into the bin; a shift pushes away from the wall. The
+    first half, and draws in the middle of the bin, stay as drawn."""
+    from picking import action_space as A
+    from picking.policies.hybrid_sac.search import LEAN_YAW_SPREAD, leaning_draws
+    from picking.validation_geometry import rotations
+
+    rng = np.random.default_rng(3)
+    walls = {(1, 40): (1.0, 0.0), (58, 40): (-1.0, 0.0), (30, 2): (0.0, 1.0), (30, 77): (0.0, -1.0)}
+    where = np.array([pixel for pixel in walls for _ in range(50)] + [(30, 40)] * 50)
+    where = np.vstack([where, where])  # the same pixels in both halves
+    uniform = rng.uniform(-1, 1, size=(len(where), ACTION_DIMS[primitive]))
+    drawn = leaning_draws(primitive, where, uniform, rng)
+    half = len(where) // 2
+    assert np.array_equal(drawn[:half], uniform[:half]) and np.array_equal(drawn[-50:], uniform[-50:])
+    assert np.abs(drawn).max() <= 1.0
+    values = A.denormalize(primitive, drawn[half:-50])
+    names = [q.name for q in A.PARAMETERS[primitive]]
+    # without the shift's roll (drawn uniformly, it turns the hand about its tool x as well)
+    R = rotations(np.zeros(len(values)), values[:, names.index("pitch")], values[:, names.index("yaw")])
+    normal = np.array([walls[tuple(p)] for p in where[half:-50]])
+    up_the_tool = -R[:, :2, 2]  # where the hand leans, horizontally
+    assert (np.sum(up_the_tool * normal, 1) > 0.1).all()
+    if primitive == Primitive.GRASP:  # a shift's roll turns its tool y; the grasp's is the closing axis
+        closing = R[:, :2, 1] / np.linalg.norm(R[:, :2, 1], axis=1, keepdims=True)
+        assert (np.abs(np.sum(closing * normal, 1)) <= np.sin(LEAN_YAW_SPREAD) + 1e-9).all()
+    else:
+        direction = values[:, names.index("direction")]
+        push = np.stack([np.cos(direction), np.sin(direction)], 1)
+        assert (np.sum(push * normal, 1) >= 0.5 - 1e-9).all()
+
+
 def test_the_rolled_shift_grid_adds_rolls_and_keeps_the_upright_grid():
     from picking import action_space as A
 

@@ -54,10 +54,11 @@ class DecisionConfig:
     #                          one's draws passed the batch check somewhere (cheaper where none fit, but close to
     #                          the walls it lost half of four rounds' clearance gain: fresh draws there do fit
     #                          often enough, docs/decisions.md); False: every round runs
-    stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed"))  # ours: that search's parameter
-    #                          sets uniform in [-1, 1] (as the wall census samples), from the actor's Gaussian at
-    #                          each pixel (the demonstrations' poses, with its spread), or half and half; not
-    #                          kept: on two files the sign of the change differed (docs/decisions.md)
+    stuck_draws: str = spec("uniform", choices=("uniform", "actor", "mixed", "leaning"))  # ours: that search's
+    #                          parameter sets uniform in [-1, 1] (as the wall census samples), from the actor's
+    #                          Gaussian at each pixel (the demonstrations' poses, with its spread), or half and half
+    #                          (not kept: on two files the sign of the change differed); "leaning": half of those
+    #                          near a wall along it and tilted away (search.leaning_draws, docs/decisions.md)
     stuck_shifts_first: bool = spec(True)  # ours: in that search the sampled shifts go first and the sampled grasps
     #                                  only when no shift passes (14 % of its grasps held close to the walls);
     #                                  False: the critic orders both primitives

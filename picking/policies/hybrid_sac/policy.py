@@ -41,6 +41,7 @@ from .search import (
     SEARCH_SPACING,
     actor_draws,
     feasibility_masks,
+    leaning_draws,
     orientation_search,
     pixel_ranking,
     ranked_feasible,
@@ -279,7 +280,9 @@ class HybridSACPolicy:
         for p in primitives or ((Primitive.GRASP,) if grasp_only else (Primitive.GRASP, Primitive.SHIFT)):
             where = pixels[self.rng.integers(len(pixels), size=n)]
             params = self.rng.uniform(-1.0, 1.0, size=(n, A.ACTION_DIMS[p]))
-            if self.agent.config.stuck_draws != "uniform":  # after the uniform draws: "uniform" repeats them
+            if self.agent.config.stuck_draws == "leaning":  # after the uniform draws: "uniform" repeats them
+                params = leaning_draws(p, where, params, self.rng)
+            elif self.agent.config.stuck_draws != "uniform":
                 params = actor_draws(maps[p], where, params, self.rng, self.agent.config.stuck_draws)
             fresh = ~self.memory.tried_mask(p, where[:, 0], where[:, 1])
             proposals[p] = (p, params[fresh], where[fresh], "sampled")

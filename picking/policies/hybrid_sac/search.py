@@ -4,6 +4,7 @@ and the pixel rankings and feasibility masks of the greedy fallback, which the l
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -21,6 +22,12 @@ EXACT_CHECKS = 24  # best batch-feasible candidates given to the exact check, in
 SEARCH_PIXELS = 8  # distinct best-ranked pixels per primitive for the critic and orientation searches
 SEARCH_SPACING = 3  # cells (L1) between the pixels of one search
 SHIFT_GRID_ROLLS_DEG = (15, -15, 30, -30)  # shift_grid_rolls: rolls at +-25 degrees of pitch, 8 cm pushes
+# stuck_draws "leaning" (ours): draws at pixels within LEAN_REACH of a wall lean away from it
+LEAN_REACH = 0.06  # m from the wall's inner face
+LEAN_YAW_SPREAD = math.radians(20)  # the closing axis this far off the wall's direction, at most
+LEAN_TILT = (0.35, 1.0)  # the tilt away from the wall, as shares of the primitive's pitch limit
+LEAN_PUSH_SPREAD = math.radians(60)  # a shift pushes this far off the wall's inward normal, at most
+INWARD_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # walls at x-, x+, y-, y+ (bin frame)
 
 
 def search_grid(primitive: Primitive, shift_rolls: bool = False) -> np.ndarray:
@@ -59,6 +66,40 @@ def actor_draws(maps: dict, where: np.ndarray, uniform: np.ndarray, rng, draws: 
     mean = maps["mean"][0].numpy()[:, where[:k, 0], where[:k, 1]].T
     std = np.exp(maps["log_std"][0].numpy()[:, where[:k, 0], where[:k, 1]].T)
     return np.vstack([np.tanh(mean + std * rng.standard_normal(mean.shape)), uniform[k:]])
+
+
+def leaning_draws(primitive: Primitive, where: np.ndarray, uniform: np.ndarray, rng) -> np.ndarray:
+    """``stuck_draws: leaning`` (ours): the sampled search's second half of draws at pixels within LEAN_REACH
+    of a wall (one of them at random in a corner) hold the hand as it fits there: the closing axis along the
+    wall (yaw within LEAN_YAW_SPREAD), tilted away from it (pitch LEAN_TILT of its limit) and for a shift
+    pushing away from it (within LEAN_PUSH_SPREAD); their other parameters, and every other draw, stay
+    ``uniform``. At the stuck states of 15 held-out episodes close to the walls, uniform draws passed the
+    batch check 0.5 % of the time, and those that did mostly so (docs/decisions.md)."""
+    primitive, out = Primitive(primitive), np.array(uniform, dtype=np.float64, copy=True)
+    x, y = A.pixel_to_xy(where[:, 0], where[:, 1])
+    half_x, half_y = A.BIN_INNER_SIZE[0] / 2, A.BIN_INNER_SIZE[1] / 2
+    near = np.stack([x + half_x, half_x - x, y + half_y, half_y - y], 1) < LEAN_REACH
+    near[: len(where) - len(where) // 2] = False  # the first half stays uniform
+    lean = np.flatnonzero(near.any(1))
+    if not len(lean):
+        return out
+    wall = np.where(near[lean], rng.random((len(lean), 4)), -1.0).argmax(1)
+    normal = np.arctan2(INWARD_NORMALS[wall, 1], INWARD_NORMALS[wall, 0])
+    values = A.denormalize(primitive, out[lean])
+    yaw_i, (roll_i, pitch_i) = A.YAW_INDEX[primitive], A.ROLL_PITCH_INDEX[primitive]
+    # yaw = normal: the closing axis (tool y) along the wall and a positive pitch leaning the hand (up its
+    # tool axis) towards the normal; wrap_yaws turns that into the parameters' half of the yaws
+    yaw = normal + rng.uniform(-LEAN_YAW_SPREAD, LEAN_YAW_SPREAD, len(lean))
+    pitch = A.PARAMETERS[primitive][pitch_i].high * rng.uniform(*LEAN_TILT, len(lean))
+    roll = values[:, roll_i] if roll_i is not None else np.zeros(len(lean))
+    values[:, yaw_i], roll, values[:, pitch_i] = A.wrap_yaws(yaw, roll, pitch)
+    if roll_i is not None:
+        values[:, roll_i] = roll
+    if primitive == Primitive.SHIFT:
+        direction = normal + rng.uniform(-LEAN_PUSH_SPREAD, LEAN_PUSH_SPREAD, len(lean))
+        values[:, [q.name for q in A.PARAMETERS[primitive]].index("direction")] = (direction + math.pi) % (2 * math.pi) - math.pi
+    out[lean] = A.normalize(primitive, values)
+    return out
 
 
 def orientation_variants(primitive: Primitive, normalized: np.ndarray) -> list[np.ndarray]:
