@@ -73,8 +73,8 @@ def leaning_draws(primitive: Primitive, where: np.ndarray, uniform: np.ndarray, 
     of a wall (one of them at random in a corner) hold the hand as it fits there: the closing axis along the
     wall (yaw within LEAN_YAW_SPREAD), tilted away from it (pitch LEAN_TILT of its limit) and for a shift
     pushing away from it (within LEAN_PUSH_SPREAD); their other parameters, and every other draw, stay
-    ``uniform``. At the stuck states of 15 held-out episodes close to the walls, uniform draws passed the
-    batch check 0.5 % of the time, and those that did mostly so (docs/decisions.md)."""
+    ``uniform``. At the stuck states of 30 held-out episodes close to the walls, uniform draws passed the
+    batch check 0.5 % of the time, and those that then passed the exact check mostly so (docs/decisions.md)."""
     primitive, out = Primitive(primitive), np.array(uniform, dtype=np.float64, copy=True)
     x, y = A.pixel_to_xy(where[:, 0], where[:, 1])
     half_x, half_y = A.BIN_INNER_SIZE[0] / 2, A.BIN_INNER_SIZE[1] / 2
@@ -97,7 +97,8 @@ def leaning_draws(primitive: Primitive, where: np.ndarray, uniform: np.ndarray, 
         values[:, roll_i] = roll
     if primitive == Primitive.SHIFT:
         direction = normal + rng.uniform(-LEAN_PUSH_SPREAD, LEAN_PUSH_SPREAD, len(lean))
-        values[:, [q.name for q in A.PARAMETERS[primitive]].index("direction")] = (direction + math.pi) % (2 * math.pi) - math.pi
+        direction_i = [q.name for q in A.PARAMETERS[primitive]].index("direction")
+        values[:, direction_i] = (direction + math.pi) % (2 * math.pi) - math.pi
     out[lean] = A.normalize(primitive, values)
     return out
 
