@@ -15,21 +15,29 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 
-from picking import action_space as A
-from picking import atomic
-from picking.action_space import Primitive
-from picking.env import PickingEnv
-from picking.policies import make_policy
-from picking.policies.hybrid_sac import policy as hybrid_policy
-from picking.policies.hybrid_sac.search import leaning_draws
-from picking.primitives import Action
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from benchmarks.bench_decisions import play  # noqa: E402  (after the repo is on the path)
+from picking import action_space as A  # noqa: E402
+from picking import atomic  # noqa: E402
+from picking.action_space import Primitive  # noqa: E402
+from picking.env import PickingEnv  # noqa: E402
+from picking.policies import make_policy  # noqa: E402
+from picking.policies.hybrid_sac import policy as hybrid_policy  # noqa: E402
+from picking.policies.hybrid_sac.search import leaning_draws  # noqa: E402
+from picking.primitives import Action  # noqa: E402
 
 
-def stuck_states(env, policy, seeds) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(heightmap, preferred pixels) of every distinct state at which the policy's sampled search ran."""
+def stuck_states(env, policy, args) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(heightmap, preferred pixels) of every distinct state at which the policy's sampled search ran, in the
+    ``--episodes`` seeded episodes from ``--seed``."""
     states, seen = [], set()
     search = hybrid_policy.HybridSACPolicy._stuck_round
 
@@ -42,13 +50,7 @@ def stuck_states(env, policy, seeds) -> list[tuple[np.ndarray, np.ndarray]]:
 
     hybrid_policy.HybridSACPolicy._stuck_round = keep
     try:
-        for seed in seeds:
-            obs, _ = env.reset(seed)
-            policy.reset(seed)
-            done = False
-            while not done:
-                obs, _, terminated, truncated, _ = env.step(policy.act(obs, step=env.tally.actions))
-                done = terminated or truncated
+        play(env, policy, args, lambda obs: policy.act(obs, step=env.tally.actions))
     finally:
         hybrid_policy.HybridSACPolicy._stuck_round = search
     return states
@@ -71,7 +73,7 @@ def main() -> int:
             p.error(f"--modes: {mode!r} is not one of uniform, leaning")
     env = PickingEnv(args.scene, mode="train")
     policy = make_policy(args.policy, env, seed=args.seed, warm_up=True, decisions="networks")
-    states = stuck_states(env, policy, range(args.seed, args.seed + args.episodes))
+    states = stuck_states(env, policy, args)
     validator, rng = env.validator, np.random.default_rng(0)
     totals = {f"{p.name.lower()}_{mode}": dict.fromkeys(("batch", "reachable", "exact_checked", "exact", "states_with_batch",
                                                        "states_with_exact"), 0) for p in Primitive for mode in modes}
