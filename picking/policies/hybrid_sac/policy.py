@@ -18,7 +18,7 @@ sets it when it records); without it ``last_q_maps`` is NaN where the heads did 
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch
@@ -44,24 +44,15 @@ from .search import (
     leaning_draws,
     orientation_search,
     pixel_ranking,
+    primitive_order,
     ranked_feasible,
     search_grid,
+    search_order,
 )
 
 SEARCH_EXACT_CHECKS = 16  # exact checks per primitive in the critic search
 NEAR_SHIFT_CELLS = 12  # cells (L1, 6 cm) around an unlikely grasp where near_shifts looks for a shift
 NEAR_SHIFT_WHY = "in place of a grasp"  # how a near shift's ``why`` begins (benchmarks tell near shifts by it)
-
-
-class SearchKey(NamedTuple):
-    """A critic search candidate's place in the order, compared field by field (smallest first)."""
-
-    like_failed: bool  # a pose like one that failed this episode: last, whatever the critic says
-    unlikely: bool  # a grasp below grasp_success_floor by Phi_1
-    off_objects: bool  # a pixel off the preferred (object) pixels
-    neg_gain: float  # -(Phi_1 gain its predicted outcome gives) for shifts with shift_lookahead, else 0
-    neg_rank: float  # -(Phi_0, or Phi_1 for grasps with grasp_ranking "phi1")
-    tie: float  # a random tie-break
 
 
 def preferred_pixels(agent: HybridSAC, observation) -> np.ndarray | None:
@@ -341,7 +332,7 @@ class HybridSACPolicy:
         pixels, source) scored beside the grid; None: the heuristic's candidate poses (``heuristic_candidates``).
         ``least_gain`` (``shift_lookahead``): shifts go by the gain their predicted outcome gives Phi_1
         (lookahead.py) before Phi_0, those below it dropped."""
-        found = []  # (sort key, q, primitive, row, col, params, source)
+        found: dict[Primitive, dict] = {}  # per primitive its candidates, an array per field (SEARCH_KEY among them)
         rested, self._deferred = self._deferred, False  # the floor defers grasps for one shift at a time
         if proposals is None:
             proposals = [(prim, a, w, "heuristic_pose")
@@ -378,45 +369,39 @@ class HybridSACPolicy:
                 if not keep.any():
                     continue
             ties = self.rng.random(len(values))
-            like_failed = self.memory.like_failed(p, params, where)  # last, whatever the critic says (ours)
             ranks, success = values, None  # within the groups: Phi_0, or for grasps with grasp_ranking "phi1" Phi_1
             if p == Primitive.GRASP and self.agent.config.grasp_ranking == "phi1" and t != self.agent.horizon - 1:
                 ranks = success = self._grasp_success(heightmap, where, params)
-            unlikely = self._unlikely_grasps(heightmap, p, t, where, params, rested, success)  # after likelier ones
-            for v, (r, c), a, tie, again, weak, src, gain, rank in zip(values, where, params, ties, like_failed,
-                                                                       unlikely, origin, gains, ranks):
-                first = preferred is None or bool(preferred[r, c])
-                found.append((SearchKey(bool(again), bool(weak), not first, -gain, -float(rank), tie), float(v), p,
-                              int(r), int(c), a, src))
-        found.sort(key=lambda item: item[0])
+            found[p] = {
+                "like_failed": np.asarray(self.memory.like_failed(p, params, where), bool),  # last (ours)
+                "unlikely": self._unlikely_grasps(heightmap, p, t, where, params, rested, success),  # after likelier ones
+                "off_objects": (np.zeros(len(values), bool) if preferred is None
+                                else ~preferred[where[:, 0], where[:, 1]].astype(bool)),
+                "neg_gain": -gains, "neg_rank": -np.asarray(ranks, np.float64), "tie": ties,
+                "q": np.asarray(values, np.float64), "where": where, "params": params, "origin": origin}
         self.last_q_maps = {p: maps[p]["q"][0].numpy() for p in maps}
         # Through the exact check primitive by primitive (the one with the best candidate first), each
         # with its own budget, so a shift is found when no grasp is reachable. The check fails mostly for
         # reasons of the place (the arm, the wall), so at most two variants per pixel go to it.
-        by_primitive: dict[Primitive, list] = {}
-        for item in found:
-            by_primitive.setdefault(item[2], []).append(item)
         after_shifts = self.agent.config.unlikely_grasps_after == "shifts"
-
-        def order(p):  # the primitive with the best candidate by Phi_0 first; "grasps": as if no grasp were unlikely
-            keys = [item[0]._replace(neg_rank=-item[1]) for item in by_primitive[p]]
-            return min(keys if after_shifts else [key._replace(unlikely=False) for key in keys])
-
-        for p in sorted(by_primitive, key=order):
+        for p in sorted(found, key=lambda p: primitive_order(found[p], after_shifts)):
+            c = found[p]
             per_pixel: dict[tuple[int, int], int] = {}
             attempts, weak = [], []
-            for key, q_value, _, r, c, a, src in by_primitive[p]:
-                if per_pixel.get((r, c), 0) >= 2:
+            for i in search_order(c):
+                r, col = int(c["where"][i, 0]), int(c["where"][i, 1])
+                if per_pixel.get((r, col), 0) >= 2:
                     continue
-                per_pixel[(r, c)] = per_pixel.get((r, c), 0) + 1
-                attempts.append(Action(p, r, c, a.astype(np.float64), q_value=q_value, source=str(src)))
-                weak.append(key.unlikely)
+                per_pixel[(r, col)] = per_pixel.get((r, col), 0) + 1
+                attempts.append(Action(p, r, col, c["params"][i].astype(np.float64), q_value=float(c["q"][i]),
+                                       source=str(c["origin"][i])))
+                weak.append(bool(c["unlikely"][i]))
                 if len(attempts) == SEARCH_EXACT_CHECKS:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
             if chosen is not None:
                 self._deferred = (after_shifts and chosen.primitive == Primitive.SHIFT
-                                  and any(item[0].unlikely for item in found))
+                                  and any(f["unlikely"].any() for f in found.values()))
                 return chosen, next((w for a, w in zip(attempts, weak) if a is chosen), False)
         return None
 

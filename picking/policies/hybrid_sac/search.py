@@ -30,6 +30,33 @@ LEAN_PUSH_SPREAD = math.radians(60)  # a shift pushes this far off the wall's in
 INWARD_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # walls at x-, x+, y-, y+ (bin frame)
 
 
+# A critic search candidate's place in the order, compared field by field (smallest first):
+SEARCH_KEY = (
+    "like_failed",  # a pose like one that failed this episode: last, whatever the critic says
+    "unlikely",  # a grasp below grasp_success_floor by Phi_1
+    "off_objects",  # a pixel off the preferred (object) pixels
+    "neg_gain",  # -(Phi_1 gain its predicted outcome gives) for shifts with shift_lookahead, else 0
+    "neg_rank",  # -(Phi_0, or Phi_1 for grasps with grasp_ranking "phi1")
+    "tie",  # a random tie-break
+)
+
+
+def search_order(candidates: dict[str, np.ndarray]) -> np.ndarray:
+    """Indices of one primitive's critic search candidates (an array per SEARCH_KEY field) in their order."""
+    return np.lexsort([candidates[field] for field in reversed(SEARCH_KEY)])
+
+
+def primitive_order(candidates: dict[str, np.ndarray], after_shifts: bool) -> tuple:
+    """The key a primitive goes to the exact check by (smallest first): its best candidate's SEARCH_KEY with
+    Phi_0 (``q``) in place of the rank and, unless ``after_shifts`` (unlikely grasps after the shifts), as
+    if no grasp were unlikely."""
+    fields = {**candidates, "neg_rank": -candidates["q"]}
+    if not after_shifts:
+        fields["unlikely"] = np.zeros_like(candidates["unlikely"])
+    best = search_order(fields)[0]
+    return tuple(fields[field][best].item() for field in SEARCH_KEY)
+
+
 def search_grid(primitive: Primitive, shift_rolls: bool = False) -> np.ndarray:
     """Normalized parameter grid of the critic search. Grasp: 8 yaws x 5 pitches x 2 widths. Shift: 8 push
     directions x hand yaw along / across the push x 5 pitches x 2 distances, no roll; with ``shift_rolls``
