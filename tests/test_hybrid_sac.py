@@ -587,6 +587,13 @@ class RejectRows:
         return next((a for a in actions if self.check(a, heightmap).feasible), None)
 
 
+class HeuristicFits(RejectRows):
+    """RejectRows, but the heuristic's actions pass: its wall search finds a pose the networks' searches do not."""
+
+    def check(self, action, heightmap):
+        return types.SimpleNamespace(feasible=action.row < self.row or action.source == "heuristic", reason="")
+
+
 def test_critic_values_match_the_q_map_at_the_actors_parameters():
     agent = HybridSAC(small_config(use_bf16=False))
     hm = random_heightmap(np.random.default_rng(4), SMALL)
@@ -1030,15 +1037,20 @@ def test_the_heuristic_decides_when_the_likeliest_grasp_is_unlikely(monkeypatch)
 
 def test_the_heuristic_chooses_when_nothing_on_the_objects_passes(monkeypatch):
     """heuristic_when_stuck (ours): with every candidate on the objects rejected (rows >= 3 here; the object is
-    at rows 8-12), the heuristic's searches choose rather than the actor at a feasible bare-floor pixel."""
+    at rows 8-12), the heuristic's searches choose rather than the actor at a feasible bare-floor pixel; only
+    with an action that passes the exact check, else the decision is the networks' own."""
     agent = HybridSAC(small_config(use_bf16=False))
-    policy = HybridSACPolicy(agent, RejectRows(3))
     scripted = Action(Primitive.SHIFT, 9, 9, np.zeros(5), source="heuristic")
-    monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False: scripted)
     mask = np.zeros(SMALL, bool)
     mask[8:13, 8:13] = True
     obs = types.SimpleNamespace(heightmap=random_heightmap(np.random.default_rng(9), SMALL), mask=mask)
+    policy = HybridSACPolicy(agent, HeuristicFits(3))
+    monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False: scripted)
     assert policy.act(obs) is scripted
+    policy = HybridSACPolicy(agent, RejectRows(3))  # the heuristic's action is refused too: the networks' answer
+    monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False: scripted)
+    a = policy.act(obs)
+    assert (a.source, a.primitive) == ("actor", Primitive.SHIFT) and 7 <= a.row <= 13 and 7 <= a.col <= 13
     agent.config.heuristic_when_stuck = False  # the networks' sampled search finds nothing on the object either:
     a = HybridSACPolicy(agent, RejectRows(3)).act(obs)  # the actor's shift there, unchecked (the env refuses it)
     assert (a.source, a.primitive) == ("actor", Primitive.SHIFT) and 7 <= a.row <= 13 and 7 <= a.col <= 13
@@ -1195,7 +1207,7 @@ def test_the_heuristic_grasp_when_stuck_meets_the_same_floor(monkeypatch):
     def decide(success, flag):
         agent = HybridSAC(small_config(use_bf16=False, stuck_grasp_floor=0.1, heuristic_grasp_floor=flag))
         monkeypatch.setattr(agent, "critic_values", floor_critic(success))
-        policy = HybridSACPolicy(agent, RejectRows(3))
+        policy = HybridSACPolicy(agent, HeuristicFits(3))
         monkeypatch.setattr(policy.heuristic, "act", lambda obs, step=0, grasp_only=False: scripted)
         return policy.act(obs)
 

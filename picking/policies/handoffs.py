@@ -65,11 +65,16 @@ class DecisionHandoffs:
     def when_stuck(self, observation, grasp_only: bool, preferred: np.ndarray | None) -> Action | None:
         """``heuristic_when_stuck``: nothing on the objects (``preferred`` pixels) passed the checks; the
         decision would otherwise take the best feasible pixel, bare floor as a rule (a grasp of nothing, beside
-        a last cube in a corner). The heuristic's wall and corner searches choose instead."""
+        a last cube in a corner). The heuristic's wall and corner searches choose instead. None when its action
+        fails the exact check (its searches found nothing either): the networks' answer stands then, so a
+        decision the heuristic cannot help with is the networks' own (before 2026-12-25 its refused action ran,
+        and the episode went on from another refused action than the networks-only one)."""
         stuck = preferred is not None and preferred.any() and self.heuristic is not None
         if not (stuck and self.config.heuristic_when_stuck):
             return None
         action = self.heuristic.act(observation, 0, grasp_only)
+        if self.validator.first_feasible([action], observation.heightmap) is None:
+            return None
         action.why = "nothing on the objects passed the checks"
         return action
 
