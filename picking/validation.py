@@ -250,32 +250,48 @@ class Validator:
         return CandidatePoses(pixels, params, values, roll, pitch, yaw, R, widths, p_target)
 
     def batch_feasible(self, primitive: Primitive, params: np.ndarray, heightmap: np.ndarray,
-                       pixels: np.ndarray | None = None) -> np.ndarray:
+                       pixels: np.ndarray | None = None, half_turn: bool = False) -> np.ndarray:
         """Feasibility of many candidates at once. ``params`` is (N, dims) normalized, ``pixels`` (N, 2)
         rows/cols (default: every cell, with params (H*W, dims)). Checks the pre-pose (all parts) and the
-        target (hand and camera; the fingers are meant to reach around or touch the object)."""
+        target (hand and camera; the fingers are meant to reach around or touch the object).
+        ``half_turn`` (ours): a candidate also passes when the hand turned half a turn about the tool axis
+        clears (the camera on the other side: the exact check's second yaw branch, ``Plan.half_turned``);
+        False: the plan's branch alone. At a wall the exact check often passes on that branch only, which
+        the batch check then dropped before the exact check saw it (docs/decisions.md)."""
         prim = Primitive(primitive)
         whole_map = pixels is None
         poses = self.candidate_poses(prim, params, heightmap, pixels)
-        pixels, params, R, widths, p_target = poses.pixels, poses.params, poses.R, poses.widths, poses.p_target
-        feasible = np.ones(len(pixels), bool)
         padded = None if heightmap is None else padded_height(heightmap)
+        feasible = self._hand_clears(poses, padded, turn=False)
+        if half_turn and not feasible.all():
+            rest = np.flatnonzero(~feasible)
+            feasible[rest] = self._hand_clears(poses, padded, turn=True, among=rest)
+        for listener in self.listeners:
+            listener("batch", primitive=prim, params=poses.params, pixels=poses.pixels, feasible=feasible,
+                     whole_map=whole_map)
+        return feasible
+
+    def _hand_clears(self, poses: CandidatePoses, padded: np.ndarray | None, turn: bool,
+                     among: np.ndarray | None = None) -> np.ndarray:
+        """The batch check of ``poses`` (those at indices ``among``, default all), with the hand as the plan
+        holds it or, ``turn``, half a turn about the tool axis (x and y of its points negated)."""
+        index = np.arange(len(poses.pixels)) if among is None else among
+        R, widths, p_target = poses.R[index], poses.widths[index], poses.p_target[index]
+        flip = np.array([-1.0, -1.0, 1.0], np.float32) if turn else np.ones(3, np.float32)
+        feasible = np.ones(len(index), bool)
         t_bin = self.X_W_bin.translation()
         R32 = R.astype(np.float32)
         # The target (hand and camera, whatever the opening) first, all candidates at once; the pre-pose (all
         # parts) only where the target is clear, grouped by rounded width to share the fingers' point sets.
-        body = self._body_points.astype(np.float32)
+        body = self._body_points.astype(np.float32) * flip
         target_clear = ~self._any_hit(R32, p_target - t_bin, body, padded)
         rounded = np.round(widths, 2)
         for w in np.unique(rounded[target_clear]):
             clear = np.flatnonzero(target_clear & (rounded == w))
-            full = np.vstack([body, self.finger_points(float(w)).astype(np.float32)])
+            full = np.vstack([body, self.finger_points(float(w)).astype(np.float32) * flip])
             pre = p_target[clear] + approach_offsets(R[clear])
             feasible[clear[self._any_hit(R32[clear], pre - t_bin, full, padded)]] = False
-        feasible &= target_clear
-        for listener in self.listeners:
-            listener("batch", primitive=prim, params=params, pixels=pixels, feasible=feasible, whole_map=whole_map)
-        return feasible
+        return feasible & target_clear
 
     # ----------------------------------------------------------------- the arm, ahead of time
     @property

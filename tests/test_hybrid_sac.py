@@ -577,7 +577,7 @@ class RejectRows:
     def __init__(self, row: int):
         self.row = row
 
-    def batch_feasible(self, primitive, params, heightmap, pixels):
+    def batch_feasible(self, primitive, params, heightmap, pixels, half_turn=False):
         return np.asarray(pixels)[:, 0] < self.row
 
     def check(self, action, heightmap):
@@ -765,7 +765,7 @@ def test_critic_search_scores_the_heuristics_candidates(monkeypatch):
     proposal = normalize(Primitive.GRASP, [0.3, 1.0, 0.05])
 
     class OnlyTheProposal(RejectRows):
-        def batch_feasible(self, primitive, params, heightmap, pixels):
+        def batch_feasible(self, primitive, params, heightmap, pixels, half_turn=False):
             if primitive != Primitive.GRASP:
                 return np.zeros(len(params), bool)
             return np.all(np.isclose(np.asarray(params), proposal), axis=1) & (np.asarray(pixels)[:, 0] == 5)
@@ -795,7 +795,7 @@ def test_without_actor_proposals_the_critic_search_scores_the_grid_alone():
     seen = {}
 
     class Recording(RejectRows):
-        def batch_feasible(self, primitive, params, heightmap, pixels):
+        def batch_feasible(self, primitive, params, heightmap, pixels, half_turn=False):
             seen.setdefault(primitive, []).append(np.asarray(params).copy())
             return super().batch_feasible(primitive, params, heightmap, pixels)
 
@@ -1070,7 +1070,7 @@ def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
     from picking.policies.hybrid_sac.configuration import DECISION_MODES
 
     class RolledShiftsOnly(RejectRows):
-        def batch_feasible(self, primitive, params, heightmap, pixels):
+        def batch_feasible(self, primitive, params, heightmap, pixels, half_turn=False):
             return (primitive == Primitive.SHIFT) & (np.asarray(params)[:, 0] > 0.6)
 
         def check(self, action, heightmap):
@@ -1108,7 +1108,7 @@ def test_the_stuck_search_leaves_a_grasp_phi1_gives_no_chance(monkeypatch):
     from picking.policies.hybrid_sac.configuration import DECISION_MODES, HybridSACConfig
 
     class OddYawGraspsOnly(RejectRows):
-        def batch_feasible(self, primitive, params, heightmap, pixels):
+        def batch_feasible(self, primitive, params, heightmap, pixels, half_turn=False):
             return (primitive == Primitive.GRASP) & (np.abs(np.asarray(params)[:, 1] - 0.1) < 0.05)
 
         def check(self, action, heightmap):
@@ -1169,7 +1169,7 @@ def test_the_stuck_search_draws_again_before_it_gives_up(monkeypatch):
 class BatchPassesExactRejects(RejectRows):
     """A stand-in validator: every candidate passes the batch check, those in rows >= ``row`` fail the exact one."""
 
-    def batch_feasible(self, primitive, params, heightmap, pixels):
+    def batch_feasible(self, primitive, params, heightmap, pixels, half_turn=False):
         return np.ones(len(pixels), bool)
 
 
@@ -1306,7 +1306,7 @@ class PlaceValidator:
     forbidden: np.ndarray | None = None
     refused: tuple = ()
 
-    def batch_feasible(self, primitive, params, heightmap, pixels):
+    def batch_feasible(self, primitive, params, heightmap, pixels, half_turn=False):
         r, c = np.asarray(pixels)[:, 0], np.asarray(pixels)[:, 1]
         ok = (r >= 3) & (r < 57) & (c >= 4) & (c < 76) & (np.abs(np.asarray(params)[:, 0]) < 0.7)
         ok &= primitive not in self.refused

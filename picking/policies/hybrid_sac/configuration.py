@@ -59,6 +59,10 @@ class DecisionConfig:
     #                          Gaussian at each pixel (the demonstrations' poses, with its spread), or half and half
     #                          (not kept: on two files the sign of the change differed); "leaning": half of those
     #                          near a wall along it and tilted away (search.leaning_draws, docs/decisions.md)
+    batch_half_turn: bool = spec(False)  # ours: the searches' batch check also passes a pose whose hand clears only
+    #                          turned half a turn about the tool axis (the camera on the other side), as the exact
+    #                          check allows (Validator.batch_feasible); False: the plan's branch alone (files saved
+    #                          before 2026-12-25, PAPER, the heuristic and the baseline)
     stuck_shifts_first: bool = spec(True)  # ours: in that search the sampled shifts go first and the sampled grasps
     #                                  only when no shift passes (14 % of its grasps held close to the walls);
     #                                  False: the critic orders both primitives
@@ -253,7 +257,7 @@ PAPER: dict[str, Any] = {
     "heuristic_when_stuck": False, "grasp_success_floor": 0.0, "stuck_samples": 0, "stuck_shifts_first": False,
     "stuck_grasp_floor": 0.0, "heuristic_grasp_floor": False, "shift_lookahead": 0.0,
     "search_after_samples": True, "heuristic_after_samples": False, "color_augmentation": False,
-    "shift_grid_rolls": False, "stuck_rounds": 1, "grasp_ranking": "phi0",
+    "shift_grid_rolls": False, "stuck_rounds": 1, "grasp_ranking": "phi0", "batch_half_turn": False,
     "stuck_rounds_need_feasible": False,
 }
 # What a field meant before it existed: files saved by older code hold the paper's choices there, except

@@ -351,7 +351,8 @@ class HybridSACPolicy:
             if not self.agent.config.actor_proposals:  # the grid (and heuristic poses) alone
                 keep = origin != "actor"
                 params, where, origin = params[keep], where[keep], origin[keep]
-            ok = np.asarray(self.validator.batch_feasible(p, params, heightmap, where), bool)
+            ok = np.asarray(self.validator.batch_feasible(p, params, heightmap, where,
+                                                          half_turn=self.agent.config.batch_half_turn), bool)
             if not ok.any():
                 continue
             self._batch_passed = True

@@ -168,7 +168,7 @@ def orientation_search(agent, validator, heightmap: np.ndarray, t: int, ranked: 
                 where.append((r, c))
                 origin.append("actor" if k == 0 else "grid")  # the actor's own, then fixed tilts and yaws
         params, where, origin = np.array(params), np.array(where), np.array(origin, object)
-        ok = validator.batch_feasible(p, params, heightmap, where)
+        ok = validator.batch_feasible(p, params, heightmap, where, half_turn=agent.config.batch_half_turn)
         if not ok.any():
             continue
         params, where, origin = params[ok], where[ok], origin[ok]
@@ -202,7 +202,7 @@ def feasibility_masks(agent: HybridSAC, validator, heightmap: np.ndarray, t: int
             flat = pixel_ranking(q, preferred)[:candidates]
             pixels = np.stack(np.unravel_index(flat, q.shape), 1)
             params = maps[p]["action"][0].numpy()[:, pixels[:, 0], pixels[:, 1]].T
-            ok = validator.batch_feasible(p, params, heightmap, pixels)
+            ok = validator.batch_feasible(p, params, heightmap, pixels, half_turn=agent.config.batch_half_turn)
             mask[pixels[ok, 0], pixels[ok, 1]] = True
         masks[p] = mask
     return maps, masks
