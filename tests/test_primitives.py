@@ -218,3 +218,32 @@ def test_an_action_carries_its_check_while_it_and_the_heightmap_are_the_same(mak
         assert len(told) == 4
     finally:
         env.validator.listeners.pop()
+
+
+def test_the_batch_check_with_the_half_turn_passes_what_the_exact_check_passes_turned(make_env):
+    """batch_half_turn (ours): a rod along a wall, grasps drawn at its pixels as the stuck search draws them
+    (leaning away from the wall). The plan's hand (camera on one side) meets the wall in most; turned half a
+    turn about the tool axis some clear it. The batch check with ``half_turn`` passes every candidate the one
+    without passes and more, and the exact check, which tries that turned branch too, accepts some of those
+    the plain batch check dropped, on the turned branch."""
+    from picking.policies.hybrid_sac.search import leaning_draws
+    from picking.primitives import Action, plan
+
+    env = make_env("scenes/rod_at_wall.yaml")
+    obs, _ = env.reset(0)
+    pixels = np.argwhere(obs.mask)
+    rng = np.random.default_rng(0)
+    where = pixels[rng.integers(len(pixels), size=1000)]
+    params = leaning_draws(Primitive.GRASP, where, rng.uniform(-1, 1, size=(1000, 3)), rng)
+    plain = env.validator.batch_feasible(Primitive.GRASP, params, obs.heightmap, where)
+    turned = env.validator.batch_feasible(Primitive.GRASP, params, obs.heightmap, where, half_turn=True)
+    assert np.all(turned >= plain) and turned.sum() > plain.sum()
+    accepted = 0
+    for k in np.flatnonzero(turned & ~plain):
+        action = Action(Primitive.GRASP, int(where[k, 0]), int(where[k, 1]), params[k])
+        result = env.validator.check(action, obs.heightmap)
+        if result.feasible:
+            accepted += 1
+            own = plan(action, obs.heightmap, env.validator.X_W_bin).target.rotation().matrix()
+            assert not np.allclose(result.plan.target.rotation().matrix(), own)  # the turned branch
+    assert accepted >= 3
