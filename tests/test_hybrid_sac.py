@@ -1090,7 +1090,7 @@ def test_the_networks_sample_parameters_when_nothing_on_the_objects_passes():
     assert (rolled.source, rolled.primitive) == ("grid", Primitive.SHIFT) and rolled.params[0] > 0.6  # new files
     config.heuristic_when_stuck = True  # shipped: the heuristic only where the sampled search finds nothing
     policy = HybridSACPolicy(HybridSAC(config), RolledShiftsOnly(0), seed=3)
-    scripted = Action(Primitive.SHIFT, 9, 9, np.zeros(5), source="heuristic")
+    scripted = Action(Primitive.SHIFT, 9, 9, np.array([0.8, 0.0, 0.0, 0.0, 0.0]), source="heuristic")  # it fits
     policy.handoffs.heuristic.act = lambda obs, step=0, grasp_only=False: scripted
     assert policy.act(obs).source == "sampled"
     config.heuristic_after_samples = False  # before 2026-12-23: the heuristic first
