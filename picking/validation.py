@@ -31,7 +31,7 @@ from picking.cell import BIN_WALL_HEIGHT, FINGER_JOINTS, TCP_FRAME, add_cell
 from picking.primitives import Action, Plan, approach_offsets, interpolate, plan, push_offsets
 from picking.robot import IK_LIMIT_MARGIN, MAX_JOINT_STEP, READY_Q, make_control_plant, solve_arm_ik
 from picking.scenario import Scenario
-from picking.validation_geometry import padded_height, rotations, shape_points, transform, window_max
+from picking.validation_geometry import CandidatePoses, padded_height, rotations, shape_points, transform, window_max
 
 WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
 HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
@@ -65,22 +65,6 @@ class Validation:
     def answers(self, action: Action, heightmap: np.ndarray) -> bool:
         """Whether this is the check of ``action`` as it is now, against this very heightmap."""
         return self.checked is not None and self.checked[1] is heightmap and self.checked[0] == _key(action)
-
-
-@dataclasses.dataclass
-class CandidatePoses:
-    """Many candidates of one primitive as poses: pixels (N, 2), normalized and physical parameters (N, dims),
-    the gripper's roll, pitch, yaw (N,) and rotation (N, 3, 3), finger opening (N,), TCP target in world (N, 3)."""
-
-    pixels: np.ndarray
-    params: np.ndarray
-    values: np.ndarray
-    roll: np.ndarray
-    pitch: np.ndarray
-    yaw: np.ndarray
-    R: np.ndarray
-    widths: np.ndarray
-    p_target: np.ndarray
 
 
 def _key(action: Action) -> tuple:

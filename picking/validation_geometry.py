@@ -3,6 +3,8 @@ transforms of point sets, vectorized gripper rotations and the heightmap's padde
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 from pydrake.all import Box, Capsule, Cylinder, RigidTransform, Sphere
@@ -69,3 +71,19 @@ def padded_height(heightmap: np.ndarray) -> np.ndarray:
 
 def window_max(height: np.ndarray, k: int) -> np.ndarray:
     return cv2.dilate(height.astype(np.float32), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
+
+
+@dataclasses.dataclass
+class CandidatePoses:
+    """Many candidates of one primitive as poses: pixels (N, 2), normalized and physical parameters (N, dims),
+    the gripper's roll, pitch, yaw (N,) and rotation (N, 3, 3), finger opening (N,), TCP target in world (N, 3)."""
+
+    pixels: np.ndarray
+    params: np.ndarray
+    values: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    yaw: np.ndarray
+    R: np.ndarray
+    widths: np.ndarray
+    p_target: np.ndarray
