@@ -386,17 +386,17 @@ class HybridSACPolicy:
         # reasons of the place (the arm, the wall), so at most two variants per pixel go to it.
         after_shifts = self.agent.config.unlikely_grasps_after == "shifts"
         for p in sorted(found, key=lambda p: primitive_order(found[p], after_shifts)):
-            c = found[p]
+            candidates = found[p]
             per_pixel: dict[tuple[int, int], int] = {}
             attempts, weak = [], []
-            for i in search_order(c):
-                r, col = int(c["where"][i, 0]), int(c["where"][i, 1])
-                if per_pixel.get((r, col), 0) >= 2:
+            for i in search_order(candidates):
+                r, c = int(candidates["where"][i, 0]), int(candidates["where"][i, 1])
+                if per_pixel.get((r, c), 0) >= 2:
                     continue
-                per_pixel[(r, col)] = per_pixel.get((r, col), 0) + 1
-                attempts.append(Action(p, r, col, c["params"][i].astype(np.float64), q_value=float(c["q"][i]),
-                                       source=str(c["origin"][i])))
-                weak.append(bool(c["unlikely"][i]))
+                per_pixel[(r, c)] = per_pixel.get((r, c), 0) + 1
+                attempts.append(Action(p, r, c, candidates["params"][i].astype(np.float64),
+                                       q_value=float(candidates["q"][i]), source=str(candidates["origin"][i])))
+                weak.append(bool(candidates["unlikely"][i]))
                 if len(attempts) == SEARCH_EXACT_CHECKS:
                     break
             chosen = self.validator.first_feasible(attempts, heightmap)
