@@ -34,6 +34,7 @@ from picking.scenario import Scenario
 from picking.validation_geometry import CandidatePoses, padded_height, rotations, shape_points, transform, window_max
 
 WALL_MARGIN = 0.005  # m of clearance the batch check keeps from walls
+HALF_TURN = np.diag([-1.0, -1.0, 1.0])  # about the tool axis: the hand's other yaw branch (Plan.half_turned)
 HEIGHTMAP_MARGIN = 0.003  # m a point may sit below the heightmap surface before it counts as a hit
 DESCENT_SAMPLES = 4  # interpolated poses checked between pre-pose and target
 COARSE_STEP, COARSE_MIN_CANDIDATES = 6, 64  # the batch check tests every 6th point first from 64 candidates on
@@ -259,10 +260,10 @@ class Validator:
                      among: np.ndarray | None = None) -> np.ndarray:
         """The batch check of ``poses`` (those at indices ``among``, default all), with the hand as the plan
         holds it or, ``turn``, half a turn about the tool axis (x and y of its points negated)."""
-        index = np.arange(len(poses.pixels)) if among is None else among
+        index = slice(None) if among is None else among
         R, widths, p_target = poses.R[index], poses.widths[index], poses.p_target[index]
-        flip = np.array([-1.0, -1.0, 1.0], np.float32) if turn else np.ones(3, np.float32)
-        feasible = np.ones(len(index), bool)
+        flip = np.diag(HALF_TURN).astype(np.float32) if turn else np.float32(1.0)  # x, y negated: R @ HALF_TURN
+        feasible = np.ones(len(R), bool)
         t_bin = self.X_W_bin.translation()
         R32 = R.astype(np.float32)
         # The target (hand and camera, whatever the opening) first, all candidates at once; the pre-pose (all
@@ -307,9 +308,8 @@ class Validator:
             distance, direction = (poses.values[:, names.index(n)] for n in ("distance", "direction"))
             push_end = poses.p_target - t_bin + push_offsets(distance, direction)
         out = np.zeros(len(p_bin), bool)
-        half_turn = np.diag([-1.0, -1.0, 1.0])  # about the tool axis: the hand's other yaw branch
         for (ok, q7), R in zip(self.reachability.branches(primitive, poses.roll, poses.pitch, poses.yaw, p_bin),
-                               (poses.R, poses.R @ half_turn)):
+                               (poses.R, poses.R @ HALF_TURN)):
             # The sixth link at the joint-7 angle the map found, against walls, floor and table: it meets
             # the near wall within a centimetre, finer than the map's grid.
             ok = ok & np.isfinite(q7)
