@@ -29,7 +29,7 @@ from picking import action_space as A
 from picking.action_space import Primitive
 from picking.cell import BIN_WALL_HEIGHT, FINGER_JOINTS, TCP_FRAME, add_cell
 from picking.primitives import Action, Plan, approach_offsets, interpolate, plan, push_offsets
-from picking.robot import IK_LIMIT_MARGIN, MAX_JOINT_STEP, READY_Q, make_control_plant, solve_arm_ik
+from picking.robot import IK_LIMIT_MARGIN, MAX_JOINT_STEP, READY_Q, ArmIK, make_control_plant
 from picking.scenario import Scenario
 from picking.validation_geometry import CandidatePoses, padded_height, rotations, shape_points, transform, window_max
 
@@ -88,6 +88,7 @@ class Validator:
         self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
         self.sg_context = scene_graph.GetMyMutableContextFromRoot(self.context)
         self.control_plant = make_control_plant(scenario)
+        self._arm_ik = ArmIK(self.control_plant, TCP_FRAME, IK_LIMIT_MARGIN)
 
         # Only robot-vs-cell contacts matter: filter the robot against itself.
         inspector = scene_graph.model_inspector()
@@ -416,7 +417,7 @@ class Validator:
         def collides(name: str) -> bool:
             return collisions and self._in_collision(path[name], openings[name])
 
-        target = solve_arm_ik(self.control_plant, TCP_FRAME, p.target, self._q_seed, READY_Q, IK_LIMIT_MARGIN)
+        target = self._arm_ik.solve(p.target, self._q_seed, READY_Q)
         if target is None:
             return "target: out of reach (no IK within the joint limits)"
         path = {"target": target}
@@ -426,7 +427,7 @@ class Validator:
         for name in legs:
             X = getattr(p, name)
             if not X.IsExactlyEqualTo(X_previous):  # a grasp's retreat is its lift: the same joints
-                q_next = solve_arm_ik(self.control_plant, TCP_FRAME, X, q, limit_margin=IK_LIMIT_MARGIN)
+                q_next = self._arm_ik.solve(X, q)
                 if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
                     return f"{name}: no continuous joint path within the limits"
                 q = q_next
@@ -435,8 +436,7 @@ class Validator:
                 return f"{name}: the robot would collide with the cell"
         q = target
         for s in np.linspace(1, 0, descent_samples + 1)[1:]:  # back up the descent to the pre-pose
-            q_next = solve_arm_ik(self.control_plant, TCP_FRAME, interpolate(p.pre, p.target, s), q,
-                                  limit_margin=IK_LIMIT_MARGIN)
+            q_next = self._arm_ik.solve(interpolate(p.pre, p.target, s), q)
             if q_next is None or np.abs(q_next - q).max() > MAX_JOINT_STEP:
                 return "descent: no continuous joint path within the limits"
             q = q_next

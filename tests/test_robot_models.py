@@ -36,3 +36,47 @@ def test_fr3_ik_keeps_its_limits_where_the_panda_would_not():
     q_fr3 = solve_arm_ik(fr3, TCP_FRAME, X_WT, q)
     lower, upper = ARM_JOINT_LIMITS["fr3"]
     assert q_fr3 is None or (np.all(q_fr3 >= np.asarray(lower) - 1e-6) and np.all(q_fr3 <= np.asarray(upper) + 1e-6))
+
+
+def _fresh_ik(plant, X_WF, q_guess, q_nominal, limit_margin):
+    """The IK as it was before ArmIK kept its program: one InverseKinematics built for the call."""
+    from pydrake.all import InverseKinematics, RotationMatrix, Solve
+
+    ik = InverseKinematics(plant, with_joint_limits=False)
+    frame = plant.GetFrameByName(TCP_FRAME)
+    p = X_WF.translation()
+    ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), p - 1e-4, p + 1e-4)
+    ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), X_WF.rotation(), 1e-3)
+    prog, q = ik.get_mutable_prog(), ik.q()
+    prog.AddBoundingBoxConstraint(plant.GetPositionLowerLimits() + limit_margin,
+                                  plant.GetPositionUpperLimits() - limit_margin, q)
+    prog.AddQuadraticErrorCost(np.eye(7), q_guess if q_nominal is None else q_nominal, q)
+    prog.SetInitialGuess(q, q_guess)
+    result = Solve(prog)
+    return result.GetSolution(q) if result.is_success() else None
+
+
+def test_the_kept_ik_program_gives_a_fresh_programs_solutions_bit_for_bit():
+    from pydrake.all import RigidTransform
+
+    from picking.robot import IK_LIMIT_MARGIN, ArmIK
+
+    plant = _plant("panda")
+    context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(TCP_FRAME)
+    rng = np.random.default_rng(0)
+    arm_ik = ArmIK(plant, TCP_FRAME, IK_LIMIT_MARGIN)
+    answers = []
+    for k in range(24):
+        q = READY_Q + rng.uniform(-0.6, 0.6, 7)
+        plant.SetPositions(context, q)
+        X = frame.CalcPoseInWorld(context)
+        if k % 6 == 5:  # out of reach: a failure in between must not change the next answer
+            X = RigidTransform(X.rotation(), X.translation() + [2.0, 0.0, 0.0])
+        guess, nominal = READY_Q + rng.uniform(-0.2, 0.2, 7), (READY_Q if k % 2 else None)
+        kept, fresh = arm_ik.solve(X, guess, nominal), _fresh_ik(plant, X, guess, nominal, IK_LIMIT_MARGIN)
+        assert (kept is None) == (fresh is None), k
+        if kept is not None:
+            assert np.array_equal(kept, fresh), k
+        answers.append(kept is not None)
+    assert 10 <= sum(answers) < 24  # both kinds of answer were compared
