@@ -1,5 +1,6 @@
-"""Geometry of the batch check (:class:`picking.validation.Validator`): points on collision shapes, rigid
-transforms of point sets, vectorized gripper rotations and the heightmap's padded and windowed heights."""
+"""Geometry of the batch check (:class:`picking.validation.Validator`): points on collision shapes (and the
+sixth link's per joint-7 angle), the half turn, rigid transforms of point sets, vectorized gripper rotations
+and the heightmap's padded and windowed heights."""
 
 from __future__ import annotations
 
@@ -42,6 +43,37 @@ def shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndarr
     else:
         return np.zeros((0, 3))
     return (X_BG.rotation().matrix() @ pts.T).T + X_BG.translation()
+
+
+HALF_TURN = np.diag([-1.0, -1.0, 1.0])  # about the tool axis: the hand's other yaw branch (Plan.half_turned)
+
+
+def half_turn_symmetric(points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    """(P,) bool: the points (P, 3) (TCP frame) that the half turn maps onto a point of the set (to within
+    ``tolerance`` m); together they are a set the half turn maps onto itself."""
+    turned = points @ HALF_TURN
+    return np.abs(points[:, None, :] - turned[None, :, :]).max(-1).min(1) < tolerance
+
+
+def sixth_link_points(plant, inspector, arm, joint7, tcp, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the sixth link's collision shapes in the ``tcp`` frame, per angle of ``joint7`` (a table
+    over the joint's range, 1 degree apart, the other joints at ``q``): the links after it are rigid with the
+    hand, so joint 7 alone poses it against the hand. The link most often met against the near wall
+    (:meth:`picking.validation.Validator.reachable`). Returns the angles and the (angles, P, 3) points."""
+    link6 = joint7.parent_body()
+    # 1 cm apart: the link meets a wall's top edge at a corner, a few millimetres deep
+    pts_L6 = np.vstack([shape_points(inspector.GetShape(g), inspector.GetPoseInFrame(g), spacing=0.01)
+                        for g in plant.GetCollisionGeometriesForBody(link6)])
+    angles = np.arange(joint7.position_lower_limits()[0], joint7.position_upper_limits()[0] + 1e-9, np.radians(1.0))
+    ctx = plant.CreateDefaultContext()
+    q = np.array(q, float)
+    table = []
+    for angle in angles:
+        q[6] = angle
+        plant.SetPositions(ctx, arm, q)
+        X_TL = tcp.CalcPoseInWorld(ctx).inverse() @ plant.EvalBodyPoseInWorld(ctx, link6)
+        table.append((X_TL.rotation().matrix() @ pts_L6.T).T + X_TL.translation())
+    return angles, np.array(table, np.float32)
 
 
 def transform(X: RigidTransform, pts: np.ndarray) -> np.ndarray:

@@ -32,12 +32,7 @@ from picking.policies.pose_code import periodic_code
 
 from .configuration import HybridSACConfig
 from .features import ORIENTATION_CHANNELS, STEERED_ACROSS, OrientationFeatures, steered_along, steered_offsets
-from .layers import (
-    HEIGHTMAP_CHANNELS,
-    PixelEncoder,
-    PointwiseMLP,
-    PrepackedConvs,
-)
+from .layers import HEIGHTMAP_CHANNELS, PixelEncoder, PointwiseMLP, PrepackedConvs
 
 # Rows of the heads' matmuls at gathered pixels are padded to a multiple of this: MKL's fp32 GEMM computes
 # fewer than 16 rows, and the last M mod 16 rows, with other kernels than whole blocks, 1 ulp apart from the
@@ -357,11 +352,12 @@ class HybridPolicyNetworks(nn.Module):
         )
         # t -> (the encoders' parameter versions, their stacked copy), for inference (see embeddings())
         self._stacked_encoders: dict[tuple[int, tuple[Primitive, ...]], tuple] = {}
+        self._last_orientation: tuple[torch.Tensor, torch.Tensor] | None = None  # (height, its features)
 
     def __getstate__(self) -> dict:
         # copies (deepcopy, pickle) leave out the stacked encoders: their prepacked oneDNN weights are opaque
         # tensors that cannot be copied, and a copy rebuilds them from its own weights on first use anyway
-        return {**super().__getstate__(), "_stacked_encoders": {}}
+        return {**super().__getstate__(), "_stacked_encoders": {}, "_last_orientation": None}
 
     def fcn(self, t: int, primitive: Primitive) -> FCN:
         return self.steps[t][primitive_name(primitive)]
@@ -387,10 +383,20 @@ class HybridPolicyNetworks(nn.Module):
         first = fcns[primitives[0]]
         x = first.encoder_input(heightmap)
         out = encoder(x, prepacked if PrepackedConvs.available(x, encoder.conv_in.weight) else None)
-        features = first.orientation(heightmap[:, 3:4]) if first.orientation is not None else None
+        features = self._orientation_features(first, heightmap[:, 3:4]) if first.orientation is not None else None
         c = out.shape[1] // len(primitives)
         return {p: fcn.complete_embedding(out[:, i * c:(i + 1) * c], heightmap, features)
                 for i, (p, fcn) in enumerate(fcns.items())}
+
+    def _orientation_features(self, fcn: FCN, height: torch.Tensor) -> torch.Tensor:
+        """``fcn.orientation(height)``, kept for the last height seen (inference only): the channels have no
+        weights, and a decision asks for them again with Phi_1's embedding of the same heightmap (ours)."""
+        last = self._last_orientation
+        if last is not None and last[0].shape == height.shape and torch.equal(last[0], height):
+            return last[1]
+        features = fcn.orientation(height)
+        self._last_orientation = (height.clone(), features)
+        return features
 
     def is_last(self, t: int) -> bool:
         return t == self.horizon - 1
