@@ -247,3 +247,44 @@ def test_the_batch_check_with_the_half_turn_passes_what_the_exact_check_passes_t
             own = plan(action, obs.heightmap, env.validator.X_W_bin).target.rotation().matrix()
             assert not np.allclose(result.plan.target.rotation().matrix(), own)  # the turned branch
     assert accepted >= 3
+
+
+def _each_branch_whole(validator, poses, padded, flip):
+    """The batch check of one yaw branch as it was before the shared points: every point of the hand turned
+    by ``flip`` at the target, and with the fingers at the pre-pose, candidate by candidate."""
+    from picking.primitives import approach_offsets
+
+    R32, t_bin = poses.R.astype(np.float32), validator.X_W_bin.translation()
+    body = validator._body_points.astype(np.float32) * flip
+    clear = ~validator._any_hit(R32, poses.p_target - t_bin, body, padded)
+    for k in np.flatnonzero(clear):
+        fingers = validator.finger_points(float(np.round(poses.widths[k], 2))).astype(np.float32) * flip
+        pre = poses.p_target[k:k + 1] + approach_offsets(poses.R[k:k + 1]) - t_bin
+        clear[k] = not validator._any_hit(R32[k:k + 1], pre, np.vstack([body, fingers]), padded)[0]
+    return clear
+
+
+@pytest.mark.parametrize("scene", ["rod_at_wall", "random"])
+def test_the_batch_checks_shared_points_answer_as_each_branch_tested_whole(make_env, scene):
+    """The points the half turn maps onto themselves (housing, fingers) are tested once for both yaw
+    branches, the camera on each: per candidate the answer of testing the plan's hand whole, or either
+    branch whole with ``half_turn``."""
+    from picking.validation_geometry import padded_height
+
+    env = make_env(f"scenes/{scene}.yaml")
+    v = env.validator
+    assert 0 < len(v._own_points[0]) < len(v._body_points) and v._fingers_shared
+    obs, _ = env.reset(0)
+    rng = np.random.default_rng(2)
+    pixels = np.argwhere(obs.mask)
+    for primitive in (Primitive.GRASP, Primitive.SHIFT):
+        where = np.vstack([pixels[rng.integers(len(pixels), size=600)], rng.integers((0, 0), (60, 80), (400, 2))])
+        params = rng.uniform(-1, 1, size=(len(where), A.ACTION_DIMS[primitive]))
+        poses = v.candidate_poses(primitive, params, obs.heightmap, where)
+        padded = padded_height(obs.heightmap)
+        plan_branch = _each_branch_whole(v, poses, padded, np.float32(1.0))
+        turned_branch = _each_branch_whole(v, poses, padded, np.array([-1, -1, 1], np.float32))
+        assert plan_branch.sum() > 20 and (turned_branch & ~plan_branch).sum() > 5  # both branches are tested
+        assert np.array_equal(v.batch_feasible(primitive, params, obs.heightmap, where), plan_branch)
+        assert np.array_equal(v.batch_feasible(primitive, params, obs.heightmap, where, half_turn=True),
+                              plan_branch | turned_branch)
