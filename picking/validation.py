@@ -33,6 +33,7 @@ from picking.robot import IK_LIMIT_MARGIN, MAX_JOINT_STEP, READY_Q, ArmIK, make_
 from picking.scenario import Scenario
 from picking.validation_geometry import (
     HALF_TURN,
+    HALF_TURN_FLIP,
     CandidatePoses,
     half_turn_symmetric,
     padded_height,
@@ -139,7 +140,7 @@ class Validator:
         shared = half_turn_symmetric(self._body_points)
         self._shared_points = self._body_points[shared].astype(np.float32)
         own = self._body_points[~shared].astype(np.float32)
-        self._own_points = (own, own * np.diag(HALF_TURN).astype(np.float32))  # per yaw branch
+        self._own_points = (own, own * HALF_TURN_FLIP)  # per yaw branch
         self._fingers_shared = all(half_turn_symmetric(self.finger_points(w)).all() for w in (0.0, 0.08))
         self._q_seed = READY_Q.copy()
         # Told of every check, e.g. by a recording that shows what a decision rejected:
@@ -275,7 +276,7 @@ class Validator:
             group, pre = group[passed], pre[passed]
             for turn, (branch_clear, own) in enumerate(zip(target_clear, branches)):
                 if not self._fingers_shared:
-                    own = np.vstack([own, fingers * (np.diag(HALF_TURN).astype(np.float32) if turn else 1)])
+                    own = np.vstack([own, fingers * HALF_TURN_FLIP if turn else fingers])
                 todo = np.flatnonzero(branch_clear[group] & ~feasible[group])
                 feasible[group[todo]] = ~self._any_hit(R32[group[todo]], pre[todo], own, padded)
         return feasible

@@ -46,6 +46,7 @@ def shape_points(shape, X_BG: RigidTransform, spacing: float = 0.03) -> np.ndarr
 
 
 HALF_TURN = np.diag([-1.0, -1.0, 1.0])  # about the tool axis: the hand's other yaw branch (Plan.half_turned)
+HALF_TURN_FLIP = np.diag(HALF_TURN).astype(np.float32)  # the same on float32 points (rows): x and y negated
 
 
 def half_turn_symmetric(points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:

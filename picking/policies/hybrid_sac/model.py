@@ -392,7 +392,7 @@ class HybridPolicyNetworks(nn.Module):
         """``fcn.orientation(height)``, kept for the last height seen (inference only): the channels have no
         weights, and a decision asks for them again with Phi_1's embedding of the same heightmap (ours)."""
         last = self._last_orientation
-        if last is not None and last[0].shape == height.shape and torch.equal(last[0], height):
+        if last is not None and torch.equal(last[0], height):  # False for another shape
             return last[1]
         features = fcn.orientation(height)
         self._last_orientation = (height.clone(), features)
